@@ -1,0 +1,243 @@
+//! Every tunable of navrl, loaded from TOML presets with `--set key=value` overrides.
+//!
+//! Unknown keys are errors (`deny_unknown_fields`), so a typo in a preset or an override is
+//! reported instead of silently ignored. Each key is documented in `configs/*.toml`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+/// Presets compiled into the binary, so `navrl` works from any directory.
+pub const BUILTIN_PRESETS: &[(&str, &str)] = &[
+    ("paper", include_str!("../configs/paper.toml")),
+    ("cpu", include_str!("../configs/cpu.toml")),
+    ("tiny", include_str!("../configs/tiny.toml")),
+];
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Name of the preset (informational, written into checkpoints).
+    pub preset: String,
+    /// Master seed: environments, exploration and initialisation derive from it.
+    pub seed: u64,
+    pub camera: CameraConfig,
+    pub drone: DroneConfig,
+    pub reward: RewardConfig,
+    pub actions: ActionConfig,
+    #[serde(default)]
+    pub library: LibraryConfig,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    pub width: u32,
+    pub height: u32,
+    pub fov_h_deg: f32,
+    pub fov_v_deg: f32,
+    pub near_m: f32,
+    pub far_m: f32,
+    /// Which renderer draws the camera: "gpu" (wgpu), "cpu" (ray caster) or "auto".
+    pub renderer: RendererKind,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum RendererKind {
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DroneConfig {
+    pub radius_m: f32,
+    /// Flight altitude used for start poses that give none.
+    pub altitude_m: f32,
+    /// A translating move shorter than this counts as stuck (a collision).
+    pub stuck_m: f32,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RewardConfig {
+    /// Depth is clipped here and divided by it, giving the normalised depth in [0, 1].
+    pub max_depth_m: f32,
+    /// Normalised C below this is a crash.
+    pub crash_threshold: f32,
+    /// The centre window shrinks by n = max(mean_depth_m / window_divisor_m, 1).
+    pub window_divisor_m: f32,
+    /// C is the mean of this fraction of the smallest depths in the centre window.
+    pub low_fraction: f32,
+    /// Factor on the window's top offset (below 1 moves it up).
+    pub top_shift: f32,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ActionConfig {
+    /// "perception" (N x N grid over the image) or "tello" (forward, cw, ccw).
+    pub kind: ActionKind,
+    /// Grid size N of the perception action space.
+    pub grid: u32,
+    /// Horizontal step length of a perception action.
+    pub step_m: f32,
+    /// Uniform angle noise as a fraction of one cell's angle.
+    pub noise_fraction: f32,
+    /// "normal", "dilated" or "rotated".
+    pub variant: ActionVariant,
+    pub dilation: f32,
+    /// Offset of the rotated variant, as a fraction of one cell, in yaw and pitch.
+    pub rotation_cells: f32,
+    pub tello_forward_m: f32,
+    pub tello_turn_deg: f32,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionKind {
+    Perception,
+    Tello,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionVariant {
+    Normal,
+    Dilated,
+    Rotated,
+}
+
+impl std::str::FromStr for ActionVariant {
+    type Err = anyhow::Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "normal" => Ok(Self::Normal),
+            "dilated" => Ok(Self::Dilated),
+            "rotated" => Ok(Self::Rotated),
+            _ => bail!("unknown action variant {s:?} (expected normal, dilated or rotated)"),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LibraryConfig {
+    /// Extra folders of environment files; a file there replaces a built-in one of the same name.
+    #[serde(default)]
+    pub env_dirs: Vec<PathBuf>,
+}
+
+impl Config {
+    /// Loads a preset by name ("cpu") or by path ("configs/cpu.toml"), then applies overrides.
+    pub fn load(preset_or_path: &str, overrides: &[String]) -> Result<Self> {
+        let (origin, text) = match BUILTIN_PRESETS.iter().find(|(n, _)| *n == preset_or_path) {
+            Some((name, text)) => (format!("built-in preset {name}"), text.to_string()),
+            None => {
+                let path = Path::new(preset_or_path);
+                let text = std::fs::read_to_string(path).with_context(|| {
+                    let names: Vec<_> = BUILTIN_PRESETS.iter().map(|(n, _)| *n).collect();
+                    format!(
+                        "cannot read config {} (built-in presets: {})",
+                        path.display(),
+                        names.join(", ")
+                    )
+                })?;
+                (path.display().to_string(), text)
+            }
+        };
+        Self::from_toml(&text, overrides).with_context(|| format!("in config {origin}"))
+    }
+
+    pub fn from_toml(text: &str, overrides: &[String]) -> Result<Self> {
+        let mut value: toml::Table = toml::from_str(text)?;
+        for o in overrides {
+            apply_override(&mut value, o)?;
+        }
+        let cfg: Config = Config::deserialize(value)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn to_toml(&self) -> Result<String> {
+        Ok(toml::to_string_pretty(self)?)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let c = &self.camera;
+        if c.width < 8 || c.height < 8 {
+            bail!("camera.width and camera.height must be at least 8");
+        }
+        for (k, v) in [
+            ("camera.fov_h_deg", c.fov_h_deg),
+            ("camera.fov_v_deg", c.fov_v_deg),
+        ] {
+            if !(1.0..179.0).contains(&v) {
+                bail!("{k} = {v} must lie in 1..179 degrees");
+            }
+        }
+        if !(c.near_m > 0.0 && c.far_m > c.near_m) {
+            bail!("camera.near_m must be positive and below camera.far_m");
+        }
+        if self.actions.grid == 0 {
+            bail!("actions.grid must be at least 1");
+        }
+        if self.reward.max_depth_m <= 0.0 || !(0.0..=1.0).contains(&self.reward.low_fraction) {
+            bail!("reward.max_depth_m must be positive and reward.low_fraction in 0..1");
+        }
+        if self.drone.radius_m <= 0.0 {
+            bail!("drone.radius_m must be positive");
+        }
+        Ok(())
+    }
+}
+
+/// `a.b.c=value`: the value is parsed as TOML (a number, bool, array, quoted string), and a bare
+/// word is taken as a string, so `--set actions.variant=rotated` works without quotes.
+fn apply_override(root: &mut toml::Table, spec: &str) -> Result<()> {
+    let (key, raw) = spec
+        .split_once('=')
+        .with_context(|| format!("override {spec:?} is not of the form key=value"))?;
+    let value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    let (last, path) = parts.split_last().context("empty override key")?;
+    let mut table = root;
+    for p in path {
+        table = table
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(Default::default()))
+            .as_table_mut()
+            .with_context(|| format!("override {key}: {p} is not a table"))?;
+    }
+    table.insert(last.to_string(), value);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_presets_load() {
+        for (name, _) in BUILTIN_PRESETS {
+            let cfg = Config::load(name, &[]).unwrap();
+            assert_eq!(&cfg.preset, name);
+        }
+    }
+
+    #[test]
+    fn override_applies_and_unknown_key_fails() {
+        let cfg =
+            Config::load("tiny", &["actions.variant=rotated".into(), "seed=9".into()]).unwrap();
+        assert_eq!(cfg.actions.variant, ActionVariant::Rotated);
+        assert_eq!(cfg.seed, 9);
+        let err = Config::load("tiny", &["camera.widht=3".into()]).unwrap_err();
+        assert!(format!("{err:#}").contains("widht"), "{err:#}");
+    }
+}

@@ -1,0 +1,320 @@
+//! The simulator as an RL environment: K drones in one of several worlds, rendered together.
+//!
+//! Every world keeps its own drones, so switching worlds (Algorithm 1: every m steps) saves the
+//! current drones where they are and resumes the next world's drones where they were left.
+
+use std::sync::Arc;
+
+use anyhow::{bail, Result};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use super::actions::ActionSpace;
+use super::reward::{centre_depth, depth_reward};
+use super::{Crash, Environment, Step};
+use crate::config::{Config, RewardConfig};
+use crate::render::{make_renderer, Frame, Renderer, SceneId};
+use crate::sim::{Drone, DronePose, EnvSpec, Library, TextureSet, Vec3, World};
+
+#[derive(Debug, Clone)]
+struct Agent {
+    pose: DronePose,
+    episode_m: f32,
+    rng: StdRng,
+}
+
+struct Place {
+    world: Arc<World>,
+    scene: SceneId,
+    starts: Vec<DronePose>,
+    agents: Vec<Agent>,
+}
+
+pub struct SimEnv {
+    places: Vec<Place>,
+    current: usize,
+    renderer: Box<dyn Renderer>,
+    frames: Vec<Frame>,
+    spare: Vec<Frame>,
+    actions: ActionSpace,
+    reward: RewardConfig,
+    drone: Drone,
+    scratch: Vec<f32>,
+}
+
+/// Options for [`SimEnv`]; `agent_base` offsets the drones' seeds, so drone k of a K-drone env
+/// and a 1-drone env with `agent_base = k` fly identically.
+pub struct SimEnvBuilder<'a> {
+    pub cfg: &'a Config,
+    pub envs: Vec<&'a EnvSpec>,
+    pub agents: usize,
+    pub agent_base: usize,
+    pub renderer: Option<Box<dyn Renderer>>,
+    pub textures: Option<Arc<TextureSet>>,
+}
+
+impl<'a> SimEnvBuilder<'a> {
+    pub fn new(cfg: &'a Config, library: &'a Library, names: &[&str]) -> Result<Self> {
+        let envs = names
+            .iter()
+            .map(|n| library.get(n))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(SimEnvBuilder {
+            cfg,
+            envs,
+            agents: 1,
+            agent_base: 0,
+            renderer: None,
+            textures: None,
+        })
+    }
+
+    pub fn agents(mut self, k: usize) -> Self {
+        self.agents = k;
+        self
+    }
+
+    pub fn agent_base(mut self, base: usize) -> Self {
+        self.agent_base = base;
+        self
+    }
+
+    pub fn renderer(mut self, r: Box<dyn Renderer>, textures: Arc<TextureSet>) -> Self {
+        self.renderer = Some(r);
+        self.textures = Some(textures);
+        self
+    }
+
+    pub fn build(self) -> Result<SimEnv> {
+        if self.envs.is_empty() || self.agents == 0 {
+            bail!("a SimEnv needs at least one environment and one drone");
+        }
+        let textures = match self.textures {
+            Some(t) => t,
+            None => Arc::new(TextureSet::builtin()?),
+        };
+        let mut renderer = match self.renderer {
+            Some(r) => r,
+            None => make_renderer(&self.cfg.camera, textures.clone())?,
+        };
+        let cfg = self.cfg;
+        let mut places = Vec::with_capacity(self.envs.len());
+        for (w, spec) in self.envs.iter().enumerate() {
+            let world = Arc::new(World::build(spec, &textures));
+            let scene = renderer.add_scene(world.clone())?;
+            let starts: Vec<DronePose> = spec
+                .starts
+                .iter()
+                .map(|s| DronePose {
+                    pos: Vec3::new(s.x, s.y, s.z.unwrap_or(cfg.drone.altitude_m)),
+                    yaw: s.yaw_deg.to_radians(),
+                })
+                .collect();
+            let agents = (0..self.agents)
+                .map(|k| {
+                    let seed = cfg.seed
+                        ^ ((w as u64 + 1) << 40)
+                        ^ ((self.agent_base + k) as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                    let mut rng = StdRng::seed_from_u64(seed);
+                    let pose = starts[rng.random_range(0..starts.len())];
+                    Agent {
+                        pose,
+                        episode_m: 0.0,
+                        rng,
+                    }
+                })
+                .collect();
+            places.push(Place {
+                world,
+                scene,
+                starts,
+                agents,
+            });
+        }
+        let mut env = SimEnv {
+            places,
+            current: 0,
+            renderer,
+            frames: vec![],
+            spare: vec![],
+            actions: ActionSpace::from_config(&cfg.actions, &cfg.camera),
+            reward: cfg.reward.clone(),
+            drone: Drone {
+                radius: cfg.drone.radius_m,
+                stuck_m: cfg.drone.stuck_m,
+            },
+            scratch: vec![],
+        };
+        env.render_current()?;
+        Ok(env)
+    }
+}
+
+impl SimEnv {
+    fn place(&self) -> &Place {
+        &self.places[self.current]
+    }
+
+    fn render_current(&mut self) -> Result<()> {
+        let p = &self.places[self.current];
+        let poses: Vec<DronePose> = p.agents.iter().map(|a| a.pose).collect();
+        self.renderer.render(p.scene, &poses, &mut self.frames)
+    }
+
+    pub fn world_count(&self) -> usize {
+        self.places.len()
+    }
+
+    pub fn current_world(&self) -> usize {
+        self.current
+    }
+
+    pub fn world(&self) -> &World {
+        &self.place().world
+    }
+
+    pub fn renderer_name(&self) -> String {
+        self.renderer.name()
+    }
+
+    pub fn action_space(&self) -> &ActionSpace {
+        &self.actions
+    }
+
+    pub fn starts(&self) -> &[DronePose] {
+        &self.place().starts
+    }
+
+    /// Leaves the current world's drones where they are and resumes those of world `w`.
+    pub fn switch_world(&mut self, w: usize) -> Result<()> {
+        if w >= self.places.len() {
+            bail!("world {w} out of range (have {})", self.places.len());
+        }
+        if w != self.current {
+            self.current = w;
+            self.render_current()?;
+        }
+        Ok(())
+    }
+
+    pub fn poses(&self) -> Vec<DronePose> {
+        self.place().agents.iter().map(|a| a.pose).collect()
+    }
+
+    pub fn frame(&self, i: usize) -> &Frame {
+        &self.frames[i]
+    }
+
+    pub fn episode_m(&self, i: usize) -> f32 {
+        self.place().agents[i].episode_m
+    }
+
+    /// Puts drone `i` at a pose and starts a new episode there (evaluation from fixed starts).
+    pub fn place_drone(&mut self, i: usize, pose: DronePose) -> Result<()> {
+        let a = &mut self.places[self.current].agents[i];
+        a.pose = pose;
+        a.episode_m = 0.0;
+        self.render_current()
+    }
+
+    fn reset_agent(&mut self, i: usize) {
+        let p = &mut self.places[self.current];
+        let a = &mut p.agents[i];
+        a.pose = p.starts[a.rng.random_range(0..p.starts.len())];
+        a.episode_m = 0.0;
+    }
+}
+
+impl Environment for SimEnv {
+    fn num_envs(&self) -> usize {
+        self.place().agents.len()
+    }
+
+    fn num_actions(&self) -> usize {
+        self.actions.len()
+    }
+
+    fn frame_size(&self) -> (u32, u32) {
+        let c = self.renderer.camera();
+        (c.width, c.height)
+    }
+
+    fn observation(&self, i: usize) -> &[u8] {
+        &self.frames[i].rgb
+    }
+
+    fn step(&mut self, actions: &[usize]) -> Result<Vec<Step>> {
+        let k = self.num_envs();
+        if actions.len() != k {
+            bail!("got {} actions for {k} drones", actions.len());
+        }
+        if let Some(&bad) = actions.iter().find(|&&a| a >= self.actions.len()) {
+            bail!(
+                "action {bad} out of range (the action space has {})",
+                self.actions.len()
+            );
+        }
+        let place = &mut self.places[self.current];
+        let mut collisions = Vec::with_capacity(k);
+        let mut moved = Vec::with_capacity(k);
+        for (agent, &a) in place.agents.iter_mut().zip(actions) {
+            let m = self.actions.motion(a, &mut agent.rng);
+            let yaw = agent.pose.yaw + m.yaw_delta;
+            let delta = Vec3::new(
+                yaw.cos() * m.horizontal_m,
+                yaw.sin() * m.horizontal_m,
+                m.vertical_m,
+            );
+            let out = self.drone.step(&place.world, agent.pose, yaw, delta);
+            agent.pose = out.pose;
+            agent.episode_m += out.horizontal_m;
+            collisions.push(out.collision);
+            moved.push(out.horizontal_m);
+        }
+        self.render_current()?;
+        let (w, h) = self.frame_size();
+        let mut steps = Vec::with_capacity(k);
+        let mut ended = vec![];
+        for i in 0..k {
+            let c = centre_depth(
+                &self.frames[i].depth,
+                w as usize,
+                h as usize,
+                &self.reward,
+                &mut self.scratch,
+            );
+            let (mut reward, too_close) = depth_reward(c, &self.reward);
+            let crash = match collisions[i] {
+                Some(col) => {
+                    reward = -1.0;
+                    Some(Crash::Collision(col))
+                }
+                None if too_close => Some(Crash::TooClose),
+                None => None,
+            };
+            let done = crash.is_some();
+            steps.push(Step {
+                reward,
+                done,
+                crash,
+                distance_m: moved[i],
+                episode_m: self.places[self.current].agents[i].episode_m,
+            });
+            if done {
+                ended.push(i);
+            }
+        }
+        if !ended.is_empty() {
+            for &i in &ended {
+                self.reset_agent(i);
+            }
+            let p = &self.places[self.current];
+            let poses: Vec<DronePose> = ended.iter().map(|&i| p.agents[i].pose).collect();
+            self.renderer.render(p.scene, &poses, &mut self.spare)?;
+            for (j, &i) in ended.iter().enumerate() {
+                std::mem::swap(&mut self.frames[i], &mut self.spare[j]);
+            }
+        }
+        Ok(steps)
+    }
+}

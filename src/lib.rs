@@ -1,0 +1,10 @@
+//! navrl: deep-RL indoor drone navigation with transfer learning.
+//!
+//! Data flows one way: [`config`] → [`sim`] → [`render`] → [`env`] → learning → [`pipeline`].
+//! See ARCHITECTURE.md for what each module owns and may use.
+
+pub mod config;
+pub mod env;
+pub mod pipeline;
+pub mod render;
+pub mod sim;

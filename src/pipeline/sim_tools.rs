@@ -1,0 +1,196 @@
+//! `navrl envs`, `navrl render` and `navrl drive`: looking at and flying through the library.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::Arc;
+
+use anyhow::{bail, Context, Result};
+use image::codecs::gif::{GifEncoder, Repeat};
+use image::{Delay, RgbImage, RgbaImage};
+
+use crate::config::Config;
+use crate::env::{Crash, Environment, SimEnvBuilder};
+use crate::render::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map, Frame};
+use crate::sim::{BlockKind, Library, Role, TextureSet, World};
+
+pub fn library(cfg: &Config) -> Result<Library> {
+    Library::load(&cfg.library.env_dirs)
+}
+
+/// The table printed by `navrl envs`.
+pub fn envs_table(cfg: &Config) -> Result<String> {
+    let lib = library(cfg)?;
+    let tex = TextureSet::builtin()?;
+    let mut s = String::new();
+    writeln!(
+        s,
+        "{:<15} {:<5} {:>12} {:>6} {:>6} {:>9} {:>7}  description",
+        "name", "role", "size (m)", "walls", "furn.", "unseen tx", "starts"
+    )?;
+    for spec in &lib.envs {
+        let w = World::build(spec, &tex);
+        let (x, y) = w.size;
+        let furniture = w
+            .blocks
+            .iter()
+            .filter(|b| b.kind == BlockKind::Furniture)
+            .count();
+        let role = if spec.role == Role::Meta {
+            "meta"
+        } else {
+            "test"
+        };
+        writeln!(
+            s,
+            "{:<15} {:<5} {:>12} {:>6} {:>6} {:>8.0}% {:>7}  {}",
+            spec.name,
+            role,
+            format!("{x:.0}x{y:.0}x{:.1}", spec.height_m),
+            w.wall_count(),
+            furniture,
+            w.unseen_share * 100.0,
+            spec.starts.len(),
+            spec.description
+        )?;
+    }
+    writeln!(
+        s,
+        "textures: {} in the pool, {} unseen (test environments only)",
+        tex.pool.len(),
+        tex.unseen.len()
+    )?;
+    Ok(s)
+}
+
+/// `navrl render`: RGB, depth and top-down map PNGs of one start pose.
+pub fn render_start(
+    cfg: &Config,
+    env: &str,
+    start: usize,
+    out: &Path,
+) -> Result<Vec<std::path::PathBuf>> {
+    let lib = library(cfg)?;
+    let mut sim = SimEnvBuilder::new(cfg, &lib, &[env])?.build()?;
+    let starts = sim.starts().to_vec();
+    let Some(&pose) = starts.get(start) else {
+        bail!(
+            "{env} has {} start poses; --start {start} is out of range",
+            starts.len()
+        );
+    };
+    sim.place_drone(0, pose)?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let rgb = out.join(format!("{env}_start{start}_rgb.png"));
+    let depth = out.join(format!("{env}_start{start}_depth.png"));
+    let map = out.join(format!("{env}_map.png"));
+    save_rgb_png(sim.frame(0), &rgb)?;
+    save_depth_png(sim.frame(0), cfg.reward.max_depth_m, &depth)?;
+    top_down_map(sim.world(), &starts, &[], 16.0)
+        .save(&map)
+        .with_context(|| format!("cannot write {}", map.display()))?;
+    tracing::info!(renderer = %sim.renderer_name(), "rendered {env} start {start}");
+    Ok(vec![rgb, depth, map])
+}
+
+pub struct DriveReport {
+    pub distance_m: f32,
+    pub steps: usize,
+    pub crash: Option<Crash>,
+    pub total_reward: f32,
+}
+
+/// `navrl drive`: flies a list of actions from a start pose, stopping at the first crash;
+/// writes the frames (RGB beside depth) as an animated GIF, or a PNG strip for `.png`.
+pub fn drive(
+    cfg: &Config,
+    env: &str,
+    start: usize,
+    actions: &[usize],
+    out: Option<&Path>,
+) -> Result<DriveReport> {
+    let lib = library(cfg)?;
+    let tex = Arc::new(TextureSet::builtin()?);
+    let renderer = crate::render::make_renderer(&cfg.camera, tex.clone())?;
+    let mut sim = SimEnvBuilder::new(cfg, &lib, &[env])?
+        .renderer(renderer, tex)
+        .build()?;
+    let Some(&pose) = sim.starts().get(start) else {
+        bail!(
+            "{env} has {} start poses; --start {start} is out of range",
+            sim.starts().len()
+        );
+    };
+    sim.place_drone(0, pose)?;
+    let mut pictures = vec![side_by_side(sim.frame(0), cfg.reward.max_depth_m)];
+    let mut report = DriveReport {
+        distance_m: 0.0,
+        steps: 0,
+        crash: None,
+        total_reward: 0.0,
+    };
+    for &a in actions {
+        let step = sim.step(&[a])?.remove(0);
+        report.steps += 1;
+        report.total_reward += step.reward;
+        report.distance_m = step.episode_m;
+        if step.done {
+            report.crash = step.crash;
+            break;
+        }
+        pictures.push(side_by_side(sim.frame(0), cfg.reward.max_depth_m));
+    }
+    if let Some(path) = out {
+        write_pictures(&pictures, path)?;
+    }
+    Ok(report)
+}
+
+fn side_by_side(f: &Frame, max_depth: f32) -> RgbImage {
+    let (w, h) = (f.width, f.height);
+    let mut img = RgbImage::new(w * 2, h);
+    for y in 0..h {
+        for x in 0..w {
+            let i = (y * w + x) as usize;
+            img.put_pixel(
+                x,
+                y,
+                image::Rgb([f.rgb[i * 3], f.rgb[i * 3 + 1], f.rgb[i * 3 + 2]]),
+            );
+            img.put_pixel(x + w, y, image::Rgb(depth_to_rgb(f.depth[i], max_depth)));
+        }
+    }
+    img
+}
+
+fn write_pictures(pictures: &[RgbImage], path: &Path) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    let is_png = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+    if is_png {
+        let (w, h) = pictures[0].dimensions();
+        let mut strip = RgbImage::new(w, h * pictures.len() as u32);
+        for (k, p) in pictures.iter().enumerate() {
+            image::imageops::replace(&mut strip, p, 0, (k as u32 * h) as i64);
+        }
+        return strip
+            .save(path)
+            .with_context(|| format!("cannot write {}", path.display()));
+    }
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot write {}", path.display()))?;
+    let mut gif = GifEncoder::new_with_speed(file, 10);
+    gif.set_repeat(Repeat::Infinite)?;
+    for p in pictures {
+        let rgba: RgbaImage = image::DynamicImage::ImageRgb8(p.clone()).into_rgba8();
+        gif.encode_frame(image::Frame::from_parts(
+            rgba,
+            0,
+            0,
+            Delay::from_numer_denom_ms(150, 1),
+        ))?;
+    }
+    Ok(())
+}

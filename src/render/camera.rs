@@ -1,0 +1,79 @@
+//! The pinhole camera and the lighting model that both renderers implement.
+//!
+//! The GPU shader (`shader.wgsl`) computes the same formulas; keep the two in step.
+
+use crate::config::CameraConfig;
+use crate::sim::{DronePose, Light, Vec3};
+
+/// Intrinsics of the drone's camera; horizontal and vertical FOV are set separately.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    pub width: u32,
+    pub height: u32,
+    /// tan(fov_h / 2) and tan(fov_v / 2).
+    pub tan_h: f32,
+    pub tan_v: f32,
+    pub near: f32,
+    pub far: f32,
+}
+
+impl Camera {
+    pub fn from_config(c: &CameraConfig) -> Self {
+        Camera {
+            width: c.width,
+            height: c.height,
+            tan_h: (c.fov_h_deg.to_radians() / 2.0).tan(),
+            tan_v: (c.fov_v_deg.to_radians() / 2.0).tan(),
+            near: c.near_m,
+            far: c.far_m,
+        }
+    }
+
+    pub fn pixels(&self) -> usize {
+        (self.width * self.height) as usize
+    }
+}
+
+/// Orthonormal camera frame at a drone pose: level camera looking along the heading.
+#[derive(Debug, Clone, Copy)]
+pub struct Basis {
+    pub origin: Vec3,
+    pub forward: Vec3,
+    pub right: Vec3,
+    pub up: Vec3,
+}
+
+impl Basis {
+    pub fn at(pose: &DronePose) -> Self {
+        let (s, c) = pose.yaw.sin_cos();
+        Basis {
+            origin: pose.pos,
+            forward: Vec3::new(c, s, 0.0),
+            right: Vec3::new(s, -c, 0.0),
+            up: Vec3::Z,
+        }
+    }
+}
+
+/// Lambert shading with an ambient term, the light tinted; both renderers use it.
+#[inline]
+pub fn shade(albedo: [u8; 4], normal: Vec3, light: &Light) -> [u8; 3] {
+    let sun = Vec3::from(light.sun).normalize_or_zero();
+    let lit = light.ambient + light.intensity * normal.dot(sun).max(0.0);
+    let ch = |k: usize| {
+        ((albedo[k] as f32 / 255.0 * light.tint[k] * lit).clamp(0.0, 1.0) * 255.0).round() as u8
+    };
+    [ch(0), ch(1), ch(2)]
+}
+
+/// World-space texture coordinates of a point on a face with an axis-aligned normal.
+#[inline]
+pub fn face_uv(p: Vec3, normal: Vec3) -> (f32, f32) {
+    if normal.x.abs() > 0.5 {
+        (p.y, p.z)
+    } else if normal.y.abs() > 0.5 {
+        (p.x, p.z)
+    } else {
+        (p.x, p.y)
+    }
+}

@@ -1,0 +1,574 @@
+//! wgpu off-screen renderer. A batch of K views is drawn into the K layers of array targets
+//! (colour RGBA8, depth-as-bits R32Uint) in one command buffer, copied out with one copy per
+//! target, submitted once and read back once, so per-submit overhead is shared by the batch.
+
+use std::num::NonZeroU64;
+use std::sync::{Arc, Mutex};
+
+use anyhow::{anyhow, bail, Context, Result};
+use bytemuck::{Pod, Zeroable};
+use wgpu::util::DeviceExt;
+
+use super::camera::{Basis, Camera};
+use super::{Frame, Renderer, SceneId};
+use crate::sim::{DronePose, TextureSet, Vec3, World, TEXTURE_SIZE};
+
+const UNIFORM_STRIDE: u64 = 256;
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const DEPTH_BITS_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Uint;
+const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct Vertex {
+    pos: [f32; 3],
+    normal: [f32; 3],
+    layer: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ViewUniform {
+    cam: [f32; 4],
+    fwd: [f32; 4],
+    right: [f32; 4],
+    up: [f32; 4],
+    proj: [f32; 4],
+    sun: [f32; 4],
+    tint: [f32; 4],
+    params: [f32; 4],
+}
+
+struct Scene {
+    world: Arc<World>,
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    index_count: u32,
+}
+
+/// Per-batch-size resources: array targets and read-back buffers for `capacity` views.
+struct Targets {
+    capacity: u32,
+    color: wgpu::Texture,
+    depth_bits: wgpu::Texture,
+    color_views: Vec<wgpu::TextureView>,
+    depth_bits_views: Vec<wgpu::TextureView>,
+    zbuffer_views: Vec<wgpu::TextureView>,
+    _zbuffer: wgpu::Texture,
+    uniforms: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    color_readback: wgpu::Buffer,
+    depth_readback: wgpu::Buffer,
+}
+
+pub struct GpuRenderer {
+    camera: Camera,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::RenderPipeline,
+    bind_layout: wgpu::BindGroupLayout,
+    texture_view: wgpu::TextureView,
+    tile_m: f32,
+    scenes: Vec<Scene>,
+    targets: Option<Targets>,
+    adapter_name: String,
+    errors: Arc<Mutex<Vec<String>>>,
+}
+
+/// Bytes per row of a read-back buffer: wgpu wants multiples of 256.
+fn padded_row(width: u32) -> u32 {
+    (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
+}
+
+impl GpuRenderer {
+    pub fn new(camera: Camera, textures: Arc<TextureSet>) -> Result<Self> {
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+            backends: wgpu::Backends::VULKAN | wgpu::Backends::GL,
+            ..wgpu::InstanceDescriptor::new_without_display_handle()
+        });
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        }))
+        .map_err(|e| {
+            anyhow!(
+                "no wgpu adapter found ({e}). Without a GPU install Mesa's software Vulkan driver \
+                 (apt-get install -y mesa-vulkan-drivers libvulkan1), or set camera.renderer = \"cpu\""
+            )
+        })?;
+        let info = adapter.get_info();
+        let adapter_name = format!("{} ({:?})", info.name, info.backend);
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("navrl"),
+            required_features: wgpu::Features::empty(),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .context("cannot open the wgpu device")?;
+        // One validation error otherwise cascades into a panic at clean-up; collect and report.
+        let errors: Arc<Mutex<Vec<String>>> = Arc::default();
+        let sink = errors.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+
+        let layers = textures.layers.len() as u32;
+        let texels: Vec<u8> = textures
+            .layers
+            .iter()
+            .flat_map(|l| l.iter().flatten().copied())
+            .collect();
+        let size = TEXTURE_SIZE as u32;
+        let texture = device.create_texture_with_data(
+            &queue,
+            &wgpu::TextureDescriptor {
+                label: Some("textures"),
+                size: wgpu::Extent3d {
+                    width: size,
+                    height: size,
+                    depth_or_array_layers: layers,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba8Unorm,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                view_formats: &[],
+            },
+            wgpu::util::TextureDataOrder::LayerMajor,
+            &texels,
+        );
+        let texture_view = texture.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("camera"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
+        });
+        let bind_layout =
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("view"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Uniform,
+                            has_dynamic_offset: true,
+                            min_binding_size: NonZeroU64::new(
+                                std::mem::size_of::<ViewUniform>() as u64
+                            ),
+                        },
+                        count: None,
+                    },
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 1,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Texture {
+                            sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                            view_dimension: wgpu::TextureViewDimension::D2Array,
+                            multisampled: false,
+                        },
+                        count: None,
+                    },
+                ],
+            });
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("camera"),
+            bind_group_layouts: &[Some(&bind_layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("camera"),
+            layout: Some(&layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<Vertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32],
+                })],
+            },
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: ZBUFFER_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs"),
+                compilation_options: Default::default(),
+                targets: &[
+                    Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL }),
+                    Some(wgpu::ColorTargetState { format: DEPTH_BITS_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL }),
+                ],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let r = GpuRenderer {
+            camera,
+            device,
+            queue,
+            pipeline,
+            bind_layout,
+            texture_view,
+            tile_m: textures.tile_m,
+            scenes: vec![],
+            targets: None,
+            adapter_name,
+            errors,
+        };
+        r.check_errors()?;
+        Ok(r)
+    }
+
+    fn check_errors(&self) -> Result<()> {
+        let mut errs = self
+            .errors
+            .lock()
+            .map_err(|_| anyhow!("wgpu error sink poisoned"))?;
+        if errs.is_empty() {
+            return Ok(());
+        }
+        let msg = errs.join("; ");
+        errs.clear();
+        bail!("wgpu error: {msg}")
+    }
+
+    fn targets(&mut self, batch: u32) -> &Targets {
+        if self.targets.as_ref().is_none_or(|t| t.capacity < batch) {
+            self.targets = Some(self.make_targets(batch.next_power_of_two()));
+        }
+        self.targets.as_ref().expect("just created")
+    }
+
+    fn make_targets(&self, capacity: u32) -> Targets {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let make = |label, format, usage| {
+            self.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: capacity,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let rt = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let color = make("color", COLOR_FORMAT, rt);
+        let depth_bits = make("depth bits", DEPTH_BITS_FORMAT, rt);
+        let zbuffer = make(
+            "zbuffer",
+            ZBUFFER_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let layer_views = |t: &wgpu::Texture| -> Vec<wgpu::TextureView> {
+            (0..capacity)
+                .map(|k| {
+                    t.create_view(&wgpu::TextureViewDescriptor {
+                        dimension: Some(wgpu::TextureViewDimension::D2),
+                        base_array_layer: k,
+                        array_layer_count: Some(1),
+                        ..Default::default()
+                    })
+                })
+                .collect()
+        };
+        let uniforms = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("views"),
+            size: UNIFORM_STRIDE * capacity as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind_group = self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("view"),
+            layout: &self.bind_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &uniforms,
+                        offset: 0,
+                        size: NonZeroU64::new(std::mem::size_of::<ViewUniform>() as u64),
+                    }),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&self.texture_view),
+                },
+            ],
+        });
+        let readback = |label| {
+            self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: padded_row(w) as u64 * h as u64 * capacity as u64,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        Targets {
+            capacity,
+            color_views: layer_views(&color),
+            depth_bits_views: layer_views(&depth_bits),
+            zbuffer_views: layer_views(&zbuffer),
+            color,
+            depth_bits,
+            _zbuffer: zbuffer,
+            uniforms,
+            bind_group,
+            color_readback: readback("color readback"),
+            depth_readback: readback("depth readback"),
+        }
+    }
+
+    fn view_uniform(&self, world: &World, pose: &DronePose) -> ViewUniform {
+        let c = &self.camera;
+        let b = Basis::at(pose);
+        let v4 = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
+        let sun = Vec3::from(world.light.sun).normalize_or_zero();
+        let t = world.light.tint;
+        ViewUniform {
+            cam: v4(b.origin, 1.0),
+            fwd: v4(b.forward, 0.0),
+            right: v4(b.right, 0.0),
+            up: v4(b.up, 0.0),
+            proj: [
+                1.0 / c.tan_h,
+                1.0 / c.tan_v,
+                c.far / (c.far - c.near),
+                -c.near * c.far / (c.far - c.near),
+            ],
+            sun: v4(sun, world.light.intensity),
+            tint: [t[0], t[1], t[2], world.light.ambient],
+            params: [self.tile_m, TEXTURE_SIZE as f32, 0.0, 0.0],
+        }
+    }
+}
+
+fn scene_mesh(world: &World) -> (Vec<Vertex>, Vec<u32>) {
+    let mut v = Vec::with_capacity(world.blocks.len() * 24);
+    let mut idx = Vec::with_capacity(world.blocks.len() * 36);
+    for b in &world.blocks {
+        let (lo, hi) = (b.min, b.max);
+        for axis in 0..3 {
+            for side in [0.0f32, 1.0] {
+                let mut n = [0.0f32; 3];
+                n[axis] = if side > 0.0 { 1.0 } else { -1.0 };
+                let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
+                let base = v.len() as u32;
+                for (s1, s2) in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)] {
+                    let mut p = [0.0f32; 3];
+                    p[axis] = if side > 0.0 { hi[axis] } else { lo[axis] };
+                    p[a1] = if s1 > 0.0 { hi[a1] } else { lo[a1] };
+                    p[a2] = if s2 > 0.0 { hi[a2] } else { lo[a2] };
+                    v.push(Vertex {
+                        pos: p,
+                        normal: n,
+                        layer: b.layer,
+                    });
+                }
+                idx.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+            }
+        }
+    }
+    (v, idx)
+}
+
+impl Renderer for GpuRenderer {
+    fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId> {
+        let (v, i) = scene_mesh(&world);
+        let vertices = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("vertices"),
+                contents: bytemuck::cast_slice(&v),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+        let indices = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("indices"),
+                contents: bytemuck::cast_slice(&i),
+                usage: wgpu::BufferUsages::INDEX,
+            });
+        self.scenes.push(Scene {
+            world,
+            vertices,
+            indices,
+            index_count: i.len() as u32,
+        });
+        self.check_errors()?;
+        Ok(SceneId(self.scenes.len() - 1))
+    }
+
+    fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
+        let k = poses.len() as u32;
+        out.resize_with(poses.len(), Frame::default);
+        if k == 0 {
+            return Ok(());
+        }
+        let world = match self.scenes.get(scene.0) {
+            Some(s) => s.world.clone(),
+            None => bail!("unknown scene {}", scene.0),
+        };
+        let mut bytes = vec![0u8; (UNIFORM_STRIDE * k as u64) as usize];
+        for (i, pose) in poses.iter().enumerate() {
+            let u = self.view_uniform(&world, pose);
+            let off = i * UNIFORM_STRIDE as usize;
+            bytes[off..off + std::mem::size_of::<ViewUniform>()]
+                .copy_from_slice(bytemuck::bytes_of(&u));
+        }
+        let (w, h) = (self.camera.width, self.camera.height);
+        self.targets(k);
+        let t = self.targets.as_ref().expect("targets allocated");
+        let s = &self.scenes[scene.0];
+        self.queue.write_buffer(&t.uniforms, 0, &bytes);
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        for i in 0..k as usize {
+            let clear_depth = wgpu::Color {
+                r: self.camera.far.to_bits() as f64,
+                g: 0.0,
+                b: 0.0,
+                a: 0.0,
+            };
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("view"),
+                color_attachments: &[
+                    Some(wgpu::RenderPassColorAttachment {
+                        view: &t.color_views[i],
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    }),
+                    Some(wgpu::RenderPassColorAttachment {
+                        view: &t.depth_bits_views[i],
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(clear_depth),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    }),
+                ],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &t.zbuffer_views[i],
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &t.bind_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
+            pass.set_vertex_buffer(0, s.vertices.slice(..));
+            pass.set_index_buffer(s.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..s.index_count, 0, 0..1);
+        }
+        let row = padded_row(w);
+        for (tex, buf) in [
+            (&t.color, &t.color_readback),
+            (&t.depth_bits, &t.depth_readback),
+        ] {
+            enc.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: tex,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: buf,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(row),
+                        rows_per_image: Some(h),
+                    },
+                },
+                wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: k,
+                },
+            );
+        }
+        self.queue.submit([enc.finish()]);
+        let len = row as u64 * h as u64 * k as u64;
+        for buf in [&t.color_readback, &t.depth_readback] {
+            buf.slice(..len).map_async(wgpu::MapMode::Read, |_| {});
+        }
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .context("waiting for the GPU")?;
+        {
+            let color = t
+                .color_readback
+                .slice(..len)
+                .get_mapped_range()
+                .map_err(|e| anyhow!("cannot read back colour: {e:?}"))?;
+            let depth = t
+                .depth_readback
+                .slice(..len)
+                .get_mapped_range()
+                .map_err(|e| anyhow!("cannot read back depth: {e:?}"))?;
+            for (i, frame) in out.iter_mut().enumerate() {
+                frame.width = w;
+                frame.height = h;
+                frame.rgb.resize((w * h * 3) as usize, 0);
+                frame.depth.resize((w * h) as usize, 0.0);
+                for y in 0..h as usize {
+                    let off = (i * h as usize + y) * row as usize;
+                    let crow = &color[off..off + w as usize * 4];
+                    let drow = &depth[off..off + w as usize * 4];
+                    let base = y * w as usize;
+                    for x in 0..w as usize {
+                        frame.rgb[(base + x) * 3..(base + x) * 3 + 3]
+                            .copy_from_slice(&crow[x * 4..x * 4 + 3]);
+                        frame.depth[base + x] = f32::from_le_bytes([
+                            drow[x * 4],
+                            drow[x * 4 + 1],
+                            drow[x * 4 + 2],
+                            drow[x * 4 + 3],
+                        ]);
+                    }
+                }
+            }
+        }
+        t.color_readback.unmap();
+        t.depth_readback.unmap();
+        self.check_errors()
+    }
+
+    fn camera(&self) -> Camera {
+        self.camera
+    }
+
+    fn name(&self) -> String {
+        format!("wgpu {}", self.adapter_name)
+    }
+}

@@ -1,0 +1,66 @@
+// navrl camera: the same projection, texturing and shading as render/camera.rs + cpu.rs.
+
+struct View {
+    cam: vec4f,     // camera position
+    fwd: vec4f,
+    right: vec4f,
+    up: vec4f,
+    proj: vec4f,    // 1/tan(h/2), 1/tan(v/2), depth a, depth b
+    sun: vec4f,     // normalised direction to the light, intensity
+    tint: vec4f,    // light colour, ambient
+    params: vec4f,  // texture tile (m), texture size (texels)
+}
+
+@group(0) @binding(0) var<uniform> view: View;
+@group(0) @binding(1) var tex: texture_2d_array<f32>;
+
+struct VOut {
+    @builtin(position) clip: vec4f,
+    @location(0) world: vec3f,
+    @location(1) @interpolate(flat) normal: vec3f,
+    @location(2) @interpolate(flat) layer: u32,
+}
+
+@vertex
+fn vs(@location(0) pos: vec3f, @location(1) normal: vec3f, @location(2) layer: u32) -> VOut {
+    let d = pos - view.cam.xyz;
+    let zc = dot(d, view.fwd.xyz);
+    let xc = dot(d, view.right.xyz);
+    let yc = dot(d, view.up.xyz);
+    var out: VOut;
+    out.clip = vec4f(xc * view.proj.x, yc * view.proj.y, view.proj.z * zc + view.proj.w, zc);
+    out.world = pos;
+    out.normal = normal;
+    out.layer = layer;
+    return out;
+}
+
+struct FOut {
+    @location(0) color: vec4f,
+    // Planar depth in metres as its f32 bit pattern (R32Uint works on Vulkan and GL alike).
+    @location(1) depth: u32,
+}
+
+@fragment
+fn fs(in: VOut) -> FOut {
+    let n = in.normal;
+    var uv: vec2f;
+    if abs(n.x) > 0.5 {
+        uv = in.world.yz;
+    } else if abs(n.y) > 0.5 {
+        uv = in.world.xz;
+    } else {
+        uv = in.world.xy;
+    }
+    uv = uv / view.params.x;
+    let size = view.params.y;
+    let t = vec2i(min(floor(fract(uv) * size), vec2f(size - 1.0)));
+    let albedo = textureLoad(tex, t, in.layer, 0).rgb;
+    let lit = view.tint.w + view.sun.w * max(dot(n, view.sun.xyz), 0.0);
+    let c = clamp(albedo * view.tint.rgb * lit, vec3f(0.0), vec3f(1.0));
+    let depth = dot(in.world - view.cam.xyz, view.fwd.xyz);
+    var out: FOut;
+    out.color = vec4f(c, 1.0);
+    out.depth = bitcast<u32>(depth);
+    return out;
+}

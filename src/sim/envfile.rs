@@ -1,0 +1,419 @@
+//! The environment file format (`assets/envs/*.toml`), its parsing and validation.
+//!
+//! A floor plan is an ASCII map: one character per cell of `cell_m` metres, the first line the
+//! northmost row. `#` is a wall from floor to ceiling, `.` (or a space) is free, and the
+//! letters of the legend are furniture. Errors name the file, the line and the field.
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+use thiserror::Error;
+use toml::Spanned;
+
+#[derive(Debug, Error)]
+#[error("{file}:{line}: {field}: {message}")]
+pub struct EnvFileError {
+    pub file: String,
+    pub line: usize,
+    pub field: String,
+    pub message: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// Used for meta (offline) training.
+    Meta,
+    /// Held out: fine-tuning and evaluation only.
+    Test,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Light {
+    /// Light that reaches every face.
+    pub ambient: f32,
+    /// Direction towards the main light (need not be normalised).
+    pub sun: [f32; 3],
+    pub intensity: f32,
+    /// Colour of the light.
+    pub tint: [f32; 3],
+}
+
+/// One furniture character of the legend: an axis-aligned box inside its cell.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Furniture {
+    pub name: String,
+    pub bottom_m: f32,
+    /// Top of the box; a value at or above the room height reaches the ceiling.
+    pub top_m: f32,
+    /// Gap between the box and its cell's border on each side.
+    pub inset_m: f32,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BlockSpec {
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartSpec {
+    pub x: f32,
+    pub y: f32,
+    pub z: Option<f32>,
+    pub yaw_deg: f32,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEnvFile {
+    name: String,
+    role: Role,
+    #[serde(default)]
+    description: String,
+    cell_m: f32,
+    height_m: f32,
+    #[serde(default)]
+    unseen_fraction: f32,
+    texture_seed: u64,
+    #[serde(default = "default_region")]
+    texture_region_cells: usize,
+    light: Light,
+    map: Spanned<String>,
+    #[serde(default)]
+    legend: BTreeMap<String, Furniture>,
+    #[serde(default)]
+    block: Vec<Spanned<BlockSpec>>,
+    start: Vec<Spanned<StartSpec>>,
+}
+
+fn default_region() -> usize {
+    6
+}
+
+/// A validated environment description.
+#[derive(Debug, Clone)]
+pub struct EnvSpec {
+    pub name: String,
+    pub role: Role,
+    pub description: String,
+    pub cell_m: f32,
+    pub height_m: f32,
+    pub unseen_fraction: f32,
+    pub texture_seed: u64,
+    pub texture_region_cells: usize,
+    pub light: Light,
+    /// Rows of the map, first = northmost, all padded to the same width with walls.
+    pub rows: Vec<Vec<char>>,
+    pub legend: BTreeMap<char, Furniture>,
+    pub blocks: Vec<BlockSpec>,
+    pub starts: Vec<StartSpec>,
+}
+
+impl EnvSpec {
+    pub fn cols(&self) -> usize {
+        self.rows.first().map_or(0, |r| r.len())
+    }
+    /// Size of the floor plan in metres (x, y).
+    pub fn extent(&self) -> (f32, f32) {
+        (
+            self.cols() as f32 * self.cell_m,
+            self.rows.len() as f32 * self.cell_m,
+        )
+    }
+    /// The map cell holding a world point, if inside the plan.
+    pub fn cell_at(&self, x: f32, y: f32) -> Option<(usize, usize)> {
+        let (w, h) = self.extent();
+        if !(0.0..w).contains(&x) || !(0.0..h).contains(&y) {
+            return None;
+        }
+        let col = (x / self.cell_m) as usize;
+        let row = self.rows.len() - 1 - (y / self.cell_m) as usize;
+        Some((col, row))
+    }
+}
+
+/// Furniture every environment knows; a file's `[legend]` adds characters or replaces these.
+pub fn default_legend() -> BTreeMap<char, Furniture> {
+    let f = |name: &str, bottom_m, top_m, inset_m| Furniture {
+        name: name.into(),
+        bottom_m,
+        top_m,
+        inset_m,
+    };
+    BTreeMap::from([
+        ('t', f("table", 0.0, 0.75, 0.15)),
+        ('c', f("crate", 0.0, 0.5, 0.3)),
+        ('s', f("shelf", 0.0, 2.0, 0.05)),
+        ('k', f("cabinet", 0.0, 1.1, 0.1)),
+        ('b', f("sofa", 0.0, 0.6, 0.05)),
+        ('p', f("pillar", 0.0, 99.0, 0.35)),
+        ('h', f("duct", 2.2, 99.0, 0.0)),
+        ('o', f("plant", 0.0, 1.4, 0.3)),
+    ])
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())]
+        .bytes()
+        .filter(|&b| b == b'\n')
+        .count()
+        + 1
+}
+
+/// Parses and validates one environment file. `file` is used in error messages only.
+pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
+    let err = |line, field: &str, message: String| EnvFileError {
+        file: file.into(),
+        line,
+        field: field.into(),
+        message,
+    };
+    let raw: RawEnvFile = toml::from_str(text).map_err(|e| {
+        let line = e.span().map_or(0, |s| line_of(text, s.start));
+        let field = e.message().split('`').nth(1).unwrap_or("toml").to_string();
+        err(line, &field, e.message().trim().to_string())
+    })?;
+
+    let map_line = line_of(text, raw.map.span().start);
+    let first_row_line = map_line
+        + usize::from(
+            text[raw.map.span().start..].starts_with("'''\n")
+                || text[raw.map.span().start..].starts_with("\"\"\"\n"),
+        );
+    let positive = |v: f32, field: &str| {
+        if v > 0.0 && v.is_finite() {
+            Ok(())
+        } else {
+            Err(err(1, field, format!("must be positive, got {v}")))
+        }
+    };
+    positive(raw.cell_m, "cell_m")?;
+    positive(raw.height_m, "height_m")?;
+    if !(0.0..=1.0).contains(&raw.unseen_fraction) {
+        return Err(err(
+            1,
+            "unseen_fraction",
+            format!("must lie in 0..1, got {}", raw.unseen_fraction),
+        ));
+    }
+    if raw.role == Role::Meta && raw.unseen_fraction > 0.0 {
+        return Err(err(
+            1,
+            "unseen_fraction",
+            "meta environments use only pool textures".into(),
+        ));
+    }
+    if raw.texture_region_cells == 0 {
+        return Err(err(1, "texture_region_cells", "must be at least 1".into()));
+    }
+
+    let mut legend = default_legend();
+    for (key, f) in raw.legend {
+        let mut chars = key.chars();
+        let (Some(c), None) = (chars.next(), chars.next()) else {
+            return Err(err(
+                1,
+                "legend",
+                format!("key {key:?} must be a single character"),
+            ));
+        };
+        if matches!(c, '#' | '.' | ' ') {
+            return Err(err(
+                1,
+                "legend",
+                format!("{c:?} is reserved (wall or free)"),
+            ));
+        }
+        if f.top_m <= f.bottom_m || f.inset_m < 0.0 || f.inset_m * 2.0 >= raw.cell_m {
+            return Err(err(
+                1,
+                &format!("legend.{c}"),
+                "needs top_m > bottom_m and 0 <= inset_m < cell_m/2".into(),
+            ));
+        }
+        legend.insert(c, f);
+    }
+
+    let lines: Vec<&str> = raw.map.get_ref().lines().collect();
+    let lines: Vec<&str> = lines
+        .into_iter()
+        .skip_while(|l| l.trim().is_empty())
+        .collect();
+    let lines: Vec<&str> = match lines.iter().rposition(|l| !l.trim().is_empty()) {
+        Some(last) => lines[..=last].to_vec(),
+        None => return Err(err(map_line, "map", "the map is empty".into())),
+    };
+    let width = lines.iter().map(|l| l.chars().count()).max().unwrap_or(0);
+    let mut rows = Vec::with_capacity(lines.len());
+    for (r, line) in lines.iter().enumerate() {
+        let mut row: Vec<char> = Vec::with_capacity(width);
+        for (c, ch) in line.chars().enumerate() {
+            let ok = matches!(ch, '#' | '.' | ' ') || legend.contains_key(&ch);
+            if !ok {
+                return Err(err(
+                    first_row_line + r,
+                    "map",
+                    format!("unknown character {ch:?} in column {}", c + 1),
+                ));
+            }
+            row.push(if ch == ' ' { '.' } else { ch });
+        }
+        row.resize(width, '#');
+        rows.push(row);
+    }
+
+    let blocks: Vec<BlockSpec> = raw
+        .block
+        .iter()
+        .map(|b| {
+            let v = b.get_ref();
+            if (0..3).all(|k| v.max[k] > v.min[k]) {
+                Ok(v.clone())
+            } else {
+                Err(err(
+                    line_of(text, b.span().start),
+                    "block",
+                    "max must exceed min on every axis".into(),
+                ))
+            }
+        })
+        .collect::<Result<_, _>>()?;
+
+    if raw.start.is_empty() {
+        return Err(err(1, "start", "at least one start pose is needed".into()));
+    }
+    let spec_no_starts = EnvSpec {
+        name: raw.name,
+        role: raw.role,
+        description: raw.description,
+        cell_m: raw.cell_m,
+        height_m: raw.height_m,
+        unseen_fraction: raw.unseen_fraction,
+        texture_seed: raw.texture_seed,
+        texture_region_cells: raw.texture_region_cells,
+        light: raw.light,
+        rows,
+        legend,
+        blocks,
+        starts: vec![],
+    };
+    let mut starts = Vec::with_capacity(raw.start.len());
+    for s in &raw.start {
+        let line = line_of(text, s.span().start);
+        let v = s.get_ref();
+        match spec_no_starts.cell_at(v.x, v.y) {
+            None => {
+                return Err(err(
+                    line,
+                    "start",
+                    format!("({}, {}) lies outside the map", v.x, v.y),
+                ))
+            }
+            Some((c, r)) if spec_no_starts.rows[r][c] != '.' => {
+                return Err(err(
+                    line,
+                    "start",
+                    format!(
+                        "({}, {}) lies in a wall or furniture cell ({:?})",
+                        v.x, v.y, spec_no_starts.rows[r][c]
+                    ),
+                ));
+            }
+            _ => {}
+        }
+        if let Some(z) = v.z {
+            if !(0.0 < z && z < spec_no_starts.height_m) {
+                return Err(err(
+                    line,
+                    "start.z",
+                    format!("{z} is not between floor and ceiling"),
+                ));
+            }
+        }
+        starts.push(v.clone());
+    }
+    Ok(EnvSpec {
+        starts,
+        ..spec_no_starts
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"name = "box"
+role = "meta"
+cell_m = 1.0
+height_m = 3.0
+texture_seed = 1
+light = { ambient = 0.4, sun = [0.3, 0.2, 1.0], intensity = 0.6, tint = [1.0, 1.0, 1.0] }
+map = '''
+#####
+#..t#
+#...#
+#####
+'''
+[[start]]
+x = 1.5
+y = 1.5
+yaw_deg = 0.0
+"#;
+
+    #[test]
+    fn good_file_parses() {
+        let spec = parse_env("box.toml", GOOD).unwrap();
+        assert_eq!(spec.rows.len(), 4);
+        assert_eq!(spec.cols(), 5);
+        assert_eq!(spec.extent(), (5.0, 4.0));
+        // The first map line is the northmost row: y = 3.5 lies in row 0.
+        assert_eq!(spec.cell_at(3.5, 2.5), Some((3, 1)));
+        assert_eq!(spec.rows[1][3], 't');
+    }
+
+    #[test]
+    fn unknown_map_character_names_its_line() {
+        let bad = GOOD.replace("#...#", "#.?.#");
+        let e = parse_env("box.toml", &bad).unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), ("map", 10), "{e}");
+        assert!(e.to_string().starts_with("box.toml:10: map:"), "{e}");
+    }
+
+    #[test]
+    fn start_in_wall_names_its_line() {
+        let bad = GOOD.replace("x = 1.5", "x = 0.5");
+        let e = parse_env("box.toml", &bad).unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), ("start", 13), "{e}");
+    }
+
+    #[test]
+    fn unknown_key_and_bad_type_are_reported() {
+        let e = parse_env("b.toml", &GOOD.replace("cell_m", "cel_m")).unwrap_err();
+        assert!(e.message.contains("cel_m"), "{e}");
+        assert_eq!(e.line, 3);
+        let e = parse_env(
+            "b.toml",
+            &GOOD.replace("height_m = 3.0", "height_m = \"tall\""),
+        )
+        .unwrap_err();
+        assert_eq!(e.line, 4, "{e}");
+    }
+
+    #[test]
+    fn meta_env_may_not_use_unseen_textures() {
+        let e = parse_env(
+            "b.toml",
+            &GOOD.replace(
+                "texture_seed = 1",
+                "texture_seed = 1\nunseen_fraction = 0.5",
+            ),
+        )
+        .unwrap_err();
+        assert_eq!(e.field, "unseen_fraction");
+    }
+}

@@ -1,0 +1,150 @@
+//! The environment library: the built-in environments (compiled in from `assets/envs`) and any
+//! user folders of environment files.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+
+use super::envfile::{parse_env, EnvSpec, Role};
+
+macro_rules! builtin {
+    ($($name:literal),* $(,)?) => {
+        &[$(($name, include_str!(concat!("../../assets/envs/", $name, ".toml")))),*]
+    };
+}
+
+/// Built-in environment files: 8 meta environments (named as in the original code) and the
+/// 3 test environments of the paper.
+const BUILTIN: &[(&str, &str)] = builtin!(
+    "pyramid",
+    "frogeyes",
+    "updown",
+    "long",
+    "vanleer",
+    "complex_indoor",
+    "techno",
+    "gt",
+    "cloud",
+    "condo",
+    "twisty",
+);
+
+#[derive(Debug)]
+pub struct Library {
+    pub envs: Vec<EnvSpec>,
+}
+
+impl Library {
+    /// The built-in environments, then the `*.toml` files of each folder in order; a file whose
+    /// `name` matches an earlier environment replaces it.
+    pub fn load(extra_dirs: &[impl AsRef<Path>]) -> Result<Library> {
+        let mut envs: Vec<EnvSpec> = Vec::new();
+        for (name, text) in BUILTIN {
+            envs.push(parse_env(&format!("assets/envs/{name}.toml"), text)?);
+        }
+        for dir in extra_dirs {
+            let dir = dir.as_ref();
+            let mut files: Vec<_> = std::fs::read_dir(dir)
+                .with_context(|| format!("cannot read environment folder {}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .collect();
+            files.sort();
+            for path in files {
+                let text = std::fs::read_to_string(&path)
+                    .with_context(|| format!("cannot read {}", path.display()))?;
+                let spec = parse_env(&path.display().to_string(), &text)?;
+                match envs.iter_mut().find(|e| e.name == spec.name) {
+                    Some(slot) => *slot = spec,
+                    None => envs.push(spec),
+                }
+            }
+        }
+        Ok(Library { envs })
+    }
+
+    pub fn get(&self, name: &str) -> Result<&EnvSpec> {
+        match self.envs.iter().find(|e| e.name.eq_ignore_ascii_case(name)) {
+            Some(e) => Ok(e),
+            None => {
+                let names: Vec<&str> = self.envs.iter().map(|e| e.name.as_str()).collect();
+                bail!(
+                    "no environment named {name:?}; the library has: {}",
+                    names.join(", ")
+                )
+            }
+        }
+    }
+
+    pub fn with_role(&self, role: Role) -> impl Iterator<Item = &EnvSpec> {
+        self.envs.iter().filter(move |e| e.role == role)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::{Drone, TextureSet, World};
+
+    #[test]
+    fn builtin_library_has_8_meta_and_3_test_envs_with_free_starts() {
+        let lib = Library::load(&[] as &[&str]).unwrap();
+        assert_eq!(lib.with_role(Role::Meta).count(), 8);
+        let tests: Vec<_> = lib.with_role(Role::Test).map(|e| e.name.as_str()).collect();
+        assert_eq!(tests, ["cloud", "condo", "twisty"]);
+        let tex = TextureSet::builtin().unwrap();
+        let drone = Drone {
+            radius: 0.15,
+            stuck_m: 0.02,
+        };
+        for spec in &lib.envs {
+            let world = World::build(spec, &tex);
+            assert!(spec.starts.len() >= 3, "{}", spec.name);
+            for s in &spec.starts {
+                let p = parry3d::math::Vec3::new(s.x, s.y, s.z.unwrap_or(1.2));
+                assert!(
+                    !drone.overlaps(&world, p),
+                    "{}: start {s:?} overlaps a block",
+                    spec.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn unseen_texture_mix_follows_the_spec() {
+        let lib = Library::load(&[] as &[&str]).unwrap();
+        let tex = TextureSet::builtin().unwrap();
+        for (name, want) in [("cloud", 0.0), ("condo", 0.25), ("twisty", 0.5)] {
+            let w = World::build(lib.get(name).unwrap(), &tex);
+            assert!(
+                (w.unseen_share - want).abs() < 0.08,
+                "{name}: {}",
+                w.unseen_share
+            );
+        }
+        for spec in lib.with_role(Role::Meta) {
+            let w = World::build(spec, &tex);
+            assert!(
+                w.blocks.iter().all(|b| !tex.unseen.contains(&b.layer)),
+                "{}",
+                spec.name
+            );
+        }
+    }
+
+    #[test]
+    fn user_folder_adds_and_replaces_environments() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = BUILTIN[0]
+            .1
+            .replace("name = \"pyramid\"", "name = \"mine\"");
+        std::fs::write(dir.path().join("mine.toml"), text).unwrap();
+        let lib = Library::load(&[dir.path()]).unwrap();
+        assert_eq!(lib.envs.len(), BUILTIN.len() + 1);
+        assert!(lib.get("mine").is_ok());
+        std::fs::write(dir.path().join("broken.toml"), "name = 3").unwrap();
+        let err = Library::load(&[dir.path()]).unwrap_err();
+        assert!(format!("{err:#}").contains("broken.toml:1"), "{err:#}");
+    }
+}

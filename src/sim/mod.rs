@@ -1,0 +1,17 @@
+//! The simulator: environment files, worlds of boxes with parry colliders, textures, and a
+//! drone that moves by swept steps. Deterministic: nothing here reads a clock or global RNG.
+
+mod drone;
+mod envfile;
+mod library;
+mod texture;
+mod world;
+
+pub use drone::{Collision, Drone, DronePose, MoveOutcome};
+pub use envfile::{
+    default_legend, parse_env, BlockSpec, EnvFileError, EnvSpec, Furniture, Light, Role, StartSpec,
+};
+pub use library::Library;
+pub use parry3d::math::Vec3;
+pub use texture::{texel_coords, TextureSet, CEILING_LAYER, FLOOR_LAYER, TEXTURE_SIZE};
+pub use world::{Block, BlockKind, World};

@@ -1,0 +1,306 @@
+//! Simulator, renderer and environment behaviour, end to end through the public API.
+
+use std::sync::Arc;
+
+use navrl::config::{Config, RendererKind};
+use navrl::env::{Crash, Environment, SimEnvBuilder};
+use navrl::render::{Camera, CpuRenderer, GpuRenderer, Renderer};
+use navrl::sim::{parse_env, Collision, Drone, DronePose, Library, TextureSet, Vec3, World};
+
+const CORRIDOR: &str = r#"name = "corridor"
+role = "meta"
+cell_m = 1.0
+height_m = 3.0
+texture_seed = 3
+light = { ambient = 0.4, sun = [0.3, 0.2, 1.0], intensity = 0.6, tint = [1.0, 1.0, 1.0] }
+map = '''
+############
+#..........#
+#..........#
+#..........#
+############
+'''
+[[start]]
+x = 1.5
+y = 2.5
+yaw_deg = 0.0
+"#;
+
+fn corridor() -> World {
+    World::build(
+        &parse_env("corridor.toml", CORRIDOR).unwrap(),
+        &TextureSet::builtin().unwrap(),
+    )
+}
+
+fn cfg_cpu() -> Config {
+    Config::load("tiny", &["camera.renderer=cpu".into()]).unwrap()
+}
+
+#[test]
+fn swept_moves_stop_at_the_wall_for_every_step_length() {
+    let world = corridor();
+    let drone = Drone {
+        radius: 0.15,
+        stuck_m: 0.02,
+    };
+    // The east wall's inner face is at x = 11; the sphere must stop 0.15 m before it.
+    for step in [0.05f32, 0.4, 1.0, 3.0, 50.0] {
+        let mut pose = DronePose {
+            pos: Vec3::new(2.0, 2.5, 1.2),
+            yaw: 0.0,
+        };
+        let mut hit = None;
+        for _ in 0..2000 {
+            let out = drone.step(&world, pose, 0.0, Vec3::new(step, 0.0, 0.0));
+            pose = out.pose;
+            if out.collision.is_some() {
+                hit = out.collision;
+                break;
+            }
+        }
+        assert_eq!(hit, Some(Collision::Contact), "step {step}");
+        assert!(
+            pose.pos.x <= 11.0 - 0.15 + 1e-4 && pose.pos.x > 11.0 - 0.15 - 0.02,
+            "step {step}: stopped at {}",
+            pose.pos.x
+        );
+    }
+}
+
+#[test]
+fn floor_ceiling_and_stuck_count_as_collisions() {
+    let world = corridor();
+    let drone = Drone {
+        radius: 0.15,
+        stuck_m: 0.02,
+    };
+    let p = DronePose {
+        pos: Vec3::new(5.0, 2.5, 1.2),
+        yaw: 0.0,
+    };
+    assert_eq!(
+        drone
+            .step(&world, p, 0.0, Vec3::new(0.0, 0.0, -5.0))
+            .collision,
+        Some(Collision::Contact)
+    );
+    assert_eq!(
+        drone
+            .step(&world, p, 0.0, Vec3::new(0.0, 0.0, 5.0))
+            .collision,
+        Some(Collision::Contact)
+    );
+    assert_eq!(
+        drone
+            .step(&world, p, 0.0, Vec3::new(0.01, 0.0, 0.0))
+            .collision,
+        Some(Collision::Stuck)
+    );
+    // A pure turn is no move, not stuck.
+    assert_eq!(drone.step(&world, p, 1.0, Vec3::ZERO).collision, None);
+    let free = drone.step(&world, p, 0.0, Vec3::new(0.4, 0.0, 0.0));
+    assert_eq!(free.collision, None);
+    assert!((free.horizontal_m - 0.4).abs() < 1e-6);
+}
+
+#[test]
+fn flying_straight_at_a_wall_crashes() {
+    let cfg = cfg_cpu();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let mut env = SimEnvBuilder::new(&cfg, &lib, &["long"])
+        .unwrap()
+        .build()
+        .unwrap();
+    // Start 0 of "long" faces east along a 44 m hallway; straight ahead (12) must end in a crash.
+    let start = env.starts()[0];
+    env.place_drone(0, start).unwrap();
+    let mut last = None;
+    for _ in 0..400 {
+        let s = env.step(&[12]).unwrap()[0];
+        if s.done {
+            last = Some(s);
+            break;
+        }
+        assert!(s.reward > 0.0 && s.reward <= 1.0);
+    }
+    let s = last.expect("never crashed");
+    assert_eq!(s.reward, -1.0);
+    assert!(matches!(
+        s.crash,
+        Some(Crash::TooClose) | Some(Crash::Collision(_))
+    ));
+    assert!(
+        s.episode_m > 5.0 && s.episode_m < 44.0,
+        "flew {}",
+        s.episode_m
+    );
+}
+
+#[test]
+fn same_seed_same_poses_and_frames() {
+    let cfg = cfg_cpu();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let run = |seed: u64| {
+        let mut c = cfg.clone();
+        c.seed = seed;
+        let mut env = SimEnvBuilder::new(&c, &lib, &["condo"])
+            .unwrap()
+            .agents(2)
+            .build()
+            .unwrap();
+        let mut trace = vec![];
+        for t in 0..60 {
+            env.step(&[(t * 7) % 25, (t * 3) % 25]).unwrap();
+            trace.push((
+                env.poses(),
+                env.observation(0).to_vec(),
+                env.observation(1).to_vec(),
+            ));
+        }
+        trace
+    };
+    let a = run(5);
+    assert!(a == run(5), "same seed must give the same poses and frames");
+    assert!(a != run(6), "another seed must change the noise");
+}
+
+#[test]
+fn vectorised_step_equals_k_single_steps() {
+    let cfg = cfg_cpu();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let k = 3;
+    let mut vec_env = SimEnvBuilder::new(&cfg, &lib, &["gt"])
+        .unwrap()
+        .agents(k)
+        .build()
+        .unwrap();
+    let mut singles: Vec<_> = (0..k)
+        .map(|i| {
+            SimEnvBuilder::new(&cfg, &lib, &["gt"])
+                .unwrap()
+                .agent_base(i)
+                .build()
+                .unwrap()
+        })
+        .collect();
+    for t in 0..40 {
+        let actions: Vec<usize> = (0..k).map(|i| (t * 5 + i * 11) % 25).collect();
+        let v = vec_env.step(&actions).unwrap();
+        for i in 0..k {
+            let s = singles[i].step(&actions[i..=i]).unwrap()[0];
+            assert_eq!(v[i], s, "drone {i} step {t}");
+            assert_eq!(vec_env.observation(i), singles[i].observation(0));
+        }
+    }
+}
+
+#[test]
+fn world_switching_resumes_where_it_was_left() {
+    let cfg = cfg_cpu();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let mut env = SimEnvBuilder::new(&cfg, &lib, &["long", "gt"])
+        .unwrap()
+        .build()
+        .unwrap();
+    for _ in 0..5 {
+        env.step(&[12]).unwrap();
+    }
+    let left = env.poses();
+    env.switch_world(1).unwrap();
+    env.step(&[12]).unwrap();
+    env.switch_world(0).unwrap();
+    assert_eq!(env.poses(), left);
+}
+
+/// Fraction of pixels whose colours differ by more than `tol` in any channel.
+fn mismatch(a: &[u8], b: &[u8], tol: u8) -> f32 {
+    let bad = a
+        .chunks(3)
+        .zip(b.chunks(3))
+        .filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > tol))
+        .count();
+    bad as f32 / (a.len() / 3) as f32
+}
+
+#[test]
+fn gpu_and_cpu_images_agree() {
+    if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
+        eprintln!("NAVRL_SKIP_GPU set: skipping");
+        return;
+    }
+    let mut cfg = Config::load("tiny", &[]).unwrap();
+    cfg.camera.width = 96;
+    cfg.camera.height = 72;
+    cfg.camera.renderer = RendererKind::Gpu;
+    let cam = Camera::from_config(&cfg.camera);
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let mut gpu = GpuRenderer::new(cam, tex.clone())
+        .expect("no wgpu adapter: install mesa-vulkan-drivers, or set NAVRL_SKIP_GPU=1");
+    let mut cpu = CpuRenderer::new(cam, tex.clone());
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    for name in ["condo", "techno", "updown"] {
+        let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
+        let (sg, sc) = (
+            gpu.add_scene(world.clone()).unwrap(),
+            cpu.add_scene(world.clone()).unwrap(),
+        );
+        let spec = lib.get(name).unwrap();
+        let poses: Vec<DronePose> = spec
+            .starts
+            .iter()
+            .map(|s| DronePose {
+                pos: Vec3::new(s.x, s.y, 1.2),
+                yaw: s.yaw_deg.to_radians() + 0.3,
+            })
+            .collect();
+        let (mut fg, mut fc) = (vec![], vec![]);
+        gpu.render(sg, &poses, &mut fg).unwrap();
+        cpu.render(sc, &poses, &mut fc).unwrap();
+        for (g, c) in fg.iter().zip(&fc) {
+            // Colours: the same texel and shading; edges and texel borders may differ.
+            let m = mismatch(&g.rgb, &c.rgb, 2);
+            assert!(m < 0.03, "{name}: {:.1}% of pixels differ", m * 100.0);
+            let close = g
+                .depth
+                .iter()
+                .zip(&c.depth)
+                .filter(|(a, b)| (*a - *b).abs() <= 0.01 * b.max(0.1))
+                .count();
+            let share = close as f32 / g.depth.len() as f32;
+            assert!(
+                share > 0.97,
+                "{name}: only {:.1}% of depths within 1%",
+                share * 100.0
+            );
+        }
+    }
+}
+
+#[test]
+fn every_start_pose_is_safe_to_fly_from() {
+    let cfg = cfg_cpu();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let mut bad = vec![];
+    for spec in &lib.envs {
+        let mut env = SimEnvBuilder::new(&cfg, &lib, &[spec.name.as_str()])
+            .unwrap()
+            .build()
+            .unwrap();
+        for (k, start) in env.starts().to_vec().into_iter().enumerate() {
+            env.place_drone(0, start).unwrap();
+            let f = env.frame(0);
+            let c = navrl::env::centre_depth(
+                &f.depth,
+                f.width as usize,
+                f.height as usize,
+                &cfg.reward,
+                &mut vec![],
+            );
+            if c < 0.1 {
+                bad.push(format!("{} start {k}: C = {c:.3}", spec.name));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{bad:#?}");
+}
