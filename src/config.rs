@@ -26,8 +26,87 @@ pub struct Config {
     pub drone: DroneConfig,
     pub reward: RewardConfig,
     pub actions: ActionConfig,
+    pub model: ModelConfig,
+    pub rl: RlConfig,
     #[serde(default)]
     pub library: LibraryConfig,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ModelConfig {
+    /// Convolutions in order: [out_channels, kernel, stride, padding].
+    pub conv: Vec<[usize; 4]>,
+    /// 1-based indices of the convolutions followed by a 3x3 stride-2 max-pool.
+    pub pool_after: Vec<usize>,
+    /// Widths of fc6..fc9 in each stream.
+    pub fc: [usize; 4],
+    /// "flex" (pure-Rust CPU), "tch" (libtorch; feature tch) or "cuda" (feature cuda).
+    pub backend: String,
+    /// Optional safetensors file of convolution weights loaded over the random initialisation.
+    #[serde(default)]
+    pub conv_weights: Option<PathBuf>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RlConfig {
+    /// "e2e" or "lastK" (K = 1..5): which layers train.
+    pub train_type: String,
+    /// lastK: cache the frozen trunk's output with each frame and train only the head.
+    pub cache_frozen: bool,
+    pub gamma: f32,
+    pub lr: f64,
+    pub adam_beta1: f32,
+    pub adam_beta2: f32,
+    pub batch: usize,
+    /// Replay capacity in transitions.
+    pub buffer: usize,
+    pub train_every: u64,
+    /// Steps of purely random flight before training starts.
+    pub wait_before_train: u64,
+    /// The target network is copied from the online one every this many steps.
+    pub target_every: u64,
+    /// "exponential" (the original's) or "linear".
+    pub epsilon_schedule: EpsilonKind,
+    /// Step at which the exponential schedule saturates (or the linear one ends).
+    pub epsilon_saturation: u64,
+    /// Highest probability of the greedy action.
+    pub greedy_max: f32,
+    pub per_alpha: f32,
+    /// Importance-sampling exponent at the start; annealed linearly to 1 over `per_beta_steps`.
+    pub per_beta0: f32,
+    pub per_beta_steps: u64,
+    pub per_eps: f32,
+    /// Clip the TD error to [-td_clip, td_clip] before the Huber loss (0 = no clipping).
+    pub td_clip: f32,
+    pub huber_delta: f32,
+    /// "mean" or "sum" of the weighted per-sample losses ("sum" as in the original).
+    pub reduction: Reduction,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum EpsilonKind {
+    Exponential,
+    Linear,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum Reduction {
+    Mean,
+    Sum,
+}
+
+impl ActionConfig {
+    /// Number of actions of the configured space.
+    pub fn count(&self) -> usize {
+        match self.kind {
+            ActionKind::Perception => (self.grid * self.grid) as usize,
+            ActionKind::Tello => 3,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -187,6 +266,13 @@ impl Config {
         }
         if self.reward.max_depth_m <= 0.0 || !(0.0..=1.0).contains(&self.reward.low_fraction) {
             bail!("reward.max_depth_m must be positive and reward.low_fraction in 0..1");
+        }
+        let rl = &self.rl;
+        if rl.batch == 0 || rl.buffer < rl.batch || rl.train_every == 0 || rl.target_every == 0 {
+            bail!("rl.batch, rl.train_every and rl.target_every must be positive and rl.buffer >= rl.batch");
+        }
+        if !(0.0..=1.0).contains(&rl.gamma) || !(0.0..=1.0).contains(&rl.greedy_max) {
+            bail!("rl.gamma and rl.greedy_max must lie in 0..1");
         }
         if self.drone.radius_m <= 0.0 {
             bail!("drone.radius_m must be positive");

@@ -5,6 +5,8 @@
 
 pub mod config;
 pub mod env;
+pub mod model;
 pub mod pipeline;
 pub mod render;
+pub mod rl;
 pub mod sim;

@@ -1,0 +1,91 @@
+//! Simulator throughput: views per second (RGB + depth at 227x227) for batches of 1 and 16,
+//! env steps per second (physics + render + reward) for 1 and 16 drones, world load time.
+//! `cargo bench --bench sim`; views/s = batch / time per iteration.
+
+use std::sync::Arc;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use navrl::config::Config;
+use navrl::env::{Environment, SimEnvBuilder};
+use navrl::render::{make_renderer, Renderer};
+use navrl::sim::{DronePose, Library, TextureSet, World};
+
+fn cfg() -> Config {
+    Config::load("paper", &["camera.renderer=gpu".into()]).expect("paper preset")
+}
+
+fn bench_render(c: &mut Criterion) {
+    let cfg = cfg();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let mut r = make_renderer(&cfg.camera, tex.clone()).expect("renderer");
+    let spec = lib.get("condo").unwrap();
+    let scene = r.add_scene(Arc::new(World::build(spec, &tex))).unwrap();
+    let s = &spec.starts[0];
+    let mut g = c.benchmark_group("render_227");
+    for batch in [1usize, 16] {
+        let poses: Vec<DronePose> = (0..batch)
+            .map(|k| DronePose {
+                pos: navrl::sim::Vec3::new(s.x, s.y, 1.2),
+                yaw: s.yaw_deg.to_radians() + k as f32 * 0.05,
+            })
+            .collect();
+        let mut out = vec![];
+        g.throughput(Throughput::Elements(batch as u64));
+        g.bench_function(format!("views_batch{batch}"), |b| {
+            b.iter(|| r.render(scene, &poses, &mut out).unwrap())
+        });
+    }
+    g.finish();
+}
+
+fn bench_env(c: &mut Criterion) {
+    let cfg = cfg();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let mut g = c.benchmark_group("env_step_227");
+    for k in [1usize, 16] {
+        let mut env = SimEnvBuilder::new(&cfg, &lib, &["condo"])
+            .unwrap()
+            .agents(k)
+            .build()
+            .unwrap();
+        let mut t = 0usize;
+        g.throughput(Throughput::Elements(k as u64));
+        g.bench_function(format!("drones{k}"), |b| {
+            b.iter(|| {
+                t += 1;
+                let actions: Vec<usize> = (0..k).map(|i| (t * 7 + i * 3) % 25).collect();
+                env.step(&actions).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+fn bench_load(c: &mut Criterion) {
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let tex = TextureSet::builtin().unwrap();
+    c.bench_function("load_library_and_build_11_worlds", |b| {
+        b.iter(|| {
+            let lib2 = Library::load(&[] as &[&str]).unwrap();
+            lib2.envs
+                .iter()
+                .map(|s| World::build(s, &tex).blocks.len())
+                .sum::<usize>()
+        })
+    });
+    c.bench_function("build_textures", |b| {
+        b.iter(|| TextureSet::builtin().unwrap().layers.len())
+    });
+    let spec = lib.get("condo").unwrap();
+    c.bench_function("build_world_condo", |b| {
+        b.iter(|| World::build(spec, &tex).blocks.len())
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(4));
+    targets = bench_render, bench_env, bench_load
+}
+criterion_main!(benches);

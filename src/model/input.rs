@@ -1,0 +1,74 @@
+//! Camera frames to network input: u8 RGB (H x W x 3) to [batch, 3, H, W] floats in [0, 1],
+//! standardised per image: (x - mean) / max(std, 1/sqrt(n)), as TensorFlow's
+//! `per_image_standardization` in the original.
+
+use burn::prelude::*;
+
+/// Writes one standardised image in CHW order into `out` (length 3 * H * W).
+pub fn standardize_into(frame: &[u8], out: &mut [f32]) {
+    let n = frame.len();
+    let hw = n / 3;
+    let (mut sum, mut sq) = (0f64, 0f64);
+    for &b in frame {
+        let x = b as f64 / 255.0;
+        sum += x;
+        sq += x * x;
+    }
+    let mean = sum / n as f64;
+    let std = (sq / n as f64 - mean * mean)
+        .max(0.0)
+        .sqrt()
+        .max(1.0 / (n as f64).sqrt());
+    let (mean, inv) = (mean as f32, (1.0 / std) as f32);
+    for (p, px) in frame.chunks_exact(3).enumerate() {
+        for c in 0..3 {
+            out[c * hw + p] = (px[c] as f32 / 255.0 - mean) * inv;
+        }
+    }
+}
+
+/// A batch of frames as the network's input tensor.
+pub fn frames_to_tensor(
+    frames: &[&[u8]],
+    width: usize,
+    height: usize,
+    device: &Device,
+) -> Tensor<4> {
+    let per = 3 * width * height;
+    let mut data = vec![0f32; per * frames.len()];
+    for (f, chunk) in frames.iter().zip(data.chunks_exact_mut(per)) {
+        standardize_into(f, chunk);
+    }
+    Tensor::from_data(
+        TensorData::new(data, [frames.len(), 3, height, width]),
+        device,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn standardised_image_has_zero_mean_unit_std_and_chw_order() {
+        let frame: Vec<u8> = (0..4 * 3 * 3).map(|i| (i * 7 % 256) as u8).collect();
+        let mut out = vec![0.0; frame.len()];
+        standardize_into(&frame, &mut out);
+        let n = out.len() as f32;
+        let mean = out.iter().sum::<f32>() / n;
+        let var = out.iter().map(|x| (x - mean) * (x - mean)).sum::<f32>() / n;
+        assert!(
+            mean.abs() < 1e-5 && (var - 1.0).abs() < 1e-4,
+            "{mean} {var}"
+        );
+        // Pixel 1's green channel lands in plane 1 at index 1.
+        assert!(out[12 + 1] > out[12]);
+        let flat = vec![128u8; 27];
+        let mut o = vec![1.0; 27];
+        standardize_into(&flat, &mut o);
+        assert!(
+            o.iter().all(|x| x.abs() < 1e-6),
+            "a flat image must not blow up"
+        );
+    }
+}

@@ -1,0 +1,17 @@
+//! The Q-network: AlexNetDuel and its scaled presets, train types that really freeze,
+//! parameter and MAC accounting, input standardisation, checkpoints, backend devices.
+//! Knows nothing of the simulator.
+
+mod checkpoint;
+mod device;
+mod input;
+mod net;
+mod spec;
+mod train_type;
+
+pub use checkpoint::{load, load_conv_weights, read_header, save, CheckpointHeader};
+pub use device::device_for;
+pub use input::{frames_to_tensor, standardize_into};
+pub use net::AlexNetDuel;
+pub use spec::{ConvSpec, LayerRow, NetSpec, FC_LEVELS};
+pub use train_type::TrainType;

@@ -1,0 +1,145 @@
+//! AlexNetDuel in burn, backend-independent (the `Device` picks the backend at run time).
+//!
+//! The forward pass splits at a cut: `trunk` runs the frozen part (convolutions and the first
+//! fc levels) and `head` the trainable rest, so a lastK learner can cache trunk outputs and
+//! train only the head, while `forward` composes both for the paper's full path.
+
+use burn::module::Param;
+use burn::nn::conv::Conv2d;
+use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
+use burn::nn::{Linear, PaddingConfig2d};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use super::spec::{NetSpec, FC_LEVELS};
+use super::train_type::TrainType;
+
+#[derive(Module, Debug)]
+pub struct AlexNetDuel {
+    pub convs: Vec<Conv2d>,
+    /// fc6_a .. fc10_a
+    pub adv: Vec<Linear>,
+    /// fc6_v .. fc10_v
+    pub val: Vec<Linear>,
+    pool: MaxPool2d,
+    #[module(skip)]
+    pools: Vec<bool>,
+}
+
+/// Uniform(-1/sqrt(fan_in), 1/sqrt(fan_in)) from our own seeded RNG, so a seed fixes the
+/// initial weights on every backend.
+fn uniform(rng: &mut StdRng, shape: &[usize], fan_in: usize, device: &Device) -> Tensor<1> {
+    let n: usize = shape.iter().product();
+    let b = 1.0 / (fan_in as f32).sqrt();
+    let v: Vec<f32> = (0..n).map(|_| rng.random_range(-b..b)).collect();
+    Tensor::from_data(TensorData::new(v, [n]), device)
+}
+
+impl AlexNetDuel {
+    pub fn init(spec: &NetSpec, seed: u64, device: &Device) -> Self {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut ch = 3;
+        let mut convs = vec![];
+        for c in &spec.convs {
+            let fan_in = ch * c.kernel * c.kernel;
+            let shape = [c.out, ch, c.kernel, c.kernel];
+            let w = uniform(&mut rng, &shape, fan_in, device).reshape(shape);
+            let b = uniform(&mut rng, &[c.out], fan_in, device);
+            convs.push(Conv2d {
+                weight: Param::from_tensor(w),
+                bias: Some(Param::from_tensor(b)),
+                stride: [c.stride, c.stride],
+                kernel_size: [c.kernel, c.kernel],
+                dilation: [1, 1],
+                groups: 1,
+                padding: PaddingConfig2d::Explicit(c.pad, c.pad, c.pad, c.pad),
+            });
+            ch = c.out;
+        }
+        let stream = |value: bool, rng: &mut StdRng| -> Vec<Linear> {
+            (0..FC_LEVELS)
+                .map(|l| {
+                    let (i, o) = spec.fc_dims(l, value);
+                    let w = uniform(rng, &[i, o], i, device).reshape([i, o]);
+                    let b = uniform(rng, &[o], i, device);
+                    Linear {
+                        weight: Param::from_tensor(w),
+                        bias: Some(Param::from_tensor(b)),
+                    }
+                })
+                .collect()
+        };
+        let adv = stream(false, &mut rng);
+        let val = stream(true, &mut rng);
+        AlexNetDuel {
+            convs,
+            adv,
+            val,
+            pool: MaxPool2dConfig::new([3, 3]).with_strides([2, 2]).init(),
+            pools: spec.convs.iter().map(|c| c.pool).collect(),
+        }
+    }
+
+    /// Q-values [batch, actions] of standardised images [batch, 3, H, W].
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        self.head(self.trunk(x, 0), 0)
+    }
+
+    /// The convolutions and the first `cut` fc levels of both streams. For cut 0 the output is
+    /// the flattened convolutions; otherwise [A-stream | V-stream] side by side.
+    pub fn trunk(&self, x: Tensor<4>, cut: usize) -> Tensor<2> {
+        let mut x = x;
+        for (conv, &pool) in self.convs.iter().zip(&self.pools) {
+            x = relu(conv.forward(x));
+            if pool {
+                x = self.pool.forward(x);
+            }
+        }
+        let flat: Tensor<2> = x.flatten(1, 3);
+        if cut == 0 {
+            return flat;
+        }
+        let (mut a, mut v) = (flat.clone(), flat);
+        for l in 0..cut {
+            a = relu(self.adv[l].forward(a));
+            v = relu(self.val[l].forward(v));
+        }
+        Tensor::cat(vec![a, v], 1)
+    }
+
+    /// Q-values from trunk features at `cut` (see [`trunk`](Self::trunk)).
+    pub fn head(&self, features: Tensor<2>, cut: usize) -> Tensor<2> {
+        let (mut a, mut v) = if cut == 0 {
+            (features.clone(), features)
+        } else {
+            let w = features.dims()[1] / 2;
+            (features.clone().narrow(1, 0, w), features.narrow(1, w, w))
+        };
+        for l in cut..FC_LEVELS {
+            a = self.adv[l].forward(a);
+            v = self.val[l].forward(v);
+            if l + 1 < FC_LEVELS {
+                a = relu(a);
+                v = relu(v);
+            }
+        }
+        let mean = a.clone().mean_dim(1);
+        v + a - mean
+    }
+
+    /// Stops gradients for everything a train type keeps frozen: its parameters then get no
+    /// gradient and no optimizer state.
+    pub fn freeze_for(mut self, tt: TrainType) -> Self {
+        let Some(cut) = tt.frozen_fc_levels() else {
+            return self;
+        };
+        self.convs = self.convs.into_iter().map(|c| c.no_grad()).collect();
+        for l in 0..cut {
+            self.adv[l] = self.adv[l].clone().no_grad();
+            self.val[l] = self.val[l].clone().no_grad();
+        }
+        self
+    }
+}

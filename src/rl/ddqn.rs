@@ -1,0 +1,241 @@
+//! The Double-DQN learner: online and target AlexNetDuel, Huber loss weighted by importance
+//! weights, Adam on the trainable parameters only.
+//!
+//! For lastK with caching, states enter as the frozen trunk's features and only the head runs
+//! forward and backward — for the online and the target network alike, since their frozen
+//! parts are the same weights. Without caching (the paper's path) every step runs the whole
+//! network on the frames.
+
+use anyhow::{anyhow, Result};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+
+use super::replay::Batch;
+use crate::config::{Reduction, RlConfig};
+use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
+
+pub struct Learner {
+    spec: NetSpec,
+    train_type: TrainType,
+    /// Some(cut) when states are cached trunk features at that cut.
+    cut: Option<usize>,
+    online: AlexNetDuel,
+    /// The online network without autodiff, for acting and for Double DQN's argmax.
+    inference: AlexNetDuel,
+    target: AlexNetDuel,
+    optim: ModuleOptimizer,
+    ad: Device,
+    dev: Device,
+    cfg: RlConfig,
+    pub updates: u64,
+}
+
+/// What one training step reports.
+#[derive(Debug, Clone)]
+pub struct TrainStats {
+    pub loss: f32,
+    /// |TD error| per sample, for the priorities.
+    pub td_abs: Vec<f32>,
+}
+
+/// Q-values of a batch of frames, with their trunk features when cached.
+pub struct Evaluation {
+    pub q: Vec<f32>,
+    pub features: Vec<f32>,
+}
+
+fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
+    t.into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| anyhow!("reading a tensor: {e:?}"))
+}
+
+impl Learner {
+    /// `model` may live on any device; it is moved to the autodiff version of `device` and
+    /// frozen as `train_type` says.
+    pub fn new(
+        model: AlexNetDuel,
+        spec: NetSpec,
+        train_type: TrainType,
+        cfg: &RlConfig,
+        device: &Device,
+    ) -> Result<Self> {
+        let dev = device.clone().inner();
+        let ad = dev.clone().autodiff();
+        let online = model.to_device(&dev).train().freeze_for(train_type);
+        let inference = online.valid();
+        let target = inference.clone();
+        let optim = AdamConfig::new()
+            .with_beta_1(cfg.adam_beta1)
+            .with_beta_2(cfg.adam_beta2)
+            .with_epsilon(1e-8)
+            .init();
+        let cut = if cfg.cache_frozen {
+            train_type.frozen_fc_levels()
+        } else {
+            None
+        };
+        Ok(Learner {
+            spec,
+            train_type,
+            cut,
+            online,
+            inference,
+            target,
+            optim,
+            ad,
+            dev,
+            cfg: cfg.clone(),
+            updates: 0,
+        })
+    }
+
+    pub fn train_type(&self) -> TrainType {
+        self.train_type
+    }
+
+    pub fn spec(&self) -> &NetSpec {
+        &self.spec
+    }
+
+    pub fn device(&self) -> &Device {
+        &self.dev
+    }
+
+    /// Width of the cached features per frame (0 without caching).
+    pub fn feature_dim(&self) -> usize {
+        self.cut
+            .and_then(|_| self.spec.feature_dim(self.train_type))
+            .unwrap_or(0)
+    }
+
+    /// The current online weights, without autodiff.
+    pub fn model(&self) -> &AlexNetDuel {
+        &self.inference
+    }
+
+    /// Number of tensors the optimizer keeps state for (frozen parameters have none).
+    pub fn optimizer_state_tensors(&self) -> usize {
+        self.optim.to_record().len()
+    }
+
+    /// Q-values (and cached trunk features) of frames: one pass serves both acting and storing.
+    pub fn evaluate(&self, frames: &[&[u8]]) -> Result<Evaluation> {
+        let [h, w] = self.spec.input;
+        let x = frames_to_tensor(frames, w, h, &self.dev);
+        match self.cut {
+            Some(cut) => {
+                let f = self.inference.trunk(x, cut);
+                let q = self.inference.head(f.clone(), cut);
+                Ok(Evaluation {
+                    q: to_vec(q)?,
+                    features: to_vec(f)?,
+                })
+            }
+            None => Ok(Evaluation {
+                q: to_vec(self.inference.forward(x))?,
+                features: vec![],
+            }),
+        }
+    }
+
+    /// Q-values of a batch's states (s' when `next`) on `model`: from cached features when
+    /// caching, else a full forward pass over the frames.
+    fn forward_states(
+        &self,
+        model: &AlexNetDuel,
+        batch: &Batch,
+        next: bool,
+        device: &Device,
+    ) -> Tensor<2> {
+        let n = batch.len();
+        match self.cut {
+            Some(cut) => {
+                let d = self.feature_dim();
+                let src = if next {
+                    &batch.next_features
+                } else {
+                    &batch.features
+                };
+                model.head(
+                    Tensor::from_data(TensorData::new(src.clone(), [n, d]), device),
+                    cut,
+                )
+            }
+            None => {
+                let [h, w] = self.spec.input;
+                let fb = 3 * h * w;
+                let src = if next {
+                    &batch.next_states
+                } else {
+                    &batch.states
+                };
+                let frames: Vec<&[u8]> = src.chunks_exact(fb).collect();
+                model.forward(frames_to_tensor(&frames, w, h, device))
+            }
+        }
+    }
+
+    /// Double-DQN targets: r + gamma * Q_target(s', argmax_a' Q_online(s', a')), r at a crash.
+    pub fn targets(&self, batch: &Batch) -> Result<Vec<f32>> {
+        let n = batch.len();
+        let q_online = to_vec(self.forward_states(&self.inference, batch, true, &self.dev))?;
+        let q_target = to_vec(self.forward_states(&self.target, batch, true, &self.dev))?;
+        let a = self.spec.actions;
+        Ok((0..n)
+            .map(|i| {
+                let row = &q_online[i * a..(i + 1) * a];
+                let best = argmax(row);
+                batch.rewards[i] + self.cfg.gamma * batch.not_done[i] * q_target[i * a + best]
+            })
+            .collect())
+    }
+
+    /// One gradient step on a batch; returns the loss and |TD| per sample.
+    pub fn train_step(&mut self, batch: &Batch) -> Result<TrainStats> {
+        let n = batch.len();
+        let y = self.targets(batch)?;
+        let q = self.forward_states(&self.online, batch, false, &self.ad);
+        let actions: Vec<i64> = batch.actions.iter().map(|&a| a as i64).collect();
+        let idx = Tensor::<2, Int>::from_data(TensorData::new(actions, [n, 1]), &self.ad);
+        let q_a: Tensor<1> = q.gather(1, idx).reshape([n]);
+        let y_t = Tensor::<1>::from_data(TensorData::new(y.clone(), [n]), &self.ad);
+        let q_vals = to_vec(q_a.clone())?;
+        let td_abs: Vec<f32> = q_vals.iter().zip(&y).map(|(q, y)| (q - y).abs()).collect();
+        let mut td = q_a - y_t;
+        if self.cfg.td_clip > 0.0 {
+            td = td.clamp(-self.cfg.td_clip, self.cfg.td_clip);
+        }
+        let d = self.cfg.huber_delta;
+        let abs = td.abs();
+        let quad = abs.clone().clamp_max(d);
+        let huber = quad.clone().powi_scalar(2).mul_scalar(0.5) + (abs - quad).mul_scalar(d);
+        let w = Tensor::<1>::from_data(TensorData::new(batch.weights.clone(), [n]), &self.ad);
+        let weighted = huber * w;
+        let loss = match self.cfg.reduction {
+            Reduction::Sum => weighted.sum(),
+            Reduction::Mean => weighted.mean(),
+        };
+        let loss_value = to_vec(loss.clone())?[0];
+        let grads = GradientsParams::from_grads(loss.backward(), &self.online);
+        let online = std::mem::replace(&mut self.online, self.inference.clone());
+        self.online = self.optim.step(self.cfg.lr, online, grads);
+        self.inference = self.online.valid();
+        self.updates += 1;
+        Ok(TrainStats {
+            loss: loss_value,
+            td_abs,
+        })
+    }
+
+    /// Copies the online network into the target network.
+    pub fn sync_target(&mut self) {
+        self.target = self.inference.clone();
+    }
+}
+
+pub fn argmax(row: &[f32]) -> usize {
+    row.iter()
+        .enumerate()
+        .fold(0, |best, (i, &v)| if v > row[best] { i } else { best })
+}

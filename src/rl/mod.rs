@@ -1,0 +1,14 @@
+//! Reinforcement learning: prioritized replay over a frame store, the Double-DQN learner,
+//! exploration schedules and the training loop over the `env::Environment` trait.
+
+mod ddqn;
+mod replay;
+mod schedule;
+mod sum_tree;
+mod trainer;
+
+pub use ddqn::{argmax, Evaluation, Learner, TrainStats};
+pub use replay::{Batch, FrameId, Replay, ReplayConfig, Transition};
+pub use schedule::{greedy_probability, per_beta};
+pub use sum_tree::SumTree;
+pub use trainer::{EpisodeRecord, StepReport, Trainer};

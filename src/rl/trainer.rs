@@ -1,0 +1,228 @@
+//! The training loop of Algorithm 1 over any [`Environment`]: act epsilon-greedily, step,
+//! store (s, a, r, s'), train every `train_every` steps on a PER batch, copy the target every
+//! `target_every` steps. The same loop serves the simulator, a vectorised simulator and a
+//! real drone; the caller owns the environment and may switch its world between calls.
+
+use anyhow::{bail, Result};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use super::ddqn::{argmax, Learner};
+use super::replay::{Batch, FrameId, Replay, ReplayConfig, Transition};
+use super::schedule::{greedy_probability, per_beta};
+use crate::config::RlConfig;
+use crate::env::Environment;
+
+/// One finished episode (crash to crash).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeRecord {
+    pub episode: u64,
+    /// Environment step at which it ended.
+    pub step: u64,
+    /// Undiscounted sum of rewards.
+    pub ret: f32,
+    /// Safe flight: horizontal distance before the crash.
+    pub distance_m: f32,
+    pub steps: u32,
+    pub drone: usize,
+    /// Which world (context) it flew in.
+    pub context: usize,
+}
+
+/// What a call to [`Trainer::step`] did.
+#[derive(Debug, Clone, Default)]
+pub struct StepReport {
+    pub episodes: Vec<EpisodeRecord>,
+    pub loss: Option<f32>,
+    pub greedy: f32,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Running {
+    ret: f32,
+    steps: u32,
+}
+
+pub struct Trainer {
+    pub learner: Learner,
+    pub replay: Replay,
+    cfg: RlConfig,
+    rng: StdRng,
+    /// Environment steps taken (one per call to `step`, whatever the number of drones).
+    pub step: u64,
+    pub episodes: u64,
+    current: Vec<FrameId>,
+    current_q: Vec<f32>,
+    /// Running episode statistics per context (world) and drone.
+    running: Vec<Vec<Running>>,
+    context: usize,
+    batch: Batch,
+    /// Learning is off (pure evaluation) when false.
+    pub learn: bool,
+}
+
+impl Trainer {
+    pub fn new(learner: Learner, cfg: &RlConfig, env: &dyn Environment, seed: u64) -> Result<Self> {
+        let (w, h) = env.frame_size();
+        let [sh, sw] = learner.spec().input;
+        if (w as usize, h as usize) != (sw, sh) {
+            bail!("the environment renders {w}x{h} frames but the network takes {sw}x{sh}");
+        }
+        if env.num_actions() != learner.spec().actions {
+            bail!(
+                "the environment has {} actions but the network {}",
+                env.num_actions(),
+                learner.spec().actions
+            );
+        }
+        let replay = Replay::new(ReplayConfig {
+            capacity: cfg.buffer,
+            frame_bytes: (3 * w * h) as usize,
+            feature_dim: learner.feature_dim(),
+            streams: env.num_envs(),
+            alpha: cfg.per_alpha,
+            eps: cfg.per_eps,
+        });
+        let mut t = Trainer {
+            learner,
+            replay,
+            cfg: cfg.clone(),
+            rng: StdRng::seed_from_u64(seed ^ 0xD1CE),
+            step: 0,
+            episodes: 0,
+            current: vec![],
+            current_q: vec![],
+            running: vec![],
+            context: 0,
+            batch: Batch::default(),
+            learn: true,
+        };
+        t.observe(env)?;
+        Ok(t)
+    }
+
+    /// Stores the environment's current frames as the drones' states (after a world switch).
+    pub fn set_context(&mut self, context: usize, env: &dyn Environment) -> Result<()> {
+        self.context = context;
+        self.observe(env)
+    }
+
+    fn observe(&mut self, env: &dyn Environment) -> Result<()> {
+        let k = env.num_envs();
+        let frames: Vec<&[u8]> = (0..k).map(|i| env.observation(i)).collect();
+        let ev = self.learner.evaluate(&frames)?;
+        let d = self.learner.feature_dim();
+        self.current = (0..k)
+            .map(|i| {
+                self.replay
+                    .add_frame(frames[i], (d > 0).then(|| &ev.features[i * d..(i + 1) * d]))
+            })
+            .collect();
+        self.current_q = ev.q;
+        while self.running.len() <= self.context {
+            self.running.push(vec![Running::default(); k]);
+        }
+        Ok(())
+    }
+
+    pub fn greedy_probability(&self) -> f32 {
+        let c = &self.cfg;
+        greedy_probability(
+            c.epsilon_schedule,
+            self.step,
+            c.wait_before_train,
+            c.epsilon_saturation,
+            c.greedy_max,
+        )
+    }
+
+    /// Q-values of drone `i`'s current frame.
+    pub fn q_values(&self, i: usize) -> &[f32] {
+        let a = self.learner.spec().actions;
+        &self.current_q[i * a..(i + 1) * a]
+    }
+
+    /// One environment step of every drone, then learning as the schedule says.
+    pub fn step(&mut self, env: &mut dyn Environment) -> Result<StepReport> {
+        let k = env.num_envs();
+        let a_n = self.learner.spec().actions;
+        let greedy = if self.learn {
+            self.greedy_probability()
+        } else {
+            1.0
+        };
+        let actions: Vec<usize> = (0..k)
+            .map(|i| {
+                if self.rng.random::<f32>() < greedy {
+                    argmax(self.q_values(i))
+                } else {
+                    self.rng.random_range(0..a_n)
+                }
+            })
+            .collect();
+        let steps = env.step(&actions)?;
+        let frames: Vec<&[u8]> = (0..k).map(|i| env.observation(i)).collect();
+        let ev = self.learner.evaluate(&frames)?;
+        let d = self.learner.feature_dim();
+        let mut report = StepReport {
+            greedy,
+            ..Default::default()
+        };
+        for i in 0..k {
+            let next = self
+                .replay
+                .add_frame(frames[i], (d > 0).then(|| &ev.features[i * d..(i + 1) * d]));
+            let s = steps[i];
+            if self.learn {
+                self.replay.push(Transition {
+                    state: self.current[i],
+                    action: actions[i] as u16,
+                    reward: s.reward,
+                    next: (!s.done).then_some(next),
+                });
+            }
+            let run = &mut self.running[self.context][i];
+            run.ret += s.reward;
+            run.steps += 1;
+            if s.done {
+                self.episodes += 1;
+                report.episodes.push(EpisodeRecord {
+                    episode: self.episodes,
+                    step: self.step + 1,
+                    ret: run.ret,
+                    distance_m: s.episode_m,
+                    steps: run.steps,
+                    drone: i,
+                    context: self.context,
+                });
+                *run = Running::default();
+            }
+            self.current[i] = next;
+        }
+        self.current_q = ev.q;
+        self.step += 1;
+        if self.learn
+            && self.step >= self.cfg.wait_before_train
+            && self.replay.len() >= self.cfg.batch
+        {
+            if self.step % self.cfg.train_every == 0 {
+                report.loss = Some(self.train_once()?);
+            }
+            if self.step % self.cfg.target_every == 0 {
+                self.learner.sync_target();
+            }
+        }
+        Ok(report)
+    }
+
+    /// One PER mini-batch update; returns the loss.
+    pub fn train_once(&mut self) -> Result<f32> {
+        let beta = per_beta(self.step, self.cfg.per_beta0, self.cfg.per_beta_steps);
+        self.replay
+            .sample(self.cfg.batch, beta, &mut self.rng, &mut self.batch);
+        let stats = self.learner.train_step(&self.batch)?;
+        self.replay
+            .update_priorities(&self.batch.slots, &stats.td_abs);
+        Ok(stats.loss)
+    }
+}
