@@ -28,8 +28,47 @@ pub struct Config {
     pub actions: ActionConfig,
     pub model: ModelConfig,
     pub rl: RlConfig,
+    pub meta: MetaConfig,
+    pub finetune: FinetuneConfig,
+    pub eval: EvalConfig,
     #[serde(default)]
     pub library: LibraryConfig,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MetaConfig {
+    /// Meta environments to train on, visited in turn (empty = every meta environment).
+    pub envs: Vec<String>,
+    /// Environment steps of the offline phase.
+    pub steps: u64,
+    /// Switch to the next environment every this many steps (m of Algorithm 1).
+    pub switch_every: u64,
+    /// Drones flying at once in each environment (rendered in one batch).
+    pub drones: usize,
+    /// Write a checkpoint every this many steps (and at the end and on Ctrl-C).
+    pub checkpoint_every: u64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FinetuneConfig {
+    /// Step budget of the online phase.
+    pub steps: u64,
+    /// Stop once the moving-average return over this many episodes reaches the e2e return.
+    pub return_window: usize,
+    /// Drones flying at once.
+    pub drones: usize,
+    pub checkpoint_every: u64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Start poses per environment for Mean Safe Flight (the listed ones, then seeded extras).
+    pub starts: usize,
+    /// A flight that reaches this distance is stopped and reported as capped.
+    pub max_distance_m: f32,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use navrl::config::Config;
-use navrl::pipeline::sim_tools;
+use navrl::model::TrainType;
+use navrl::pipeline::{commands, model_info, sim_tools};
 
 #[derive(Parser)]
 #[command(
@@ -22,7 +23,7 @@ struct Cli {
 #[derive(Args, Clone)]
 struct ConfigArgs {
     /// A built-in preset (paper, cpu, tiny) or a path to a TOML config.
-    #[arg(long, short, default_value = "cpu")]
+    #[arg(long, short, alias = "preset", default_value = "cpu")]
     config: String,
     /// Override a config key, e.g. --set camera.width=128 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -39,6 +40,8 @@ impl ConfigArgs {
 enum Command {
     /// List the environment library: sizes, texture mix, start poses.
     Envs(ConfigArgs),
+    /// The network's layers, and trainable weights and MAC per train type.
+    Model(ConfigArgs),
     /// Render RGB, depth and a top-down map of an environment's start pose as PNG.
     Render {
         #[command(flatten)]
@@ -49,6 +52,62 @@ enum Command {
         start: usize,
         #[arg(long, default_value = "out")]
         out: PathBuf,
+    },
+    /// Offline phase (Algorithm 1): one network trained on the meta environments in turn.
+    TrainMeta {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        #[arg(long, default_value = "runs/meta")]
+        out: PathBuf,
+        /// Continue an interrupted run from its last checkpoint.
+        #[arg(long)]
+        resume: bool,
+    },
+    /// Online phase: start from meta weights, train only what the train type says, in one env.
+    Finetune {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        /// The meta run (its weights.safetensors).
+        #[arg(long, default_value = "runs/meta")]
+        meta: PathBuf,
+        #[arg(long)]
+        env: String,
+        /// e2e, last4, last3, last2 (any lastK, K = 1..5).
+        #[arg(long, default_value = "last2")]
+        train_type: String,
+        /// normal, dilated or rotated.
+        #[arg(long, default_value = "normal")]
+        action_space: String,
+        /// Default: runs/<env>-<action space>-<train type>.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// An e2e run whose final return this run must reach (default: the sibling e2e run, if finished).
+        #[arg(long)]
+        threshold_from: Option<PathBuf>,
+        #[arg(long)]
+        resume: bool,
+    },
+    /// Mean Safe Flight of a run's weights, beside a random policy, from fixed start poses.
+    EvalMsf {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        #[arg(long)]
+        run: PathBuf,
+        #[arg(long)]
+        env: String,
+        #[arg(long)]
+        starts: Option<usize>,
+    },
+    /// The main job: train-meta, finetune e2e and last2, eval-msf, and a comparison table.
+    Pipeline {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        #[arg(long, default_value = "condo")]
+        env: String,
+        #[arg(long, default_value = "runs/pipeline")]
+        out: PathBuf,
+        #[arg(long)]
+        resume: bool,
     },
     /// Fly a list of actions from a start pose; writes the frames as a GIF (or a PNG strip).
     Drive {
@@ -70,6 +129,7 @@ enum Command {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Envs(cfg) => print!("{}", sim_tools::envs_table(&cfg.load()?)?),
+        Command::Model(cfg) => print!("{}", model_info::model_table(&cfg.load()?)?),
         Command::Render {
             cfg,
             env,
@@ -79,6 +139,89 @@ fn run(cli: Cli) -> Result<()> {
             for p in sim_tools::render_start(&cfg.load()?, &env, start, &out)? {
                 println!("wrote {}", p.display());
             }
+        }
+        Command::TrainMeta { cfg, out, resume } => {
+            let s = commands::train_meta(&cfg.load()?, &out, resume)?;
+            println!(
+                "meta: {} steps, {} episodes in {:.0} s ({}); weights in {}",
+                s.step,
+                s.episodes,
+                s.train_s,
+                s.stop_reason,
+                out.display()
+            );
+        }
+        Command::Finetune {
+            cfg,
+            meta,
+            env,
+            train_type,
+            action_space,
+            out,
+            threshold_from,
+            resume,
+        } => {
+            let mut overrides = cfg.overrides.clone();
+            overrides.push(format!("actions.variant={action_space}"));
+            let config = ConfigArgs {
+                config: cfg.config,
+                overrides,
+            }
+            .load()?;
+            let tt: TrainType = train_type.parse()?;
+            let out =
+                out.unwrap_or_else(|| PathBuf::from(format!("runs/{env}-{action_space}-{tt}")));
+            let sibling = out.with_file_name(format!("{env}-{action_space}-e2e"));
+            let threshold_from = threshold_from.or_else(|| {
+                (tt != TrainType::E2e && commands::e2e_threshold(&sibling).is_ok())
+                    .then_some(sibling)
+            });
+            let args = commands::FinetuneArgs {
+                meta: &meta,
+                env: &env,
+                train_type: tt,
+                out: &out,
+                resume,
+                threshold_from: threshold_from.as_deref(),
+            };
+            let s = commands::finetune(&config, &args)?;
+            println!(
+                "{tt} on {env}: {} steps, {} episodes in {:.0} s ({}); weights in {}",
+                s.step,
+                s.episodes,
+                s.train_s,
+                s.stop_reason,
+                out.display()
+            );
+        }
+        Command::EvalMsf {
+            cfg,
+            run,
+            env,
+            starts,
+        } => {
+            let config = cfg.load()?;
+            let n = starts.unwrap_or(config.eval.starts);
+            println!("{}", commands::MSF_HEADER);
+            println!(
+                "{}",
+                commands::msf_line(
+                    &run.display().to_string(),
+                    &commands::msf_of(&config, Some(&run), &env, n)?
+                )
+            );
+            println!(
+                "{}",
+                commands::msf_line("random", &commands::msf_of(&config, None, &env, n)?)
+            );
+        }
+        Command::Pipeline {
+            cfg,
+            env,
+            out,
+            resume,
+        } => {
+            print!("{}", commands::pipeline(&cfg.load()?, &out, &env, resume)?);
         }
         Command::Drive {
             cfg,
@@ -106,6 +249,10 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    // Mesa's Vulkan loader complains on every device open when this is unset (headless).
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),

@@ -217,6 +217,19 @@ impl SimEnv {
         self.render_current()
     }
 
+    /// Puts every drone at its pose and starts new episodes (one pose per drone).
+    pub fn place_drones(&mut self, poses: &[DronePose]) -> Result<()> {
+        let agents = &mut self.places[self.current].agents;
+        if poses.len() != agents.len() {
+            bail!("{} poses for {} drones", poses.len(), agents.len());
+        }
+        for (a, p) in agents.iter_mut().zip(poses) {
+            a.pose = *p;
+            a.episode_m = 0.0;
+        }
+        self.render_current()
+    }
+
     fn reset_agent(&mut self, i: usize) {
         let p = &mut self.places[self.current];
         let a = &mut p.agents[i];

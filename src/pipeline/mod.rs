@@ -1,4 +1,10 @@
 //! The commands behind the CLI. Each takes plain arguments and returns a result, so tests can
 //! call them without spawning the binary.
 
+pub mod commands;
+pub mod interrupt;
+pub mod model_info;
+pub mod msf;
+pub mod run_dir;
 pub mod sim_tools;
+pub mod training;

@@ -82,22 +82,26 @@ fn padded_row(width: u32) -> u32 {
 
 impl GpuRenderer {
     pub fn new(camera: Camera, textures: Arc<TextureSet>) -> Result<Self> {
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-            backends: wgpu::Backends::VULKAN | wgpu::Backends::GL,
-            ..wgpu::InstanceDescriptor::new_without_display_handle()
-        });
-        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-            power_preference: wgpu::PowerPreference::HighPerformance,
-            force_fallback_adapter: false,
-            compatible_surface: None,
-            apply_limit_buckets: false,
-        }))
-        .map_err(|e| {
-            anyhow!(
-                "no wgpu adapter found ({e}). Without a GPU install Mesa's software Vulkan driver \
-                 (apt-get install -y mesa-vulkan-drivers libvulkan1), or set camera.renderer = \"cpu\""
-            )
-        })?;
+        // Vulkan first (lavapipe without a GPU); GL only where no Vulkan adapter exists, so a
+        // machine with Vulkan does not log EGL probing errors.
+        let adapter = [wgpu::Backends::VULKAN, wgpu::Backends::GL]
+            .into_iter()
+            .find_map(|backends| {
+                let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends, ..wgpu::InstanceDescriptor::new_without_display_handle() });
+                pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                    power_preference: wgpu::PowerPreference::HighPerformance,
+                    force_fallback_adapter: false,
+                    compatible_surface: None,
+                    apply_limit_buckets: false,
+                }))
+                .ok()
+            })
+            .ok_or_else(|| {
+                anyhow!(
+                    "no wgpu adapter found. Without a GPU install Mesa's software Vulkan driver \
+                     (apt-get install -y mesa-vulkan-drivers libvulkan1), or set camera.renderer = \"cpu\""
+                )
+            })?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?})", info.name, info.backend);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {

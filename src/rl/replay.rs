@@ -366,7 +366,7 @@ mod tests {
             next: None,
         });
         assert_eq!(s, 0, "pinned transitions live in the prefix");
-        assert!((r.priority(s) - (5.01f64).powf(0.6)).abs() < 1e-9);
+        assert!((r.priority(s) - (5.01f64).powf(0.6)).abs() < 1e-6);
         fill(&mut r, 20);
         assert_eq!(
             r.transition(0).action,

@@ -1,0 +1,214 @@
+//! `train-meta`, `finetune`, `eval-msf` and the newcomer's `pipeline`: the paper's method from
+//! the command line, each phase in its own run directory.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+
+use super::msf::{eval_msf, MsfResult, Policy};
+use super::run_dir::{RunDir, RunState, WEIGHTS};
+use super::training::{load_model, run_phase, InitWeights, Phase};
+use crate::config::{ActionVariant, Config};
+use crate::model::TrainType;
+use crate::sim::{Library, Role};
+
+pub fn meta_envs(cfg: &Config, lib: &Library) -> Vec<String> {
+    if cfg.meta.envs.is_empty() {
+        lib.with_role(Role::Meta).map(|e| e.name.clone()).collect()
+    } else {
+        cfg.meta.envs.clone()
+    }
+}
+
+/// Skips a finished run, resumes an unfinished one when asked, else starts it.
+fn run_or_reuse(cfg: &Config, out: &Path, phase: Phase) -> Result<RunState> {
+    if let Ok(s) = (RunDir {
+        path: out.to_path_buf(),
+    })
+    .state()
+    {
+        if s.finished {
+            tracing::info!("{} is finished; reusing it", out.display());
+            return Ok(s);
+        }
+    }
+    run_phase(cfg, out, &phase)
+}
+
+fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
+    Phase {
+        name: "meta".into(),
+        envs: meta_envs(cfg, lib),
+        train_type: TrainType::E2e,
+        steps: cfg.meta.steps,
+        switch_every: cfg.meta.switch_every,
+        drones: cfg.meta.drones,
+        checkpoint_every: cfg.meta.checkpoint_every,
+        threshold: None,
+        return_window: cfg.finetune.return_window,
+        init: InitWeights::Random,
+        resume,
+    }
+}
+
+pub fn train_meta(cfg: &Config, out: &Path, resume: bool) -> Result<RunState> {
+    let lib = Library::load(&cfg.library.env_dirs)?;
+    run_phase(cfg, out, &meta_phase(cfg, &lib, resume))
+}
+
+pub struct FinetuneArgs<'a> {
+    pub meta: &'a Path,
+    pub env: &'a str,
+    pub train_type: TrainType,
+    pub out: &'a Path,
+    pub resume: bool,
+    /// The e2e run whose final moving-average return lastK must reach.
+    pub threshold_from: Option<&'a Path>,
+}
+
+/// The e2e return a lastK run must reach, from a finished e2e run.
+pub fn e2e_threshold(run: &Path) -> Result<f32> {
+    let s = RunDir {
+        path: run.to_path_buf(),
+    }
+    .state()?;
+    if s.train_type != TrainType::E2e || !s.finished {
+        bail!("{} is not a finished e2e run", run.display());
+    }
+    s.final_return_ma
+        .with_context(|| format!("{} recorded no episodes", run.display()))
+}
+
+pub fn finetune(cfg: &Config, a: &FinetuneArgs) -> Result<RunState> {
+    let meta = a.meta.join(WEIGHTS);
+    if !meta.exists() {
+        bail!(
+            "no meta weights at {} (run `navrl train-meta` first)",
+            meta.display()
+        );
+    }
+    let threshold = match (a.train_type, a.threshold_from) {
+        (TrainType::E2e, _) | (_, None) => None,
+        (_, Some(run)) => Some(e2e_threshold(run)?),
+    };
+    let phase = Phase {
+        name: "finetune".into(),
+        envs: vec![a.env.to_string()],
+        train_type: a.train_type,
+        steps: cfg.finetune.steps,
+        switch_every: 0,
+        drones: cfg.finetune.drones,
+        checkpoint_every: cfg.finetune.checkpoint_every,
+        threshold,
+        return_window: cfg.finetune.return_window,
+        init: InitWeights::Checkpoint(meta),
+        resume: a.resume,
+    };
+    run_phase(cfg, a.out, &phase)
+}
+
+/// MSF of a run's weights (or the random floor, with `run = None`).
+pub fn msf_of(cfg: &Config, run: Option<&Path>, env: &str, starts: usize) -> Result<MsfResult> {
+    let lib = Library::load(&cfg.library.env_dirs)?;
+    match run {
+        None => eval_msf(cfg, &lib, env, &Policy::Random, starts),
+        Some(r) => {
+            let (model, _) = load_model(cfg, &r.join(WEIGHTS))?;
+            eval_msf(cfg, &lib, env, &Policy::Greedy(&model), starts)
+        }
+    }
+}
+
+pub fn msf_line(name: &str, r: &MsfResult) -> String {
+    let capped = r.capped.iter().filter(|c| **c).count();
+    let per: Vec<String> = r.distances.iter().map(|d| format!("{d:.1}")).collect();
+    format!(
+        "| {name} | {:.1} | {:.1} | {capped}/{} | {} |",
+        r.mean,
+        r.std,
+        r.distances.len(),
+        per.join(" ")
+    )
+}
+
+pub const MSF_HEADER: &str =
+    "| policy | MSF (m) | std (m) | capped | per start (m) |\n|---|---:|---:|---:|---|";
+
+/// `navrl pipeline`: meta training, e2e and last2 fine-tuning on one test environment, then
+/// Mean Safe Flight of random, meta-only, last2 and e2e, with the training time of each.
+pub fn pipeline(cfg: &Config, out: &Path, env: &str, resume: bool) -> Result<String> {
+    let dir = |n: &str| -> PathBuf { out.join(n) };
+    let variant = match cfg.actions.variant {
+        ActionVariant::Normal => "normal",
+        ActionVariant::Dilated => "dilated",
+        ActionVariant::Rotated => "rotated",
+    };
+    let lib = Library::load(&cfg.library.env_dirs)?;
+    let meta = run_or_reuse(cfg, &dir("meta"), meta_phase(cfg, &lib, resume))?;
+    let mut runs = vec![("meta".to_string(), meta)];
+    let e2e_dir = dir(&format!("{env}-{variant}-e2e"));
+    for tt in [TrainType::E2e, TrainType::Last(2)] {
+        let out_dir = dir(&format!("{env}-{variant}-{tt}"));
+        if let Ok(s) = (RunDir {
+            path: out_dir.clone(),
+        })
+        .state()
+        {
+            if s.finished {
+                runs.push((tt.to_string(), s));
+                continue;
+            }
+        }
+        let args = FinetuneArgs {
+            meta: &dir("meta"),
+            env,
+            train_type: tt,
+            out: &out_dir,
+            resume,
+            threshold_from: (tt != TrainType::E2e).then_some(e2e_dir.as_path()),
+        };
+        runs.push((tt.to_string(), finetune(cfg, &args)?));
+    }
+    let starts = cfg.eval.starts;
+    let mut table = String::new();
+    writeln!(
+        table,
+        "# navrl pipeline: preset {}, test environment {env} ({variant} actions)\n",
+        cfg.preset
+    )?;
+    writeln!(table, "{MSF_HEADER}")?;
+    writeln!(
+        table,
+        "{}",
+        msf_line("random", &msf_of(cfg, None, env, starts)?)
+    )?;
+    let run_dirs = [
+        ("meta-only", dir("meta")),
+        ("last2", dir(&format!("{env}-{variant}-last2"))),
+        ("e2e", e2e_dir.clone()),
+    ];
+    for (name, d) in &run_dirs {
+        writeln!(
+            table,
+            "{}",
+            msf_line(name, &msf_of(cfg, Some(d), env, starts)?)
+        )?;
+    }
+    writeln!(table, "\n| run | train type | steps | episodes | training time (s) | steps/s | stopped by | final return (moving avg) |\n|---|---|---:|---:|---:|---:|---|---:|")?;
+    for (name, s) in &runs {
+        writeln!(
+            table,
+            "| {name} | {} | {} | {} | {:.0} | {:.1} | {} | {} |",
+            s.train_type,
+            s.step,
+            s.episodes,
+            s.train_s,
+            s.step as f64 / s.train_s.max(1e-9),
+            s.stop_reason,
+            s.final_return_ma.map_or("-".into(), |r| format!("{r:.2}"))
+        )?;
+    }
+    std::fs::write(out.join("summary.md"), &table).context("writing summary.md")?;
+    Ok(table)
+}

@@ -1,0 +1,170 @@
+//! Mean Safe Flight: from the same fixed start poses for every policy, fly greedily until the
+//! first crash; the distance flown (capped at a maximum) per start, then mean and spread.
+
+use anyhow::{bail, Result};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use crate::config::Config;
+use crate::env::{centre_depth, Environment, SimEnvBuilder};
+use crate::model::{frames_to_tensor, AlexNetDuel};
+use crate::rl::argmax;
+use crate::sim::{DronePose, Library, Vec3};
+
+pub enum Policy<'a> {
+    /// Uniformly random actions (the floor).
+    Random,
+    Greedy(&'a AlexNetDuel),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct MsfResult {
+    pub distances: Vec<f32>,
+    pub capped: Vec<bool>,
+    pub mean: f32,
+    pub std: f32,
+}
+
+impl MsfResult {
+    fn from(distances: Vec<f32>, capped: Vec<bool>) -> Self {
+        let n = distances.len().max(1) as f32;
+        let mean = distances.iter().sum::<f32>() / n;
+        let std = (distances
+            .iter()
+            .map(|d| (d - mean) * (d - mean))
+            .sum::<f32>()
+            / n)
+            .sqrt();
+        MsfResult {
+            distances,
+            capped,
+            mean,
+            std,
+        }
+    }
+}
+
+/// The evaluation start poses of an environment: its listed starts, then poses in free cells
+/// drawn from a seed derived from the config seed and the environment's name (the same for
+/// every policy and train type), each checked to be collision-free and not a crash at once.
+pub fn msf_starts(cfg: &Config, lib: &Library, env_name: &str, n: usize) -> Result<Vec<DronePose>> {
+    let spec = lib.get(env_name)?;
+    let mut env = SimEnvBuilder::new(cfg, lib, &[env_name])?.build()?;
+    let mut starts: Vec<DronePose> = env.starts().iter().copied().take(n).collect();
+    let name_hash = env_name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    });
+    let mut rng = StdRng::seed_from_u64(cfg.seed ^ name_hash);
+    let free: Vec<(usize, usize)> = spec
+        .rows
+        .iter()
+        .enumerate()
+        .flat_map(|(r, row)| {
+            row.iter()
+                .enumerate()
+                .filter(|(_, c)| **c == '.')
+                .map(move |(c, _)| (c, r))
+        })
+        .collect();
+    let drone = crate::sim::Drone {
+        radius: cfg.drone.radius_m,
+        stuck_m: cfg.drone.stuck_m,
+    };
+    let mut tries = 0;
+    while starts.len() < n {
+        tries += 1;
+        if tries > 5000 {
+            bail!("could not find {n} safe start poses in {env_name}");
+        }
+        let (c, r) = free[rng.random_range(0..free.len())];
+        let pos = Vec3::new(
+            (c as f32 + 0.5) * spec.cell_m,
+            (spec.rows.len() - 1 - r) as f32 * spec.cell_m + 0.5 * spec.cell_m,
+            cfg.drone.altitude_m,
+        );
+        let pose = DronePose {
+            pos,
+            yaw: rng.random_range(0..4) as f32 * std::f32::consts::FRAC_PI_2,
+        };
+        if drone.overlaps(env.world(), pos) {
+            continue;
+        }
+        env.place_drone(0, pose)?;
+        let f = env.frame(0);
+        if centre_depth(
+            &f.depth,
+            f.width as usize,
+            f.height as usize,
+            &cfg.reward,
+            &mut vec![],
+        ) >= 0.1
+        {
+            starts.push(pose);
+        }
+    }
+    Ok(starts)
+}
+
+/// Flies `policy` from every start at once (one drone per start, rendered in one batch).
+pub fn eval_msf(
+    cfg: &Config,
+    lib: &Library,
+    env_name: &str,
+    policy: &Policy,
+    n_starts: usize,
+) -> Result<MsfResult> {
+    let starts = msf_starts(cfg, lib, env_name, n_starts)?;
+    let k = starts.len();
+    let mut env = SimEnvBuilder::new(cfg, lib, &[env_name])?
+        .agents(k)
+        .build()?;
+    env.place_drones(&starts)?;
+    let (w, h) = env.frame_size();
+    let device = crate::model::device_for(&cfg.model.backend)?;
+    let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x5AFE);
+    let max = cfg.eval.max_distance_m;
+    let mut distance = vec![0.0f32; k];
+    let mut done = vec![false; k];
+    let mut capped = vec![false; k];
+    let n_actions = env.num_actions();
+    // Turning-only actions (Tello) cover no distance: bound the steps as well.
+    let min_step = cfg
+        .actions
+        .step_m
+        .min(cfg.actions.tello_forward_m)
+        .max(0.05);
+    let max_steps = (8.0 * max / min_step) as usize + 10;
+    for _ in 0..max_steps {
+        if done.iter().all(|d| *d) {
+            break;
+        }
+        let actions: Vec<usize> = match policy {
+            Policy::Random => (0..k).map(|_| rng.random_range(0..n_actions)).collect(),
+            Policy::Greedy(model) => {
+                let frames: Vec<&[u8]> = (0..k).map(|i| env.observation(i)).collect();
+                let q = model
+                    .forward(frames_to_tensor(&frames, w as usize, h as usize, &device))
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+                (0..k)
+                    .map(|i| argmax(&q[i * n_actions..(i + 1) * n_actions]))
+                    .collect()
+            }
+        };
+        let steps = env.step(&actions)?;
+        for (i, s) in steps.iter().enumerate() {
+            if done[i] {
+                continue;
+            }
+            distance[i] = s.episode_m.min(max);
+            if s.done {
+                done[i] = true;
+            } else if s.episode_m >= max {
+                done[i] = true;
+                capped[i] = true;
+            }
+        }
+    }
+    Ok(MsfResult::from(distance, capped))
+}

@@ -1,0 +1,174 @@
+//! A run's directory: the resolved config, the weights, the run state (for `--resume`) and
+//! metrics as JSON lines. Everything needed to regenerate its tables and plots.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::config::Config;
+use crate::model::TrainType;
+use crate::rl::EpisodeRecord;
+
+pub const WEIGHTS: &str = "weights.safetensors";
+const STATE: &str = "state.json";
+const CONFIG: &str = "config.toml";
+const EPISODES: &str = "episodes.jsonl";
+const STEPS: &str = "steps.jsonl";
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RunState {
+    /// "meta" or "finetune".
+    pub phase: String,
+    pub train_type: TrainType,
+    pub envs: Vec<String>,
+    pub step: u64,
+    pub episodes: u64,
+    pub finished: bool,
+    /// Wall-clock seconds spent training (summed over resumes).
+    pub train_s: f64,
+    /// Moving-average return over the last `return_window` episodes at the end.
+    pub final_return_ma: Option<f32>,
+    /// Why training stopped: "budget", "threshold", "interrupted".
+    pub stop_reason: String,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct EpisodeLine {
+    pub episode: u64,
+    pub step: u64,
+    #[serde(rename = "return")]
+    pub ret: f32,
+    pub distance_m: f32,
+    pub steps: u32,
+    pub env: String,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct StepLine {
+    pub step: u64,
+    pub loss: Option<f32>,
+    pub greedy: f32,
+    pub steps_per_s: f32,
+    pub return_ma: Option<f32>,
+}
+
+pub struct RunDir {
+    pub path: PathBuf,
+}
+
+impl RunDir {
+    /// A new run; an existing unfinished run is an error unless `resume` (then it continues).
+    pub fn open(path: &Path, cfg: &Config, resume: bool) -> Result<(RunDir, Option<RunState>)> {
+        let dir = RunDir {
+            path: path.to_path_buf(),
+        };
+        let state = dir.state().ok();
+        match (&state, resume) {
+            (Some(s), false) if !s.finished => {
+                bail!("{} holds an unfinished run (step {}): pass --resume to continue it, or choose another --out", path.display(), s.step)
+            }
+            (Some(_), false) => bail!(
+                "{} already holds a finished run; choose another --out or delete it",
+                path.display()
+            ),
+            (None, true) if path.join(WEIGHTS).exists() => bail!(
+                "{} has weights but no run state; cannot resume",
+                path.display()
+            ),
+            _ => {}
+        }
+        std::fs::create_dir_all(path)
+            .with_context(|| format!("cannot create run directory {}", path.display()))?;
+        if state.is_none() {
+            std::fs::write(path.join(CONFIG), cfg.to_toml()?)
+                .context("writing the resolved config")?;
+            for f in [EPISODES, STEPS] {
+                let _ = std::fs::remove_file(path.join(f));
+            }
+        }
+        Ok((dir, state))
+    }
+
+    pub fn weights(&self) -> PathBuf {
+        self.path.join(WEIGHTS)
+    }
+
+    pub fn state(&self) -> Result<RunState> {
+        let p = self.path.join(STATE);
+        let text = std::fs::read_to_string(&p)
+            .with_context(|| format!("no run state at {}", p.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("corrupt run state {}", p.display()))
+    }
+
+    /// Written beside and renamed, so a crash never leaves a half-written state.
+    pub fn save_state(&self, s: &RunState) -> Result<()> {
+        let tmp = self.path.join(format!("{STATE}.tmp"));
+        std::fs::write(&tmp, serde_json::to_string_pretty(s)?)?;
+        std::fs::rename(&tmp, self.path.join(STATE)).context("saving the run state")
+    }
+
+    pub fn config(&self) -> Result<Config> {
+        let p = self.path.join(CONFIG);
+        let text = std::fs::read_to_string(&p)
+            .with_context(|| format!("no config in run {}", self.path.display()))?;
+        Config::from_toml(&text, &[]).with_context(|| format!("in {}", p.display()))
+    }
+
+    fn append(&self, file: &str, line: &impl Serialize) -> Result<()> {
+        let mut f = OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.path.join(file))?;
+        writeln!(f, "{}", serde_json::to_string(line)?)?;
+        Ok(())
+    }
+
+    pub fn log_episode(&self, e: &EpisodeRecord, env: &str) -> Result<()> {
+        self.append(
+            EPISODES,
+            &EpisodeLine {
+                episode: e.episode,
+                step: e.step,
+                ret: e.ret,
+                distance_m: e.distance_m,
+                steps: e.steps,
+                env: env.to_string(),
+            },
+        )
+    }
+
+    pub fn log_step(&self, s: &StepLine) -> Result<()> {
+        self.append(STEPS, s)
+    }
+
+    pub fn episodes(&self) -> Result<Vec<EpisodeLine>> {
+        read_lines(&self.path.join(EPISODES))
+    }
+}
+
+fn read_lines<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
+    let Ok(f) = File::open(path) else {
+        return Ok(vec![]);
+    };
+    BufReader::new(f)
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            let l = l?;
+            serde_json::from_str(&l)
+                .with_context(|| format!("{}:{}: bad metrics line", path.display(), i + 1))
+        })
+        .collect()
+}
+
+/// Mean of the last `n` values.
+pub fn moving_average(values: &[f32], n: usize) -> Option<f32> {
+    if values.is_empty() || n == 0 {
+        return None;
+    }
+    let tail = &values[values.len().saturating_sub(n)..];
+    Some(tail.iter().sum::<f32>() / tail.len() as f32)
+}

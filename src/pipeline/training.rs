@@ -1,0 +1,251 @@
+//! One training phase, the loop both `train-meta` and `finetune` run: Algorithm 1 over one or
+//! several environments, with checkpoints, metrics, Ctrl-C and `--resume`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::interrupt;
+use super::run_dir::{moving_average, RunDir, RunState, StepLine};
+use crate::config::Config;
+use crate::env::{SimEnv, SimEnvBuilder};
+use crate::model::{self, AlexNetDuel, CheckpointHeader, NetSpec, TrainType};
+use crate::rl::{Learner, Trainer};
+use crate::sim::Library;
+
+/// Where a phase's initial weights come from.
+#[derive(Debug, Clone)]
+pub enum InitWeights {
+    /// Seeded random initialisation (plus `model.conv_weights` when configured).
+    Random,
+    /// A checkpoint, e.g. the meta weights.
+    Checkpoint(PathBuf),
+}
+
+#[derive(Debug, Clone)]
+pub struct Phase {
+    /// "meta" or "finetune".
+    pub name: String,
+    pub envs: Vec<String>,
+    pub train_type: TrainType,
+    pub steps: u64,
+    /// Switch environments every this many steps (0: never).
+    pub switch_every: u64,
+    pub drones: usize,
+    pub checkpoint_every: u64,
+    /// Stop once the moving-average return reaches this (lastK against e2e).
+    pub threshold: Option<f32>,
+    pub return_window: usize,
+    pub init: InitWeights,
+    pub resume: bool,
+}
+
+pub fn load_model(cfg: &Config, path: &Path) -> Result<(AlexNetDuel, CheckpointHeader)> {
+    let spec = NetSpec::from_config(cfg)?;
+    let device = model::device_for(&cfg.model.backend)?;
+    model::load(path, &spec, &device)
+}
+
+pub fn header(cfg: &Config, spec: &NetSpec, tt: TrainType, step: u64) -> CheckpointHeader {
+    CheckpointHeader {
+        preset: cfg.preset.clone(),
+        actions: spec.actions,
+        train_type: tt,
+        net: spec.clone(),
+        step,
+    }
+}
+
+fn initial_model(cfg: &Config, spec: &NetSpec, init: &InitWeights) -> Result<AlexNetDuel> {
+    let device = model::device_for(&cfg.model.backend)?;
+    match init {
+        InitWeights::Random => {
+            let mut m = AlexNetDuel::init(spec, cfg.seed, &device);
+            if let Some(p) = &cfg.model.conv_weights {
+                let n = model::load_conv_weights(&mut m, p)?;
+                tracing::info!("loaded {n} convolution tensors from {}", p.display());
+            }
+            Ok(m)
+        }
+        InitWeights::Checkpoint(p) => Ok(model::load(p, spec, &device)
+            .with_context(|| format!("loading initial weights {}", p.display()))?
+            .0),
+    }
+}
+
+fn world_at(step: u64, switch_every: u64, worlds: usize) -> usize {
+    if switch_every == 0 {
+        0
+    } else {
+        ((step / switch_every) as usize) % worlds
+    }
+}
+
+/// Runs (or resumes) a phase into `out`; returns its final state.
+pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
+    interrupt::install();
+    let (dir, prior) = RunDir::open(out, cfg, phase.resume)?;
+    let spec = NetSpec::from_config(cfg)?;
+    let lib = Library::load(&cfg.library.env_dirs)?;
+    let names: Vec<&str> = phase.envs.iter().map(|s| s.as_str()).collect();
+    let mut env: SimEnv = SimEnvBuilder::new(cfg, &lib, &names)?
+        .agents(phase.drones)
+        .build()?;
+    let model = match &prior {
+        Some(_) => {
+            model::load(
+                &dir.weights(),
+                &spec,
+                &model::device_for(&cfg.model.backend)?,
+            )?
+            .0
+        }
+        None => initial_model(cfg, &spec, &phase.init)?,
+    };
+    let device = model::device_for(&cfg.model.backend)?;
+    let learner = Learner::new(model, spec.clone(), phase.train_type, &cfg.rl, &device)?;
+    let mut trainer = Trainer::new(learner, &cfg.rl, &env, cfg.seed)?;
+    let mut state = prior.clone().unwrap_or(RunState {
+        phase: phase.name.clone(),
+        train_type: phase.train_type,
+        envs: phase.envs.clone(),
+        step: 0,
+        episodes: 0,
+        finished: false,
+        train_s: 0.0,
+        final_return_ma: None,
+        stop_reason: String::new(),
+    });
+    let mut returns: Vec<f32> = dir.episodes()?.iter().map(|e| e.ret).collect();
+    if prior.is_some() {
+        trainer.step = state.step;
+        trainer.episodes = state.episodes;
+        tracing::warn!(
+            "resuming {} at step {}: the replay is not checkpointed and refills from empty",
+            out.display(),
+            state.step
+        );
+    }
+    let w0 = world_at(trainer.step, phase.switch_every, env.world_count());
+    env.switch_world(w0)?;
+    trainer.set_context(w0, &env)?;
+
+    let bar = ProgressBar::new(phase.steps);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{elapsed_precise}<{eta_precise}] {wide_bar} {pos}/{len} {msg}",
+        )
+        .expect("valid template"),
+    );
+    bar.set_prefix(format!("{} {}", phase.name, phase.train_type));
+    bar.set_position(trainer.step);
+    let started = Instant::now();
+    let prior_train_s = state.train_s;
+    let (mut window_start, mut window_step) = (Instant::now(), trainer.step);
+    let mut last_loss = None;
+    state.stop_reason = "budget".into();
+    while trainer.step < phase.steps {
+        if interrupt::requested() {
+            state.stop_reason = "interrupted".into();
+            break;
+        }
+        let w = world_at(trainer.step, phase.switch_every, env.world_count());
+        if w != env.current_world() {
+            env.switch_world(w)?;
+            trainer.set_context(w, &env)?;
+        }
+        let report = trainer.step(&mut env)?;
+        last_loss = report.loss.or(last_loss);
+        for e in &report.episodes {
+            dir.log_episode(e, &phase.envs[e.context])?;
+            returns.push(e.ret);
+        }
+        let ma = moving_average(&returns, phase.return_window);
+        if let (Some(t), Some(m)) = (phase.threshold, ma) {
+            if returns.len() >= phase.return_window && m >= t && !report.episodes.is_empty() {
+                state.stop_reason = "threshold".into();
+                break;
+            }
+        }
+        if trainer.step % 200 == 0 {
+            let sps = (trainer.step - window_step) as f32
+                / window_start.elapsed().as_secs_f32().max(1e-6);
+            (window_start, window_step) = (Instant::now(), trainer.step);
+            dir.log_step(&StepLine {
+                step: trainer.step,
+                loss: last_loss,
+                greedy: report.greedy,
+                steps_per_s: sps,
+                return_ma: ma,
+            })?;
+            bar.set_message(format!(
+                "{sps:.0} steps/s, return {:.2}, greedy {:.2}",
+                ma.unwrap_or(0.0),
+                report.greedy
+            ));
+        }
+        bar.set_position(trainer.step);
+        if trainer.step % phase.checkpoint_every == 0 {
+            checkpoint(
+                cfg,
+                &spec,
+                &dir,
+                &trainer,
+                &mut state,
+                prior_train_s + started.elapsed().as_secs_f64(),
+                false,
+                &returns,
+                phase,
+            )?;
+        }
+    }
+    bar.finish_and_clear();
+    let done = state.stop_reason != "interrupted";
+    checkpoint(
+        cfg,
+        &spec,
+        &dir,
+        &trainer,
+        &mut state,
+        prior_train_s + started.elapsed().as_secs_f64(),
+        done,
+        &returns,
+        phase,
+    )?;
+    tracing::info!(
+        "{} {}: {} steps, {} episodes, stopped by {}",
+        phase.name,
+        phase.train_type,
+        state.step,
+        state.episodes,
+        state.stop_reason
+    );
+    Ok(state)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn checkpoint(
+    cfg: &Config,
+    spec: &NetSpec,
+    dir: &RunDir,
+    trainer: &Trainer,
+    state: &mut RunState,
+    train_s: f64,
+    finished: bool,
+    returns: &[f32],
+    phase: &Phase,
+) -> Result<()> {
+    model::save(
+        trainer.learner.model(),
+        &header(cfg, spec, phase.train_type, trainer.step),
+        &dir.weights(),
+    )?;
+    state.step = trainer.step;
+    state.episodes = trainer.episodes;
+    state.finished = finished;
+    state.train_s = train_s;
+    state.final_return_ma = moving_average(returns, phase.return_window);
+    dir.save_state(state)
+}

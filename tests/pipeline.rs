@@ -1,0 +1,232 @@
+//! The transfer pipeline end to end on the tiny preset: train-meta, finetune per train type,
+//! eval-msf, Ctrl-C and --resume, and bad checkpoints.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use navrl::config::Config;
+use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
+use navrl::pipeline::commands::{self, FinetuneArgs};
+use navrl::pipeline::msf;
+use navrl::sim::Library;
+
+fn tiny(extra: &[&str]) -> Config {
+    let mut o: Vec<String> = vec![
+        "meta.steps=120".into(),
+        "meta.switch_every=40".into(),
+        "finetune.steps=80".into(),
+        "camera.renderer=cpu".into(),
+    ];
+    o.extend(extra.iter().map(|s| s.to_string()));
+    Config::load("tiny", &o).unwrap()
+}
+
+fn weights(m: &AlexNetDuel) -> Vec<Vec<f32>> {
+    let mut out: Vec<Vec<f32>> = m
+        .convs
+        .iter()
+        .map(|c| c.weight.val().into_data().try_to_vec::<f32>().unwrap())
+        .collect();
+    for (a, v) in m.adv.iter().zip(&m.val) {
+        out.push(a.weight.val().into_data().try_to_vec::<f32>().unwrap());
+        out.push(v.weight.val().into_data().try_to_vec::<f32>().unwrap());
+    }
+    out
+}
+
+fn load(cfg: &Config, dir: &Path) -> AlexNetDuel {
+    model::load(
+        &dir.join("weights.safetensors"),
+        &NetSpec::from_config(cfg).unwrap(),
+        &model::device_for("flex").unwrap(),
+    )
+    .unwrap()
+    .0
+}
+
+#[test]
+fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tiny(&[]);
+    let meta = tmp.path().join("meta");
+    let s = commands::train_meta(&cfg, &meta, false).unwrap();
+    assert!(s.finished && s.step == 120 && s.episodes > 0, "{s:?}");
+    let meta_w = weights(&load(&cfg, &meta));
+    for tt in ["e2e", "last4", "last3", "last2"] {
+        let tt: TrainType = tt.parse().unwrap();
+        let out = tmp.path().join(tt.to_string());
+        let args = FinetuneArgs {
+            meta: &meta,
+            env: "condo",
+            train_type: tt,
+            out: &out,
+            resume: false,
+            threshold_from: None,
+        };
+        let s = commands::finetune(&cfg, &args).unwrap();
+        assert!(s.finished, "{tt}: {s:?}");
+        let w = weights(&load(&cfg, &out));
+        // Layers in order: 5 convs, then (fc_a, fc_v) for fc6..fc10.
+        let frozen = match tt.frozen_fc_levels() {
+            None => 0,
+            Some(cut) => 5 + 2 * cut,
+        };
+        for (i, (a, b)) in w.iter().zip(&meta_w).enumerate() {
+            if i < frozen {
+                assert_eq!(a, b, "{tt}: tensor {i} is frozen and must be bit-identical");
+            } else {
+                assert_ne!(a, b, "{tt}: tensor {i} trains and must change");
+            }
+        }
+    }
+    let r = commands::msf_of(&cfg, Some(&tmp.path().join("last2")), "condo", 4).unwrap();
+    assert_eq!(r.distances.len(), 4);
+    assert!(r
+        .distances
+        .iter()
+        .all(|d| *d >= 0.0 && *d <= cfg.eval.max_distance_m));
+}
+
+#[test]
+fn msf_starts_are_fixed_by_environment_and_seed() {
+    let cfg = tiny(&[]);
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let a = msf::msf_starts(&cfg, &lib, "twisty", 10).unwrap();
+    assert_eq!(a.len(), 10);
+    assert_eq!(a, msf::msf_starts(&cfg, &lib, "twisty", 10).unwrap());
+    assert_eq!(
+        &a[..4],
+        lib.get("twisty")
+            .unwrap()
+            .starts
+            .iter()
+            .map(|s| navrl::sim::DronePose {
+                pos: navrl::sim::Vec3::new(s.x, s.y, 1.2),
+                yaw: s.yaw_deg.to_radians()
+            })
+            .collect::<Vec<_>>()
+            .as_slice()
+    );
+}
+
+#[test]
+fn bad_or_mismatched_meta_weights_are_rejected_with_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tiny(&[]);
+    let out = tmp.path().join("ft");
+    let missing = tmp.path().join("nothing");
+    let args = FinetuneArgs {
+        meta: &missing,
+        env: "condo",
+        train_type: TrainType::Last(2),
+        out: &out,
+        resume: false,
+        threshold_from: None,
+    };
+    let e = format!("{:#}", commands::finetune(&cfg, &args).unwrap_err());
+    assert!(e.contains("no meta weights"), "{e}");
+
+    let corrupt = tmp.path().join("corrupt");
+    std::fs::create_dir_all(&corrupt).unwrap();
+    std::fs::write(
+        corrupt.join("weights.safetensors"),
+        [1u8, 0, 0, 0, 0, 0, 0, 0, b'{'],
+    )
+    .unwrap();
+    let args = FinetuneArgs {
+        meta: &corrupt,
+        ..args
+    };
+    let e = format!("{:#}", commands::finetune(&cfg, &args).unwrap_err());
+    assert!(e.contains("corrupt") || e.contains("truncated"), "{e}");
+
+    // Meta weights of the 3-action Tello network do not fit the 25-action grid.
+    let tello = tiny(&["actions.kind=tello", "meta.steps=10"]);
+    let meta3 = tmp.path().join("meta3");
+    commands::train_meta(&tello, &meta3, false).unwrap();
+    let args = FinetuneArgs {
+        meta: &meta3,
+        out: &tmp.path().join("ft2"),
+        ..args
+    };
+    let e = format!("{:#}", commands::finetune(&cfg, &args).unwrap_err());
+    assert!(e.contains("3 actions") && e.contains("25"), "{e}");
+}
+
+fn state(dir: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.join("state.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+#[test]
+fn ctrl_c_saves_and_resume_finishes_the_run() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("meta");
+    let args = |resume: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_navrl"));
+        c.args([
+            "train-meta",
+            "-c",
+            "tiny",
+            "--set",
+            "meta.steps=100000",
+            "--set",
+            "meta.checkpoint_every=50",
+            "--set",
+            "camera.renderer=cpu",
+            "--out",
+        ])
+        .arg(&out);
+        if resume {
+            c.arg("--resume");
+        }
+        c
+    };
+    let mut child = args(false).spawn().unwrap();
+    let t0 = Instant::now();
+    while state(&out).is_none_or(|s| s["step"].as_u64().unwrap_or(0) < 50) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(240),
+            "no checkpoint within 240 s"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // SAFETY: plain kill(2) on our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let status = child.wait().unwrap();
+    assert!(
+        status.success(),
+        "Ctrl-C must save and exit cleanly: {status:?}"
+    );
+    let s = state(&out).unwrap();
+    assert_eq!(s["finished"], false);
+    assert_eq!(s["stop_reason"], "interrupted");
+    let interrupted_at = s["step"].as_u64().unwrap();
+    assert!(interrupted_at >= 50);
+
+    // Without --resume the unfinished run is not overwritten.
+    let o = args(false).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"));
+
+    let o = Command::new(env!("CARGO_BIN_EXE_navrl"))
+        .args([
+            "train-meta",
+            "-c",
+            "tiny",
+            "--set",
+            &format!("meta.steps={}", interrupted_at + 30),
+            "--set",
+            "camera.renderer=cpu",
+            "--resume",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = state(&out).unwrap();
+    assert_eq!(s["finished"], true);
+    assert_eq!(s["step"].as_u64().unwrap(), interrupted_at + 30);
+}
