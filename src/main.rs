@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use navrl::config::Config;
 use navrl::model::TrainType;
-use navrl::pipeline::{commands, model_info, sim_tools};
+use navrl::pipeline::{commands, model_info, profile, sim_tools};
 
 #[derive(Parser)]
 #[command(
@@ -108,6 +108,28 @@ enum Command {
         out: PathBuf,
         #[arg(long)]
         resume: bool,
+    },
+    /// The compute-cost table per train type (paper's path and navrl's cached path).
+    Profile {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        /// Training iterations per case (the paper: K = 500).
+        #[arg(long, default_value_t = 500)]
+        iterations: usize,
+        #[arg(long, default_value = "runs/profile")]
+        out: PathBuf,
+    },
+    /// One profile case in its own process (used by `profile`; prints JSON).
+    #[command(hide = true)]
+    ProfileCase {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        #[arg(long)]
+        train_type: String,
+        #[arg(long)]
+        iterations: usize,
+        #[arg(long)]
+        cached: bool,
     },
     /// Fly a list of actions from a start pose; writes the frames as a GIF (or a PNG strip).
     Drive {
@@ -222,6 +244,29 @@ fn run(cli: Cli) -> Result<()> {
             resume,
         } => {
             print!("{}", commands::pipeline(&cfg.load()?, &out, &env, resume)?);
+        }
+        Command::Profile {
+            cfg,
+            iterations,
+            out,
+        } => {
+            print!(
+                "{}",
+                profile::profile(&cfg.config, &cfg.overrides, iterations, &out)?
+            );
+            println!(
+                "\nwrote {}/profile.md, profile.csv and profile.png",
+                out.display()
+            );
+        }
+        Command::ProfileCase {
+            cfg,
+            train_type,
+            iterations,
+            cached,
+        } => {
+            let r = profile::run_case(&cfg.load()?, train_type.parse()?, cached, iterations)?;
+            println!("{}", serde_json::to_string(&r)?);
         }
         Command::Drive {
             cfg,

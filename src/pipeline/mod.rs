@@ -5,6 +5,8 @@ pub mod commands;
 pub mod interrupt;
 pub mod model_info;
 pub mod msf;
+pub mod plot;
+pub mod profile;
 pub mod run_dir;
 pub mod sim_tools;
 pub mod training;
