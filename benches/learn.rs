@@ -7,25 +7,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use navrl::config::Config;
 use navrl::model::{device_for, AlexNetDuel, NetSpec, TrainType};
 use navrl::rl::{Batch, Learner, Replay, ReplayConfig, Transition};
-use rand::{Rng, SeedableRng};
-
-fn batch_for(learner: &Learner, spec: &NetSpec, n: usize) -> Batch {
-    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
-    let fb = 3 * spec.input[0] * spec.input[1];
-    let mut b = Batch::default();
-    b.states = (0..n * fb).map(|_| rng.random()).collect();
-    b.next_states = (0..n * fb).map(|_| rng.random()).collect();
-    let s: Vec<&[u8]> = b.states.chunks(fb).collect();
-    b.features = learner.evaluate(&s).unwrap().features;
-    let s2: Vec<&[u8]> = b.next_states.chunks(fb).collect();
-    b.next_features = learner.evaluate(&s2).unwrap().features;
-    b.slots = (0..n).collect();
-    b.weights = vec![1.0; n];
-    b.actions = (0..n).map(|i| (i % spec.actions) as u16).collect();
-    b.rewards = vec![0.5; n];
-    b.not_done = vec![1.0; n];
-    b
-}
+use rand::SeedableRng;
 
 fn bench_train_step(c: &mut Criterion) {
     let mut presets = vec!["cpu"];
@@ -58,7 +40,7 @@ fn bench_train_step(c: &mut Criterion) {
                     &dev,
                 )
                 .unwrap();
-                let batch = batch_for(&learner, &spec, 32);
+                let batch = learner.synthetic_batch(32, 1).unwrap();
                 let path = if cached { "cached" } else { "full" };
                 g.bench_function(BenchmarkId::new(tt.to_string(), path), |b| {
                     b.iter(|| learner.train_step(&batch).unwrap())

@@ -7,7 +7,7 @@ use std::sync::Arc;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use navrl::config::Config;
 use navrl::env::{Environment, SimEnvBuilder};
-use navrl::render::{make_renderer, Renderer};
+use navrl::render::make_renderer;
 use navrl::sim::{DronePose, Library, TextureSet, World};
 
 fn cfg() -> Config {

@@ -60,6 +60,10 @@ pub struct FinetuneConfig {
     /// Drones flying at once.
     pub drones: usize,
     pub checkpoint_every: u64,
+    /// Exploration of the online phase, which starts from trained weights: random steps
+    /// before training, and the step at which the greedy probability saturates.
+    pub wait_before_train: u64,
+    pub epsilon_saturation: u64,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use navrl::config::Config;
 use navrl::model::TrainType;
-use navrl::pipeline::{commands, model_info, profile, sim_tools};
+use navrl::pipeline::{commands, model_info, profile, report, sim_tools};
 
 #[derive(Parser)]
 #[command(
@@ -108,6 +108,13 @@ enum Command {
         out: PathBuf,
         #[arg(long)]
         resume: bool,
+    },
+    /// Regenerate a run's (or a folder of runs') tables and return plots from its files.
+    Report {
+        dir: PathBuf,
+        /// Moving-average window over episodes.
+        #[arg(long, default_value_t = 20)]
+        window: usize,
     },
     /// The compute-cost table per train type (paper's path and navrl's cached path).
     Profile {
@@ -244,6 +251,10 @@ fn run(cli: Cli) -> Result<()> {
             resume,
         } => {
             print!("{}", commands::pipeline(&cfg.load()?, &out, &env, resume)?);
+        }
+        Command::Report { dir, window } => {
+            print!("{}", report::report(&dir, window)?);
+            println!("wrote {}/report.md and returns.png", dir.display());
         }
         Command::Profile {
             cfg,

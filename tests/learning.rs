@@ -31,24 +31,8 @@ fn params(m: &AlexNetDuel) -> Vec<(String, Vec<f32>)> {
     out
 }
 
-/// A batch of random frames and transitions, as the replay would give.
-fn random_batch(spec: &NetSpec, learner: &Learner, n: usize, seed: u64) -> Batch {
-    use rand::{Rng, SeedableRng};
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let fb = 3 * spec.input[0] * spec.input[1];
-    let mut b = Batch::default();
-    b.states = (0..n * fb).map(|_| rng.random()).collect();
-    b.next_states = (0..n * fb).map(|_| rng.random()).collect();
-    let frames: Vec<&[u8]> = b.states.chunks(fb).collect();
-    b.features = learner.evaluate(&frames).unwrap().features;
-    let next: Vec<&[u8]> = b.next_states.chunks(fb).collect();
-    b.next_features = learner.evaluate(&next).unwrap().features;
-    b.slots = (0..n).collect();
-    b.weights = vec![1.0; n];
-    b.actions = (0..n).map(|i| (i % spec.actions) as u16).collect();
-    b.rewards = (0..n).map(|i| i as f32 * 0.1).collect();
-    b.not_done = (0..n).map(|i| (i % 3 != 0) as u8 as f32).collect();
-    b
+fn random_batch(_: &NetSpec, learner: &Learner, n: usize, seed: u64) -> Batch {
+    learner.synthetic_batch(n, seed).unwrap()
 }
 
 #[test]

@@ -80,6 +80,9 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
             }
         }
     }
+    let md = navrl::pipeline::report::report(tmp.path(), 5).unwrap();
+    assert_eq!(md.matches("| finetune |").count(), 4, "{md}");
+    assert!(tmp.path().join("returns.png").exists());
     let r = commands::msf_of(&cfg, Some(&tmp.path().join("last2")), "condo", 4).unwrap();
     assert_eq!(r.distances.len(), 4);
     assert!(r
@@ -229,4 +232,21 @@ fn ctrl_c_saves_and_resume_finishes_the_run() {
     let s = state(&out).unwrap();
     assert_eq!(s["finished"], true);
     assert_eq!(s["step"].as_u64().unwrap(), interrupted_at + 30);
+}
+
+#[test]
+fn profile_command_prints_the_cost_table() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_navrl"))
+        .args(["profile", "-c", "tiny", "--iterations", "3", "--out"])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(text.matches("| last2 |").count(), 2, "{text}");
+    assert!(text.contains("cached trunk") && text.contains("full forward"));
+    for f in ["profile.md", "profile.csv", "profile.png"] {
+        assert!(tmp.path().join(f).exists(), "{f}");
+    }
 }

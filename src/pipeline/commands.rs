@@ -49,6 +49,7 @@ fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
         return_window: cfg.finetune.return_window,
         init: InitWeights::Random,
         resume,
+        exploration: None,
     }
 }
 
@@ -104,6 +105,10 @@ pub fn finetune(cfg: &Config, a: &FinetuneArgs) -> Result<RunState> {
         return_window: cfg.finetune.return_window,
         init: InitWeights::Checkpoint(meta),
         resume: a.resume,
+        exploration: Some((
+            cfg.finetune.wait_before_train,
+            cfg.finetune.epsilon_saturation,
+        )),
     };
     run_phase(cfg, a.out, &phase)
 }

@@ -21,6 +21,19 @@ fn rect(img: &mut RgbImage, x0: i64, y0: i64, x1: i64, y1: i64, c: Rgb<u8>) {
     }
 }
 
+fn axes(img: &mut RgbImage, pad: i64) {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    rect(img, pad, h - pad, w - pad, h - pad + 2, AXIS);
+    rect(img, pad - 2, pad, pad, h - pad, AXIS);
+}
+
+/// A dashed horizontal line at pixel row `y`.
+fn dashed(img: &mut RgbImage, pad: i64, y: i64) {
+    for x in (pad..img.width() as i64 - pad).step_by(8) {
+        rect(img, x, y, x + 4, y + 1, AXIS);
+    }
+}
+
 /// Vertical bars of values (one colour per bar), with a baseline at 1.0 when it is in range.
 /// Labels are not rendered (no font); the caller writes them beside the picture.
 pub fn bar_chart(_title: &str, bars: &[(String, f64)]) -> RgbImage {
@@ -41,19 +54,8 @@ pub fn bar_chart(_title: &str, bars: &[(String, f64)]) -> RgbImage {
             PALETTE[i % PALETTE.len()],
         );
     }
-    rect(
-        &mut img,
-        pad,
-        h as i64 - pad,
-        w as i64 - pad,
-        h as i64 - pad + 2,
-        AXIS,
-    );
-    rect(&mut img, pad - 2, pad, pad, h as i64 - pad, AXIS);
-    let one = y_of(1.0);
-    for x in (pad..w as i64 - pad).step_by(8) {
-        rect(&mut img, x, one, x + 4, one + 1, AXIS);
-    }
+    axes(&mut img, pad);
+    dashed(&mut img, pad, y_of(1.0));
     img
 }
 
@@ -74,20 +76,9 @@ pub fn line_chart(series: &[Vec<(f64, f64)>], w: u32, h: u32) -> RgbImage {
     }
     let px = |x: f64| pad + ((x - x0) / (x1 - x0) * (w as i64 - 2 * pad) as f64) as i64;
     let py = |y: f64| h as i64 - pad - ((y - y0) / (y1 - y0) * (h as i64 - 2 * pad) as f64) as i64;
-    rect(
-        &mut img,
-        pad,
-        h as i64 - pad,
-        w as i64 - pad,
-        h as i64 - pad + 2,
-        AXIS,
-    );
-    rect(&mut img, pad - 2, pad, pad, h as i64 - pad, AXIS);
+    axes(&mut img, pad);
     if y0 < 0.0 && y1 > 0.0 {
-        let z = py(0.0);
-        for x in (pad..w as i64 - pad).step_by(8) {
-            rect(&mut img, x, z, x + 4, z + 1, AXIS);
-        }
+        dashed(&mut img, pad, py(0.0));
     }
     for (k, s) in series.iter().enumerate() {
         let c = PALETTE[k % PALETTE.len()];

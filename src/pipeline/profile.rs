@@ -10,12 +10,11 @@ use std::process::Command;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
 use crate::model::{device_for, AlexNetDuel, NetSpec, TrainType};
-use crate::rl::{Batch, Learner};
+use crate::rl::Learner;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CaseResult {
@@ -76,23 +75,7 @@ pub fn run_case(
         &rl,
         &dev,
     )?;
-    let n = rl.batch;
-    let fb = 3 * spec.input[0] * spec.input[1];
-    let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
-    let mut b = Batch {
-        states: (0..n * fb).map(|_| rng.random()).collect(),
-        next_states: (0..n * fb).map(|_| rng.random()).collect(),
-        ..Default::default()
-    };
-    let s: Vec<&[u8]> = b.states.chunks(fb).collect();
-    b.features = learner.evaluate(&s)?.features;
-    let s2: Vec<&[u8]> = b.next_states.chunks(fb).collect();
-    b.next_features = learner.evaluate(&s2)?.features;
-    b.slots = (0..n).collect();
-    b.weights = vec![1.0; n];
-    b.actions = (0..n).map(|i| (i % spec.actions) as u16).collect();
-    b.rewards = vec![0.5; n];
-    b.not_done = vec![1.0; n];
+    let b = learner.synthetic_batch(rl.batch, cfg.seed)?;
     for _ in 0..2 {
         learner.train_step(&b)?;
     }

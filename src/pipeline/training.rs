@@ -40,6 +40,8 @@ pub struct Phase {
     pub return_window: usize,
     pub init: InitWeights,
     pub resume: bool,
+    /// Exploration (wait, saturation) replacing the config's `rl` values for this phase.
+    pub exploration: Option<(u64, u64)>,
 }
 
 pub fn load_model(cfg: &Config, path: &Path) -> Result<(AlexNetDuel, CheckpointHeader)> {
@@ -86,6 +88,12 @@ fn world_at(step: u64, switch_every: u64, worlds: usize) -> usize {
 /// Runs (or resumes) a phase into `out`; returns its final state.
 pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     interrupt::install();
+    let mut cfg = cfg.clone();
+    if let Some((wait, saturation)) = phase.exploration {
+        cfg.rl.wait_before_train = wait;
+        cfg.rl.epsilon_saturation = saturation;
+    }
+    let cfg = &cfg;
     let (dir, prior) = RunDir::open(out, cfg, phase.resume)?;
     let spec = NetSpec::from_config(cfg)?;
     let lib = Library::load(&cfg.library.env_dirs)?;
@@ -142,7 +150,14 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     bar.set_prefix(format!("{} {}", phase.name, phase.train_type));
     bar.set_position(trainer.step);
     let started = Instant::now();
-    let prior_train_s = state.train_s;
+    let saver = Saver {
+        cfg,
+        spec: &spec,
+        dir: &dir,
+        phase,
+        prior_train_s: state.train_s,
+        started,
+    };
     let (mut window_start, mut window_step) = (Instant::now(), trainer.step);
     let mut last_loss = None;
     state.stop_reason = "budget".into();
@@ -188,32 +203,12 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
         }
         bar.set_position(trainer.step);
         if trainer.step % phase.checkpoint_every == 0 {
-            checkpoint(
-                cfg,
-                &spec,
-                &dir,
-                &trainer,
-                &mut state,
-                prior_train_s + started.elapsed().as_secs_f64(),
-                false,
-                &returns,
-                phase,
-            )?;
+            saver.save(&trainer, &mut state, &returns, false)?;
         }
     }
     bar.finish_and_clear();
     let done = state.stop_reason != "interrupted";
-    checkpoint(
-        cfg,
-        &spec,
-        &dir,
-        &trainer,
-        &mut state,
-        prior_train_s + started.elapsed().as_secs_f64(),
-        done,
-        &returns,
-        phase,
-    )?;
+    saver.save(&trainer, &mut state, &returns, done)?;
     tracing::info!(
         "{} {}: {} steps, {} episodes, stopped by {}",
         phase.name,
@@ -225,27 +220,34 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     Ok(state)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn checkpoint(
-    cfg: &Config,
-    spec: &NetSpec,
-    dir: &RunDir,
-    trainer: &Trainer,
-    state: &mut RunState,
-    train_s: f64,
-    finished: bool,
-    returns: &[f32],
-    phase: &Phase,
-) -> Result<()> {
-    model::save(
-        trainer.learner.model(),
-        &header(cfg, spec, phase.train_type, trainer.step),
-        &dir.weights(),
-    )?;
-    state.step = trainer.step;
-    state.episodes = trainer.episodes;
-    state.finished = finished;
-    state.train_s = train_s;
-    state.final_return_ma = moving_average(returns, phase.return_window);
-    dir.save_state(state)
+/// Writes the weights and the run state; train time adds up over resumes.
+struct Saver<'a> {
+    cfg: &'a Config,
+    spec: &'a NetSpec,
+    dir: &'a RunDir,
+    phase: &'a Phase,
+    prior_train_s: f64,
+    started: Instant,
+}
+
+impl Saver<'_> {
+    fn save(
+        &self,
+        trainer: &Trainer,
+        state: &mut RunState,
+        returns: &[f32],
+        finished: bool,
+    ) -> Result<()> {
+        model::save(
+            trainer.learner.model(),
+            &header(self.cfg, self.spec, self.phase.train_type, trainer.step),
+            &self.dir.weights(),
+        )?;
+        state.step = trainer.step;
+        state.episodes = trainer.episodes;
+        state.finished = finished;
+        state.train_s = self.prior_train_s + self.started.elapsed().as_secs_f64();
+        state.final_return_ma = moving_average(returns, self.phase.return_window);
+        self.dir.save_state(state)
+    }
 }

@@ -228,6 +228,31 @@ impl Learner {
         })
     }
 
+    /// A replay-like batch of `n` random frames (and their trunk features when caching), for
+    /// profiling and tests: the same shapes and work as a sampled batch.
+    pub fn synthetic_batch(&self, n: usize, seed: u64) -> Result<Batch> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let fb = 3 * self.spec.input[0] * self.spec.input[1];
+        let mut b = Batch {
+            states: (0..n * fb).map(|_| rng.random()).collect(),
+            next_states: (0..n * fb).map(|_| rng.random()).collect(),
+            ..Default::default()
+        };
+        b.features = self
+            .evaluate(&b.states.chunks(fb).collect::<Vec<_>>())?
+            .features;
+        b.next_features = self
+            .evaluate(&b.next_states.chunks(fb).collect::<Vec<_>>())?
+            .features;
+        b.slots = (0..n).collect();
+        b.weights = vec![1.0; n];
+        b.actions = (0..n).map(|i| (i % self.spec.actions) as u16).collect();
+        b.rewards = (0..n).map(|i| i as f32 * 0.1).collect();
+        b.not_done = (0..n).map(|i| (i % 3 != 0) as u8 as f32).collect();
+        Ok(b)
+    }
+
     /// Copies the online network into the target network.
     pub fn sync_target(&mut self) {
         self.target = self.inference.clone();
