@@ -267,10 +267,14 @@ impl Environment for SimEnv {
                 self.actions.len()
             );
         }
-        let place = &mut self.places[self.current];
-        let mut collisions = Vec::with_capacity(k);
-        let mut moved = Vec::with_capacity(k);
-        for (agent, &a) in place.agents.iter_mut().zip(actions) {
+        // A drone that collided ends its episode whatever its camera sees: reset it before
+        // rendering, so the batch already holds its new episode's first frame. Only crashes
+        // the depth image reveals (C below the threshold) need a second, smaller render.
+        let mut steps = Vec::with_capacity(k);
+        let mut collided = vec![false; k];
+        for (i, &a) in actions.iter().enumerate() {
+            let place = &mut self.places[self.current];
+            let agent = &mut place.agents[i];
             let m = self.actions.motion(a, &mut agent.rng);
             let yaw = agent.pose.yaw + m.yaw_delta;
             let delta = Vec3::new(
@@ -281,14 +285,26 @@ impl Environment for SimEnv {
             let out = self.drone.step(&place.world, agent.pose, yaw, delta);
             agent.pose = out.pose;
             agent.episode_m += out.horizontal_m;
-            collisions.push(out.collision);
-            moved.push(out.horizontal_m);
+            let crash = out.collision.map(Crash::Collision);
+            steps.push(Step {
+                reward: -1.0,
+                done: crash.is_some(),
+                crash,
+                distance_m: out.horizontal_m,
+                episode_m: agent.episode_m,
+            });
+            if crash.is_some() {
+                collided[i] = true;
+                self.reset_agent(i);
+            }
         }
         self.render_current()?;
         let (w, h) = self.frame_size();
-        let mut steps = Vec::with_capacity(k);
         let mut ended = vec![];
-        for i in 0..k {
+        for (i, step) in steps.iter_mut().enumerate() {
+            if collided[i] {
+                continue;
+            }
             let c = centre_depth(
                 &self.frames[i].depth,
                 w as usize,
@@ -296,24 +312,11 @@ impl Environment for SimEnv {
                 &self.reward,
                 &mut self.scratch,
             );
-            let (mut reward, too_close) = depth_reward(c, &self.reward);
-            let crash = match collisions[i] {
-                Some(col) => {
-                    reward = -1.0;
-                    Some(Crash::Collision(col))
-                }
-                None if too_close => Some(Crash::TooClose),
-                None => None,
-            };
-            let done = crash.is_some();
-            steps.push(Step {
-                reward,
-                done,
-                crash,
-                distance_m: moved[i],
-                episode_m: self.places[self.current].agents[i].episode_m,
-            });
-            if done {
+            let (reward, too_close) = depth_reward(c, &self.reward);
+            step.reward = reward;
+            if too_close {
+                step.done = true;
+                step.crash = Some(Crash::TooClose);
                 ended.push(i);
             }
         }

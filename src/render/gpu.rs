@@ -550,15 +550,13 @@ impl Renderer for GpuRenderer {
                     let crow = &color[off..off + w as usize * 4];
                     let drow = &depth[off..off + w as usize * 4];
                     let base = y * w as usize;
-                    for x in 0..w as usize {
-                        frame.rgb[(base + x) * 3..(base + x) * 3 + 3]
-                            .copy_from_slice(&crow[x * 4..x * 4 + 3]);
-                        frame.depth[base + x] = f32::from_le_bytes([
-                            drow[x * 4],
-                            drow[x * 4 + 1],
-                            drow[x * 4 + 2],
-                            drow[x * 4 + 3],
-                        ]);
+                    let rgb = &mut frame.rgb[base * 3..(base + w as usize) * 3];
+                    for (dst, src) in rgb.chunks_exact_mut(3).zip(crow.chunks_exact(4)) {
+                        dst.copy_from_slice(&src[..3]);
+                    }
+                    let d = &mut frame.depth[base..base + w as usize];
+                    for (dst, src) in d.iter_mut().zip(drow.chunks_exact(4)) {
+                        *dst = f32::from_le_bytes([src[0], src[1], src[2], src[3]]);
                     }
                 }
             }
