@@ -97,6 +97,9 @@ enum Command {
         env: String,
         #[arg(long)]
         starts: Option<usize>,
+        /// Also record the flight from start 0 as a GIF (frame, Q heat map, trajectory).
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
     /// The main job: train-meta, finetune e2e and last2, eval-msf, and a comparison table.
     Pipeline {
@@ -228,6 +231,7 @@ fn run(cli: Cli) -> Result<()> {
             run,
             env,
             starts,
+            record,
         } => {
             let config = cfg.load()?;
             let n = starts.unwrap_or(config.eval.starts);
@@ -243,6 +247,13 @@ fn run(cli: Cli) -> Result<()> {
                 "{}",
                 commands::msf_line("random", &commands::msf_of(&config, None, &env, n)?)
             );
+            if let Some(gif) = record {
+                let weights = run.join("weights.safetensors");
+                let (model, _) = navrl::pipeline::training::load_model(&config, &weights)?;
+                let (d, steps) =
+                    navrl::pipeline::record::record_flight(&config, &env, &model, 0, 2000, &gif)?;
+                println!("recorded {steps} steps ({d:.1} m) to {}", gif.display());
+            }
         }
         Command::Pipeline {
             cfg,

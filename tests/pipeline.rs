@@ -83,6 +83,24 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
     let md = navrl::pipeline::report::report(tmp.path(), 5).unwrap();
     assert_eq!(md.matches("| finetune |").count(), 4, "{md}");
     assert!(tmp.path().join("returns.png").exists());
+    let gif = tmp.path().join("flight.gif");
+    let (_, steps) = navrl::pipeline::record::record_flight(
+        &cfg,
+        "condo",
+        &load(&cfg, &tmp.path().join("last2")),
+        0,
+        30,
+        &gif,
+    )
+    .unwrap();
+    use image::AnimationDecoder;
+    let frames = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+        std::fs::File::open(&gif).unwrap(),
+    ))
+    .unwrap()
+    .into_frames()
+    .count();
+    assert_eq!(frames, steps, "one GIF frame per step");
     let r = commands::msf_of(&cfg, Some(&tmp.path().join("last2")), "condo", 4).unwrap();
     assert_eq!(r.distances.len(), 4);
     assert!(r

@@ -7,6 +7,7 @@ pub mod model_info;
 pub mod msf;
 pub mod plot;
 pub mod profile;
+pub mod record;
 pub mod report;
 pub mod run_dir;
 pub mod sim_tools;

@@ -1,0 +1,125 @@
+//! Episode recordings: the camera frame beside the Q-value heat map over the action grid (as
+//! in the paper's appendix figure) and a top-down map with the trajectory so far, as a GIF.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use image::codecs::gif::{GifEncoder, Repeat};
+use image::imageops::{self, FilterType};
+use image::{Delay, Rgb, RgbImage};
+
+use crate::config::Config;
+use crate::env::{Environment, SimEnvBuilder};
+use crate::model::{frames_to_tensor, AlexNetDuel};
+use crate::render::{depth_to_rgb, top_down_map};
+use crate::rl::argmax;
+use crate::sim::{DronePose, Library};
+
+/// The Q-values as a grid of cells (rows x cols = the action grid), warm = high; the chosen
+/// action is framed in white.
+fn heat_map(q: &[f32], rows: usize, cols: usize, size: u32) -> RgbImage {
+    let (lo, hi) = q
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    let best = argmax(q);
+    let (cw, ch) = (size / cols as u32, size / rows as u32);
+    let mut img = RgbImage::new(cw * cols as u32, ch * rows as u32);
+    for (a, &v) in q.iter().enumerate() {
+        let t = if hi > lo { (v - lo) / (hi - lo) } else { 0.5 };
+        let c = Rgb(depth_to_rgb(1.0 - t, 1.0));
+        let (x0, y0) = ((a % cols) as u32 * cw, (a / cols) as u32 * ch);
+        for y in y0..y0 + ch {
+            for x in x0..x0 + cw {
+                let edge =
+                    a == best && (x < x0 + 2 || y < y0 + 2 || x + 2 >= x0 + cw || y + 2 >= y0 + ch);
+                img.put_pixel(x, y, if edge { Rgb([255, 255, 255]) } else { c });
+            }
+        }
+    }
+    img
+}
+
+/// Flies the greedy policy from start `start` of `env` until the first crash (or `max_steps`)
+/// and writes the GIF; returns (distance flown, steps).
+pub fn record_flight(
+    cfg: &Config,
+    env_name: &str,
+    model: &AlexNetDuel,
+    start: usize,
+    max_steps: usize,
+    out: &Path,
+) -> Result<(f32, usize)> {
+    let lib = Library::load(&cfg.library.env_dirs)?;
+    let mut env = SimEnvBuilder::new(cfg, &lib, &[env_name])?.build()?;
+    let pose = *env
+        .starts()
+        .get(start)
+        .with_context(|| format!("{env_name} has no start {start}"))?;
+    env.place_drone(0, pose)?;
+    let (w, h) = env.frame_size();
+    let device = crate::model::device_for(&cfg.model.backend)?;
+    let n = env.num_actions();
+    let (rows, cols) = if n == 3 {
+        (1, 3)
+    } else {
+        (cfg.actions.grid as usize, cfg.actions.grid as usize)
+    };
+    let size = h.max(96);
+    let mut path: Vec<DronePose> = vec![pose];
+    let file =
+        std::fs::File::create(out).with_context(|| format!("cannot write {}", out.display()))?;
+    let mut gif = GifEncoder::new_with_speed(file, 10);
+    gif.set_repeat(Repeat::Infinite)?;
+    let mut distance = 0.0;
+    let mut steps = 0;
+    for _ in 0..max_steps {
+        let frame = env.observation(0).to_vec();
+        let q = model
+            .forward(frames_to_tensor(&[&frame], w as usize, h as usize, &device))
+            .into_data()
+            .try_to_vec::<f32>()
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        let cam = imageops::resize(
+            &RgbImage::from_raw(w, h, frame).context("frame size")?,
+            size,
+            size,
+            FilterType::Nearest,
+        );
+        let heat = heat_map(&q, rows, cols, size);
+        let map = top_down_map(env.world(), &[pose], &path, 8.0);
+        let map = imageops::resize(
+            &map,
+            (map.width() * size / map.height()).max(1),
+            size,
+            FilterType::Triangle,
+        );
+        let mut canvas = RgbImage::from_pixel(
+            cam.width() + heat.width() + map.width() + 8,
+            size,
+            Rgb([255, 255, 255]),
+        );
+        imageops::replace(&mut canvas, &cam, 0, 0);
+        imageops::replace(&mut canvas, &heat, (cam.width() + 4) as i64, 0);
+        imageops::replace(
+            &mut canvas,
+            &map,
+            (cam.width() + heat.width() + 8) as i64,
+            0,
+        );
+        let rgba = image::DynamicImage::ImageRgb8(canvas).into_rgba8();
+        gif.encode_frame(image::Frame::from_parts(
+            rgba,
+            0,
+            0,
+            Delay::from_numer_denom_ms(120, 1),
+        ))?;
+        let s = env.step(&[argmax(&q)])?[0];
+        steps += 1;
+        distance = s.episode_m;
+        if s.done {
+            break;
+        }
+        path.push(env.poses()[0]);
+    }
+    Ok((distance, steps))
+}
