@@ -10,3 +10,4 @@ pub mod pipeline;
 pub mod render;
 pub mod rl;
 pub mod sim;
+pub mod tello;

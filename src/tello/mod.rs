@@ -1,0 +1,11 @@
+//! DJI Tello: the SDK text protocol, the state stream, a UDP client with safe timeouts and
+//! retries, and an emulator for tests. Knows nothing of burn or the simulator.
+
+mod client;
+pub mod fake;
+mod protocol;
+mod state;
+
+pub use client::{Tello, TelloConfig};
+pub use protocol::{parse_reply, Command, ProtocolError, Query, Reply};
+pub use state::{parse_state, TelloState};

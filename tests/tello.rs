@@ -1,0 +1,152 @@
+//! The Tello client against the emulator on loopback: a flight, lost replies that must not
+//! make a move happen twice, and a drone that goes silent.
+
+use std::net::UdpSocket;
+use std::time::{Duration, Instant};
+
+use navrl::tello::fake::{FakeOptions, FakeTello};
+use navrl::tello::{Command, Query, Reply, Tello, TelloConfig};
+
+/// A free loopback port for the client's state socket.
+fn free_port() -> std::net::SocketAddr {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+}
+
+fn connect(opts: FakeOptions) -> (FakeTello, Tello) {
+    let state = free_port();
+    let fake = FakeTello::start(state, opts).unwrap();
+    let cfg = TelloConfig {
+        drone: fake.addr,
+        local: "127.0.0.1:0".parse().unwrap(),
+        state,
+        reply_timeout: Duration::from_millis(300),
+        move_timeout: Duration::from_millis(1200),
+        retries: 4,
+        keepalive: Duration::from_secs(5),
+        link_timeout: Duration::from_millis(800),
+    };
+    let tello = Tello::connect(cfg).unwrap();
+    (fake, tello)
+}
+
+#[test]
+fn a_full_command_flight() {
+    let (fake, tello) = connect(FakeOptions::default());
+    assert_eq!(tello.send(Command::Takeoff).unwrap(), Reply::Ok);
+    assert_eq!(tello.send(Command::Forward(50)).unwrap(), Reply::Ok);
+    assert_eq!(tello.send(Command::Cw(45)).unwrap(), Reply::Ok);
+    assert_eq!(
+        tello.send(Command::Read(Query::Battery)).unwrap(),
+        Reply::Value(87.0)
+    );
+    assert_eq!(
+        tello.send(Command::Read(Query::Temp)).unwrap(),
+        Reply::Range(85.0, 88.0)
+    );
+    assert_eq!(
+        tello.send(Command::Rc(0, 0, 0, 0)).unwrap(),
+        Reply::Ok,
+        "rc is never waited on"
+    );
+    assert!(
+        tello.send(Command::Forward(600)).is_err(),
+        "out of range is never sent"
+    );
+    let t0 = Instant::now();
+    while tello.state().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(3), "no state stream");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(!tello.link_lost());
+    assert_eq!(tello.send(Command::Land).unwrap(), Reply::Ok);
+    let log = fake.log();
+    assert_eq!(log.executed, ["takeoff", "forward 50", "cw 45", "land"]);
+    assert!(!log.received.iter().any(|r| r.contains("600")));
+    assert!(!log.flying);
+}
+
+#[test]
+fn lost_replies_never_make_a_move_happen_twice() {
+    let (fake, tello) = connect(FakeOptions {
+        drop_replies: 0.3,
+        seed: 7,
+        ..Default::default()
+    });
+    tello.send(Command::Takeoff).unwrap();
+    for _ in 0..8 {
+        tello.send(Command::Forward(20)).unwrap();
+    }
+    for _ in 0..5 {
+        assert_eq!(
+            tello.send(Command::Read(Query::Battery)).unwrap(),
+            Reply::Value(87.0)
+        );
+    }
+    let log = fake.log();
+    let forwards = log
+        .executed
+        .iter()
+        .filter(|c| c.starts_with("forward"))
+        .count();
+    assert_eq!(forwards, 8, "executed: {:?}", log.executed);
+    assert!(
+        log.received.len() > log.executed.len() + 5,
+        "some replies were lost and queries resent"
+    );
+}
+
+#[test]
+fn a_silent_drone_is_given_up_on_within_a_bounded_time() {
+    let (_fake, tello) = connect(FakeOptions {
+        silent_after: Some(2),
+        ..Default::default()
+    });
+    tello.send(Command::Takeoff).unwrap();
+    let t0 = Instant::now();
+    let err = tello.send(Command::Read(Query::Height)).unwrap_err();
+    assert!(
+        t0.elapsed() < Duration::from_secs(3),
+        "took {:?}",
+        t0.elapsed()
+    );
+    assert!(format!("{err:#}").contains("did not answer"), "{err:#}");
+    std::thread::sleep(Duration::from_millis(1000));
+    assert!(
+        tello.link_lost(),
+        "no state for a second means the link is lost"
+    );
+}
+
+#[test]
+fn keepalive_queries_keep_an_idle_drone_from_auto_landing() {
+    let state = free_port();
+    let fake = FakeTello::start(state, FakeOptions::default()).unwrap();
+    let cfg = TelloConfig {
+        drone: fake.addr,
+        local: "127.0.0.1:0".parse().unwrap(),
+        state,
+        keepalive: Duration::from_millis(300),
+        ..TelloConfig::default()
+    };
+    let tello = Tello::connect(cfg).unwrap();
+    std::thread::sleep(Duration::from_millis(1300));
+    let queries = fake
+        .log()
+        .received
+        .iter()
+        .filter(|c| *c == "battery?")
+        .count();
+    assert!(
+        (2..=5).contains(&queries),
+        "{queries} keepalive queries in 1.3 s at 0.3 s"
+    );
+    drop(tello);
+    // The real drone stays the default; tests always point elsewhere.
+    assert_eq!(
+        TelloConfig::default().drone.to_string(),
+        "192.168.10.1:8889"
+    );
+}
