@@ -163,9 +163,6 @@ pub struct CameraConfig {
     pub far_m: f32,
     /// Which renderer draws the camera: "gpu" (wgpu), "cpu" (ray caster) or "auto".
     pub renderer: RendererKind,
-    /// GPU renderer instances that split a batch of views between threads.
-    #[serde(default = "one")]
-    pub gpu_workers: usize,
 }
 
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
@@ -254,10 +251,6 @@ pub struct LibraryConfig {
     /// Extra folders of environment files; a file there replaces a built-in one of the same name.
     #[serde(default)]
     pub env_dirs: Vec<PathBuf>,
-}
-
-fn one() -> usize {
-    1
 }
 
 impl Config {

@@ -304,35 +304,3 @@ fn every_start_pose_is_safe_to_fly_from() {
     }
     assert!(bad.is_empty(), "{bad:#?}");
 }
-
-#[test]
-fn split_renderer_draws_what_one_renderer_draws() {
-    if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
-        return;
-    }
-    let cfg = Config::load("tiny", &[]).unwrap();
-    let cam = Camera::from_config(&cfg.camera);
-    let tex = Arc::new(TextureSet::builtin().unwrap());
-    let lib = Library::load(&[] as &[&str]).unwrap();
-    let world = Arc::new(World::build(lib.get("gt").unwrap(), &tex));
-    let mut one = GpuRenderer::new(cam, tex.clone()).unwrap();
-    let parts: Vec<Box<dyn Renderer + Send>> = (0..2)
-        .map(|_| Box::new(GpuRenderer::new(cam, tex.clone()).unwrap()) as Box<dyn Renderer + Send>)
-        .collect();
-    let mut split = navrl::render::SplitRenderer::new(parts);
-    let (a, b) = (
-        one.add_scene(world.clone()).unwrap(),
-        split.add_scene(world).unwrap(),
-    );
-    let s = &lib.get("gt").unwrap().starts[0];
-    let poses: Vec<DronePose> = (0..5)
-        .map(|k| DronePose {
-            pos: Vec3::new(s.x, s.y, 1.2),
-            yaw: k as f32 * 0.7,
-        })
-        .collect();
-    let (mut fa, mut fb) = (vec![], vec![]);
-    one.render(a, &poses, &mut fa).unwrap();
-    split.render(b, &poses, &mut fb).unwrap();
-    assert_eq!(fa, fb);
-}

@@ -7,7 +7,6 @@ mod camera;
 mod cpu;
 mod gpu;
 mod image_out;
-mod split;
 
 use std::sync::Arc;
 
@@ -17,7 +16,6 @@ pub use camera::{face_uv, shade, Basis, Camera};
 pub use cpu::CpuRenderer;
 pub use gpu::GpuRenderer;
 pub use image_out::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map};
-pub use split::SplitRenderer;
 
 use crate::config::{CameraConfig, RendererKind};
 use crate::sim::{DronePose, TextureSet, World};
@@ -45,26 +43,13 @@ pub trait Renderer {
 }
 
 /// The renderer a config asks for; "auto" falls back to the CPU when no adapter exists.
-/// One wgpu renderer, or `workers` of them splitting each batch.
-fn gpu(cam: Camera, textures: Arc<TextureSet>, workers: usize) -> Result<Box<dyn Renderer>> {
-    if workers <= 1 {
-        return Ok(Box::new(GpuRenderer::new(cam, textures)?));
-    }
-    let parts = (0..workers)
-        .map(|_| {
-            GpuRenderer::new(cam, textures.clone()).map(|r| Box::new(r) as Box<dyn Renderer + Send>)
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Ok(Box::new(SplitRenderer::new(parts)))
-}
-
 pub fn make_renderer(cfg: &CameraConfig, textures: Arc<TextureSet>) -> Result<Box<dyn Renderer>> {
     let cam = Camera::from_config(cfg);
     match cfg.renderer {
         RendererKind::Cpu => Ok(Box::new(CpuRenderer::new(cam, textures))),
-        RendererKind::Gpu => gpu(cam, textures, cfg.gpu_workers),
-        RendererKind::Auto => match gpu(cam, textures.clone(), cfg.gpu_workers) {
-            Ok(r) => Ok(r),
+        RendererKind::Gpu => Ok(Box::new(GpuRenderer::new(cam, textures)?)),
+        RendererKind::Auto => match GpuRenderer::new(cam, textures.clone()) {
+            Ok(r) => Ok(Box::new(r)),
             Err(e) => {
                 tracing::warn!("GPU renderer unavailable, using the CPU ray caster: {e:#}");
                 Ok(Box::new(CpuRenderer::new(cam, textures)))
