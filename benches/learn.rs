@@ -6,7 +6,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use navrl::config::Config;
 use navrl::model::{device_for, AlexNetDuel, NetSpec, TrainType};
-use navrl::rl::{Batch, Learner, Replay, ReplayConfig, Transition};
+use navrl::rl::{Batch, FrameId, Learner, Replay, ReplayConfig, Transition};
 use rand::SeedableRng;
 
 fn bench_train_step(c: &mut Criterion) {
@@ -70,8 +70,8 @@ fn bench_replay(c: &mut Criterion) {
             eps: 0.01,
         });
         let frame = vec![7u8; fb];
-        let mut prev = r.add_frame(&frame, None);
-        for _ in 0..cap {
+        // One step of a flight: the new frame, and the transition into it.
+        let step = |r: &mut Replay, prev: FrameId| {
             let next = r.add_frame(&frame, None);
             r.push(Transition {
                 state: prev,
@@ -79,19 +79,14 @@ fn bench_replay(c: &mut Criterion) {
                 reward: 0.5,
                 next: Some(next),
             });
-            prev = next;
+            next
+        };
+        let mut prev = r.add_frame(&frame, None);
+        for _ in 0..cap {
+            prev = step(&mut r, prev);
         }
         g.bench_function(BenchmarkId::new("push", cap), |b| {
-            b.iter(|| {
-                let next = r.add_frame(&frame, None);
-                r.push(Transition {
-                    state: prev,
-                    action: 1,
-                    reward: 0.5,
-                    next: Some(next),
-                });
-                prev = next;
-            })
+            b.iter(|| prev = step(&mut r, prev))
         });
         let mut rng = rand::rngs::StdRng::seed_from_u64(2);
         let mut batch = Batch::default();

@@ -71,7 +71,11 @@ pub fn msf_starts(cfg: &Config, lib: &Library, env_name: &str, n: usize) -> Resu
         stuck_m: cfg.drone.stuck_m,
     };
     if free.is_empty() && starts.len() < n {
-        bail!("{env_name} lists {} start poses and has no free cell for more; ask for --starts {}", starts.len(), starts.len());
+        bail!(
+            "{env_name} lists {} start poses and has no free cell for more; ask for --starts {}",
+            starts.len(),
+            starts.len()
+        );
     }
     let mut tries = 0;
     while starts.len() < n {
