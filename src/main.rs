@@ -112,6 +112,18 @@ enum Command {
         #[arg(long)]
         resume: bool,
     },
+    /// The paper's experiment matrix: runs what is missing, then the MSF table and plots.
+    Experiment {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        #[arg(long, default_value = "runs/experiment")]
+        out: PathBuf,
+        /// Rows as env:action-space, comma-separated (default: the paper's five).
+        #[arg(long)]
+        rows: Option<String>,
+        #[arg(long)]
+        resume: bool,
+    },
     /// Regenerate a run's (or a folder of runs') tables and return plots from its files.
     Report {
         dir: PathBuf,
@@ -262,6 +274,25 @@ fn run(cli: Cli) -> Result<()> {
             resume,
         } => {
             print!("{}", commands::pipeline(&cfg.load()?, &out, &env, resume)?);
+        }
+        Command::Experiment {
+            cfg,
+            out,
+            rows,
+            resume,
+        } => {
+            use navrl::pipeline::experiment;
+            let rows = match rows {
+                Some(r) => experiment::parse_rows(&r)?,
+                None => experiment::PAPER_ROWS
+                    .iter()
+                    .map(|(e, v)| (e.to_string(), *v))
+                    .collect(),
+            };
+            print!(
+                "{}",
+                experiment::experiment(&cfg.load()?, &out, &rows, resume)?
+            );
         }
         Command::Report { dir, window } => {
             print!("{}", report::report(&dir, window)?);

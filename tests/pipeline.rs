@@ -268,3 +268,31 @@ fn profile_command_prints_the_cost_table() {
         assert!(tmp.path().join(f).exists(), "{f}");
     }
 }
+
+#[test]
+fn experiment_writes_the_msf_table_in_the_papers_layout() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tiny(&["meta.steps=60", "finetune.steps=40", "eval.starts=3"]);
+    let rows = navrl::pipeline::experiment::parse_rows("condo:rotated").unwrap();
+    let md = navrl::pipeline::experiment::experiment(&cfg, tmp.path(), &rows, false).unwrap();
+    assert!(
+        md.contains("| environment | action space | e2e | last4 | last3 | last2 | meta |"),
+        "{md}"
+    );
+    assert!(md.contains("| condo | rotated |"), "{md}");
+    for f in [
+        "msf.md",
+        "msf.csv",
+        "msf_normalized.png",
+        "returns.png",
+        "meta",
+        "condo-rotated-last3",
+    ] {
+        assert!(tmp.path().join(f).exists(), "{f}");
+    }
+    // A second call reuses every finished run and gives the same table.
+    assert_eq!(
+        navrl::pipeline::experiment::experiment(&cfg, tmp.path(), &rows, false).unwrap(),
+        md
+    );
+}

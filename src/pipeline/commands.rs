@@ -22,7 +22,7 @@ pub fn meta_envs(cfg: &Config, lib: &Library) -> Vec<String> {
 }
 
 /// Skips a finished run, resumes an unfinished one when asked, else starts it.
-fn run_or_reuse(cfg: &Config, out: &Path, phase: Phase) -> Result<RunState> {
+pub fn run_or_reuse(cfg: &Config, out: &Path, phase: Phase) -> Result<RunState> {
     if let Ok(s) = (RunDir {
         path: out.to_path_buf(),
     })
@@ -36,7 +36,7 @@ fn run_or_reuse(cfg: &Config, out: &Path, phase: Phase) -> Result<RunState> {
     run_phase(cfg, out, &phase)
 }
 
-fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
+pub fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
     Phase {
         name: "meta".into(),
         envs: meta_envs(cfg, lib),
@@ -140,40 +140,59 @@ pub fn msf_line(name: &str, r: &MsfResult) -> String {
 pub const MSF_HEADER: &str =
     "| policy | MSF (m) | std (m) | capped | per start (m) |\n|---|---:|---:|---:|---|";
 
+pub fn variant_name(v: ActionVariant) -> &'static str {
+    match v {
+        ActionVariant::Normal => "normal",
+        ActionVariant::Dilated => "dilated",
+        ActionVariant::Rotated => "rotated",
+    }
+}
+
+/// Fine-tunes `out/meta` into `out/<env>-<variant>-<tt>` (lastK against the sibling e2e run),
+/// or returns the finished run already there.
+pub fn finetune_or_reuse(
+    cfg: &Config,
+    out: &Path,
+    env: &str,
+    variant: &str,
+    tt: TrainType,
+    resume: bool,
+) -> Result<RunState> {
+    let out_dir = out.join(format!("{env}-{variant}-{tt}"));
+    if let Ok(s) = (RunDir {
+        path: out_dir.clone(),
+    })
+    .state()
+    {
+        if s.finished {
+            return Ok(s);
+        }
+    }
+    let e2e_dir = out.join(format!("{env}-{variant}-e2e"));
+    let args = FinetuneArgs {
+        meta: &out.join("meta"),
+        env,
+        train_type: tt,
+        out: &out_dir,
+        resume,
+        threshold_from: (tt != TrainType::E2e).then_some(e2e_dir.as_path()),
+    };
+    finetune(cfg, &args)
+}
+
 /// `navrl pipeline`: meta training, e2e and last2 fine-tuning on one test environment, then
 /// Mean Safe Flight of random, meta-only, last2 and e2e, with the training time of each.
 pub fn pipeline(cfg: &Config, out: &Path, env: &str, resume: bool) -> Result<String> {
     let dir = |n: &str| -> PathBuf { out.join(n) };
-    let variant = match cfg.actions.variant {
-        ActionVariant::Normal => "normal",
-        ActionVariant::Dilated => "dilated",
-        ActionVariant::Rotated => "rotated",
-    };
+    let variant = variant_name(cfg.actions.variant);
     let lib = Library::load(&cfg.library.env_dirs)?;
     let meta = run_or_reuse(cfg, &dir("meta"), meta_phase(cfg, &lib, resume))?;
     let mut runs = vec![("meta".to_string(), meta)];
-    let e2e_dir = dir(&format!("{env}-{variant}-e2e"));
     for tt in [TrainType::E2e, TrainType::Last(2)] {
-        let out_dir = dir(&format!("{env}-{variant}-{tt}"));
-        if let Ok(s) = (RunDir {
-            path: out_dir.clone(),
-        })
-        .state()
-        {
-            if s.finished {
-                runs.push((tt.to_string(), s));
-                continue;
-            }
-        }
-        let args = FinetuneArgs {
-            meta: &dir("meta"),
-            env,
-            train_type: tt,
-            out: &out_dir,
-            resume,
-            threshold_from: (tt != TrainType::E2e).then_some(e2e_dir.as_path()),
-        };
-        runs.push((tt.to_string(), finetune(cfg, &args)?));
+        runs.push((
+            tt.to_string(),
+            finetune_or_reuse(cfg, out, env, variant, tt, resume)?,
+        ));
     }
     let starts = cfg.eval.starts;
     let mut table = String::new();
@@ -191,7 +210,7 @@ pub fn pipeline(cfg: &Config, out: &Path, env: &str, resume: bool) -> Result<Str
     let run_dirs = [
         ("meta-only", dir("meta")),
         ("last2", dir(&format!("{env}-{variant}-last2"))),
-        ("e2e", e2e_dir.clone()),
+        ("e2e", dir(&format!("{env}-{variant}-e2e"))),
     ];
     for (name, d) in &run_dirs {
         writeln!(

@@ -2,6 +2,7 @@
 //! call them without spawning the binary.
 
 pub mod commands;
+pub mod experiment;
 pub mod interrupt;
 pub mod model_info;
 pub mod msf;

@@ -1,0 +1,122 @@
+//! `navrl experiment`: the paper's matrix — Cloud x {normal, dilated}, Condo x {normal,
+//! rotated}, Twisty x normal; train types e2e, last4, last3, last2 and meta-only — run (or
+//! resumed, or reused where finished) from one meta run, then the MSF table in the paper's
+//! layout (Markdown and CSV), the normalised MSF plot and the return graphs.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{bail, Result};
+
+use super::commands::{finetune_or_reuse, meta_phase, msf_of, run_or_reuse, variant_name};
+use super::plot::bar_chart;
+use crate::config::{ActionVariant, Config};
+use crate::model::TrainType;
+use crate::sim::Library;
+
+/// The paper's rows.
+pub const PAPER_ROWS: [(&str, ActionVariant); 5] = [
+    ("cloud", ActionVariant::Normal),
+    ("cloud", ActionVariant::Dilated),
+    ("condo", ActionVariant::Normal),
+    ("condo", ActionVariant::Rotated),
+    ("twisty", ActionVariant::Normal),
+];
+
+/// Parses "cloud:normal,condo:rotated".
+pub fn parse_rows(spec: &str) -> Result<Vec<(String, ActionVariant)>> {
+    spec.split(',')
+        .map(|r| {
+            let (env, v) = r.split_once(':').unwrap_or((r, "normal"));
+            if env.is_empty() {
+                bail!("empty environment in --rows {spec:?}");
+            }
+            Ok((env.trim().to_string(), v.trim().parse()?))
+        })
+        .collect()
+}
+
+pub fn experiment(
+    cfg: &Config,
+    out: &Path,
+    rows: &[(String, ActionVariant)],
+    resume: bool,
+) -> Result<String> {
+    let lib = Library::load(&cfg.library.env_dirs)?;
+    run_or_reuse(cfg, &out.join("meta"), meta_phase(cfg, &lib, resume))?;
+    let cols = ["e2e", "last4", "last3", "last2", "meta"];
+    let mut md = format!(
+        "# navrl experiment: preset {}, Mean Safe Flight (m) over {} fixed starts\n\n",
+        cfg.preset, cfg.eval.starts
+    );
+    writeln!(md, "| environment | action space | {} |", cols.join(" | "))?;
+    writeln!(md, "|---|---|{}", "---:|".repeat(cols.len()))?;
+    let mut csv = format!("environment,action_space,{}\n", cols.join(","));
+    let mut bars = vec![];
+    for (env, variant) in rows {
+        let mut c = cfg.clone();
+        c.actions.variant = *variant;
+        let v = variant_name(*variant);
+        let mut msf = vec![];
+        for tt in TrainType::PAPER {
+            finetune_or_reuse(&c, out, env, v, tt, resume)?;
+            msf.push(
+                msf_of(
+                    &c,
+                    Some(&out.join(format!("{env}-{v}-{tt}"))),
+                    env,
+                    c.eval.starts,
+                )?
+                .mean,
+            );
+        }
+        msf.push(msf_of(&c, Some(&out.join("meta")), env, c.eval.starts)?.mean);
+        writeln!(
+            md,
+            "| {env} | {v} | {} |",
+            msf.iter()
+                .map(|m| format!("{m:.1}"))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        )?;
+        writeln!(
+            csv,
+            "{env},{v},{}",
+            msf.iter()
+                .map(|m| format!("{m:.3}"))
+                .collect::<Vec<_>>()
+                .join(",")
+        )?;
+        for (name, m) in cols.iter().zip(&msf) {
+            bars.push((format!("{env}-{v}-{name}"), (*m / msf[0].max(1e-6)) as f64));
+        }
+    }
+    writeln!(
+        md,
+        "\nmsf_normalized.png: MSF / e2e MSF per row, bars in the order {} for each row.",
+        cols.join(", ")
+    )?;
+    std::fs::write(out.join("msf.md"), &md)?;
+    std::fs::write(out.join("msf.csv"), csv)?;
+    bar_chart("MSF normalised to e2e", &bars).save(out.join("msf_normalized.png"))?;
+    super::report::report(out, cfg.finetune.return_window)?;
+    Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_parse() {
+        let r = parse_rows("cloud:dilated,twisty").unwrap();
+        assert_eq!(
+            r,
+            vec![
+                ("cloud".to_string(), ActionVariant::Dilated),
+                ("twisty".to_string(), ActionVariant::Normal)
+            ]
+        );
+        assert!(parse_rows("cloud:sideways").is_err());
+    }
+}
