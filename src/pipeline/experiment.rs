@@ -71,22 +71,14 @@ pub fn experiment(
             );
         }
         msf.push(msf_of(&c, Some(&out.join("meta")), env, c.eval.starts)?.mean);
-        writeln!(
-            md,
-            "| {env} | {v} | {} |",
+        let cells = |digits: usize, sep: &str| {
             msf.iter()
-                .map(|m| format!("{m:.1}"))
+                .map(|m| format!("{m:.digits$}"))
                 .collect::<Vec<_>>()
-                .join(" | ")
-        )?;
-        writeln!(
-            csv,
-            "{env},{v},{}",
-            msf.iter()
-                .map(|m| format!("{m:.3}"))
-                .collect::<Vec<_>>()
-                .join(",")
-        )?;
+                .join(sep)
+        };
+        writeln!(md, "| {env} | {v} | {} |", cells(1, " | "))?;
+        writeln!(csv, "{env},{v},{}", cells(3, ","))?;
         for (name, m) in cols.iter().zip(&msf) {
             bars.push((format!("{env}-{v}-{name}"), (*m / msf[0].max(1e-6)) as f64));
         }
