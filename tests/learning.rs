@@ -4,7 +4,7 @@ use burn::prelude::*;
 use navrl::config::Config;
 use navrl::env::{Environment, Step};
 use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
-use navrl::rl::{Batch, Learner, Trainer};
+use navrl::rl::{Learner, Trainer};
 
 fn tiny(extra: &[&str]) -> Config {
     let o: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
@@ -31,10 +31,6 @@ fn params(m: &AlexNetDuel) -> Vec<(String, Vec<f32>)> {
     out
 }
 
-fn random_batch(_: &NetSpec, learner: &Learner, n: usize, seed: u64) -> Batch {
-    learner.synthetic_batch(n, seed).unwrap()
-}
-
 #[test]
 fn last2_freezes_everything_but_fc9_and_fc10_and_keeps_no_optimizer_state_for_it() {
     let cfg = tiny(&["rl.train_type=last2"]);
@@ -49,7 +45,7 @@ fn last2_freezes_everything_but_fc9_and_fc10_and_keeps_no_optimizer_state_for_it
         &dev,
     )
     .unwrap();
-    let batch = random_batch(&spec, &learner, 8, 2);
+    let batch = learner.synthetic_batch(8, 2).unwrap();
     for _ in 0..5 {
         learner.train_step(&batch).unwrap();
     }
@@ -71,7 +67,7 @@ fn last2_freezes_everything_but_fc9_and_fc10_and_keeps_no_optimizer_state_for_it
             &dev,
         )
         .unwrap();
-        l.train_step(&random_batch(&spec, &l, 8, 2)).unwrap();
+        l.train_step(&l.synthetic_batch(8, 2).unwrap()).unwrap();
         l.optimizer_state_tensors()
     };
     // fc9 and fc10 of two streams: 4 layers x (weight + bias).
@@ -132,7 +128,7 @@ fn double_dqn_targets_use_online_argmax_and_target_values() {
         &dev,
     )
     .unwrap();
-    let batch = random_batch(&spec, &learner, 6, 5);
+    let batch = learner.synthetic_batch(6, 5).unwrap();
     // Make the online and target networks differ, then compute the targets by hand.
     learner.train_step(&batch).unwrap();
     let fb = 3 * 36 * 36;

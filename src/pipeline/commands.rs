@@ -82,6 +82,12 @@ pub fn e2e_threshold(run: &Path) -> Result<f32> {
 }
 
 pub fn finetune(cfg: &Config, a: &FinetuneArgs) -> Result<RunState> {
+    run_phase(cfg, a.out, &finetune_phase(cfg, a)?)
+}
+
+/// The online phase: meta weights in, the train type's layers trained, the fine-tune budget and
+/// exploration, and (for lastK) the e2e return to reach.
+fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
     let meta = a.meta.join(WEIGHTS);
     if !meta.exists() {
         bail!(
@@ -110,7 +116,7 @@ pub fn finetune(cfg: &Config, a: &FinetuneArgs) -> Result<RunState> {
             cfg.finetune.epsilon_saturation,
         )),
     };
-    run_phase(cfg, a.out, &phase)
+    Ok(phase)
 }
 
 /// MSF of a run's weights (or the random floor, with `run = None`).
@@ -159,15 +165,6 @@ pub fn finetune_or_reuse(
     resume: bool,
 ) -> Result<RunState> {
     let out_dir = out.join(format!("{env}-{variant}-{tt}"));
-    if let Ok(s) = (RunDir {
-        path: out_dir.clone(),
-    })
-    .state()
-    {
-        if s.finished {
-            return Ok(s);
-        }
-    }
     let e2e_dir = out.join(format!("{env}-{variant}-e2e"));
     let args = FinetuneArgs {
         meta: &out.join("meta"),
@@ -177,7 +174,7 @@ pub fn finetune_or_reuse(
         resume,
         threshold_from: (tt != TrainType::E2e).then_some(e2e_dir.as_path()),
     };
-    finetune(cfg, &args)
+    run_or_reuse(cfg, &out_dir, finetune_phase(cfg, &args)?)
 }
 
 /// `navrl pipeline`: meta training, e2e and last2 fine-tuning on one test environment, then

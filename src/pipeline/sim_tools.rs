@@ -2,7 +2,6 @@
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Arc;
 
 use anyhow::{bail, Context, Result};
 use image::codecs::gif::{GifEncoder, Repeat};
@@ -109,11 +108,7 @@ pub fn drive(
     out: Option<&Path>,
 ) -> Result<DriveReport> {
     let lib = library(cfg)?;
-    let tex = Arc::new(TextureSet::builtin()?);
-    let renderer = crate::render::make_renderer(&cfg.camera, tex.clone())?;
-    let mut sim = SimEnvBuilder::new(cfg, &lib, &[env])?
-        .renderer(renderer, tex)
-        .build()?;
+    let mut sim = SimEnvBuilder::new(cfg, &lib, &[env])?.build()?;
     let Some(&pose) = sim.starts().get(start) else {
         bail!(
             "{env} has {} start poses; --start {start} is out of range",

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use burn::prelude::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::interrupt;
@@ -60,18 +61,22 @@ pub fn header(cfg: &Config, spec: &NetSpec, tt: TrainType, step: u64) -> Checkpo
     }
 }
 
-fn initial_model(cfg: &Config, spec: &NetSpec, init: &InitWeights) -> Result<AlexNetDuel> {
-    let device = model::device_for(&cfg.model.backend)?;
+fn initial_model(
+    cfg: &Config,
+    spec: &NetSpec,
+    init: &InitWeights,
+    device: &Device,
+) -> Result<AlexNetDuel> {
     match init {
         InitWeights::Random => {
-            let mut m = AlexNetDuel::init(spec, cfg.seed, &device);
+            let mut m = AlexNetDuel::init(spec, cfg.seed, device);
             if let Some(p) = &cfg.model.conv_weights {
                 let n = model::load_conv_weights(&mut m, p)?;
                 tracing::info!("loaded {n} convolution tensors from {}", p.display());
             }
             Ok(m)
         }
-        InitWeights::Checkpoint(p) => Ok(model::load(p, spec, &device)
+        InitWeights::Checkpoint(p) => Ok(model::load(p, spec, device)
             .with_context(|| format!("loading initial weights {}", p.display()))?
             .0),
     }
@@ -101,18 +106,11 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     let mut env: SimEnv = SimEnvBuilder::new(cfg, &lib, &names)?
         .agents(phase.drones)
         .build()?;
-    let model = match &prior {
-        Some(_) => {
-            model::load(
-                &dir.weights(),
-                &spec,
-                &model::device_for(&cfg.model.backend)?,
-            )?
-            .0
-        }
-        None => initial_model(cfg, &spec, &phase.init)?,
-    };
     let device = model::device_for(&cfg.model.backend)?;
+    let model = match &prior {
+        Some(_) => model::load(&dir.weights(), &spec, &device)?.0,
+        None => initial_model(cfg, &spec, &phase.init, &device)?,
+    };
     let learner = Learner::new(model, spec.clone(), phase.train_type, &cfg.rl, &device)?;
     let mut trainer = Trainer::new(learner, &cfg.rl, &env, cfg.seed)?;
     let mut state = prior.clone().unwrap_or(RunState {

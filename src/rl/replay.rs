@@ -128,21 +128,32 @@ impl Replay {
         slot as FrameId
     }
 
-    /// Frame ids at or past the ring's size name pinned frames.
+    /// Frame ids at or past the ring's size name pinned frames: (pinned, index in its store).
+    fn locate(&self, id: FrameId) -> (bool, usize) {
+        match (id as usize).checked_sub(self.frame_slots) {
+            Some(k) => (true, k),
+            None => (false, id as usize),
+        }
+    }
+
     pub fn frame(&self, id: FrameId) -> &[u8] {
         let fb = self.cfg.frame_bytes;
-        let (store, i) = match (id as usize).checked_sub(self.frame_slots) {
-            Some(k) => (&self.pinned_frames, k),
-            None => (&self.frames, id as usize),
+        let (pinned, i) = self.locate(id);
+        let store = if pinned {
+            &self.pinned_frames
+        } else {
+            &self.frames
         };
         &store[i * fb..(i + 1) * fb]
     }
 
     pub fn features(&self, id: FrameId) -> &[f32] {
         let d = self.cfg.feature_dim;
-        let (store, i) = match (id as usize).checked_sub(self.frame_slots) {
-            Some(k) => (&self.pinned_features, k),
-            None => (&self.features, id as usize),
+        let (pinned, i) = self.locate(id);
+        let store = if pinned {
+            &self.pinned_features
+        } else {
+            &self.features
         };
         &store[i * d..(i + 1) * d]
     }
