@@ -150,3 +150,67 @@ fn keepalive_queries_keep_an_idle_drone_from_auto_landing() {
         "192.168.10.1:8889"
     );
 }
+
+#[test]
+fn the_camera_stream_decodes_to_the_emulated_view_and_only_the_newest_frame_is_kept() {
+    use navrl::tello::fake::{BodyPose, FakeWorld, FlatWorld};
+    use navrl::tello::VideoReceiver;
+    let video = VideoReceiver::start("127.0.0.1:0".parse().unwrap()).unwrap();
+    let (fake, tello) = connect(FakeOptions {
+        video_to: Some(video.addr),
+        video_size: (320, 240),
+        video_fps: 20.0,
+        ..Default::default()
+    });
+    assert!(video.newest().is_none(), "nothing before streamon");
+    tello.send(Command::StreamOn).unwrap();
+    let first = video
+        .wait_newer(None, Duration::from_secs(10))
+        .expect("a decoded frame within 10 s");
+    assert_eq!((first.width, first.height), (320, 240));
+    let later = video
+        .wait_newer(Some(first.seq + 5), Duration::from_secs(10))
+        .expect("the stream keeps coming");
+    // The drone sits on the floor at the start pose: the picture is the world's view of it.
+    let expected = FlatWorld
+        .render(
+            BodyPose {
+                z_m: 0.0,
+                ..fake.log().pose
+            },
+            320,
+            240,
+        )
+        .unwrap();
+    let diff: f64 = later
+        .rgb
+        .iter()
+        .zip(&expected)
+        .map(|(&a, &b)| (a as f64 - b as f64).abs())
+        .sum::<f64>()
+        / expected.len() as f64;
+    assert!(diff < 12.0, "mean abs difference {diff:.1} of 255");
+    let stats = video.stats();
+    assert!(stats.decoded >= 6 && stats.errors == 0, "{stats:?}");
+    tello.send(Command::StreamOff).unwrap();
+}
+
+#[test]
+fn a_stream_joined_midway_is_decoded_from_the_next_keyframe() {
+    use navrl::tello::VideoReceiver;
+    // Start the receiver late: the first datagrams it sees are P-frames without SPS/PPS.
+    let port = free_port();
+    let (_fake, tello) = connect(FakeOptions {
+        video_to: Some(port),
+        video_size: (160, 120),
+        video_fps: 10.0,
+        ..Default::default()
+    });
+    tello.send(Command::StreamOn).unwrap();
+    std::thread::sleep(Duration::from_millis(350));
+    let video = VideoReceiver::start(port).unwrap();
+    let f = video
+        .wait_newer(None, Duration::from_secs(10))
+        .expect("decoding starts at the next keyframe");
+    assert_eq!((f.width, f.height), (160, 120));
+}

@@ -33,7 +33,7 @@ pub struct Frame {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SceneId(pub usize);
 
-pub trait Renderer {
+pub trait Renderer: Send {
     /// Makes a world drawable; the returned id names it in `render`.
     fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId>;
     /// Draws one view per pose of the same scene, in one batch; `out` is resized to the batch.

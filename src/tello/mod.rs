@@ -5,7 +5,9 @@ mod client;
 pub mod fake;
 mod protocol;
 mod state;
+pub mod video;
 
 pub use client::{Tello, TelloConfig};
 pub use protocol::{parse_reply, Command, ProtocolError, Query, Reply};
 pub use state::{parse_state, TelloState};
+pub use video::{VideoFrame, VideoReceiver, VideoStats};
