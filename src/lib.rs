@@ -5,6 +5,7 @@
 
 pub mod config;
 pub mod env;
+pub mod fly;
 pub mod model;
 pub mod pipeline;
 pub mod render;

@@ -3,11 +3,13 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use navrl::config::Config;
+use navrl::fly::StopReason;
 use navrl::model::TrainType;
 use navrl::pipeline::{commands, model_info, profile, report, sim_tools};
+use navrl::tello::fake::{FakeOptions, FakeTello, FakeWorld, FlatWorld};
 
 #[derive(Parser)]
 #[command(
@@ -123,6 +125,75 @@ enum Command {
         rows: Option<String>,
         #[arg(long)]
         resume: bool,
+    },
+    /// Fly a policy on a DJI Tello (or `navrl fake-tello`), optionally fine-tuning in flight.
+    Fly {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        /// Fly a Tello over its UDP SDK at fly.drone (the only drone supported).
+        #[arg(long)]
+        tello: bool,
+        /// Weights of the 3-action network (e.g. runs/meta-tello/weights.safetensors).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Fine-tune in flight with this train type (the paper: last2); default: no learning.
+        #[arg(long)]
+        train_type: Option<String>,
+        /// The drone's address, overriding fly.drone (e.g. 127.0.0.1:9889 for the emulator).
+        #[arg(long)]
+        drone: Option<String>,
+        #[arg(long, default_value = "runs/fly")]
+        out: PathBuf,
+        /// Land after this many steps.
+        #[arg(long)]
+        max_steps: Option<u64>,
+        /// Land after this many crashes.
+        #[arg(long)]
+        episodes: Option<u64>,
+        /// Operator keys as "step:key,..." instead of the keyboard (rehearsals, tests).
+        #[arg(long, hide = true)]
+        keys: Option<String>,
+        /// Fault injection for tests: panic inside the flight loop at this step.
+        #[arg(long, hide = true)]
+        inject_panic_at: Option<u64>,
+    },
+    /// An emulated Tello on loopback, flying through a simulator environment.
+    FakeTello {
+        #[command(flatten)]
+        cfg: ConfigArgs,
+        /// Environment of the library to fly in; "flat" is an endless empty floor.
+        #[arg(long, default_value = "condo")]
+        env: String,
+        #[arg(long, default_value_t = 0)]
+        start: usize,
+        /// Command port on 127.0.0.1 (djitellopy binds 8889 itself, so pick another for it).
+        #[arg(long, default_value_t = 8889)]
+        port: u16,
+        /// Where the state stream and the video go.
+        #[arg(long, default_value = "127.0.0.1:8890")]
+        state_to: String,
+        #[arg(long, default_value = "127.0.0.1:11111")]
+        video_to: String,
+        /// Video size WIDTHxHEIGHT and frame rate (the real drone: 960x720 at 30).
+        #[arg(long, default_value = "960x720")]
+        video_size: String,
+        #[arg(long, default_value_t = 30.0)]
+        fps: f32,
+        /// Faults: fraction of replies dropped, reply latency, silence after N commands.
+        #[arg(long, default_value_t = 0.0)]
+        drop: f64,
+        #[arg(long, default_value_t = 0)]
+        latency_ms: u64,
+        #[arg(long)]
+        silent_after: Option<usize>,
+        /// Battery at start (percent) and drain per minute of flight.
+        #[arg(long, default_value_t = 87.0)]
+        battery: f32,
+        #[arg(long, default_value_t = 0.0)]
+        drain_per_min: f32,
+        /// Answer moves at once instead of after flying them (faster rehearsals).
+        #[arg(long)]
+        instant: bool,
     },
     /// Regenerate a run's (or a folder of runs') tables and return plots from its files.
     Report {
@@ -320,6 +391,134 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let r = profile::run_case(&cfg.load()?, train_type.parse()?, cached, iterations)?;
             println!("{}", serde_json::to_string(&r)?);
+        }
+        Command::Fly {
+            cfg,
+            tello,
+            checkpoint,
+            train_type,
+            drone,
+            out,
+            max_steps,
+            episodes,
+            keys,
+            inject_panic_at,
+        } => {
+            if !tello {
+                bail!("fly needs --tello (the simulator's flights are `navrl eval-msf`)");
+            }
+            let mut config = cfg.load()?;
+            if let Some(d) = drone {
+                config.fly.drone = d;
+            }
+            let train_type = train_type.map(|t| t.parse()).transpose()?;
+            let s = navrl::fly::fly(
+                &config,
+                &navrl::fly::FlyArgs {
+                    checkpoint: &checkpoint,
+                    train_type,
+                    out: &out,
+                    max_steps,
+                    episodes,
+                    keys: keys.as_deref(),
+                    inject_panic_at,
+                },
+            )?;
+            println!(
+                "{} steps; {} crashes; safe flights (m): {:?}; last episode {:.1} m (not crashed)",
+                s.steps,
+                s.flights_m.len(),
+                s.flights_m,
+                s.open_m
+            );
+            if let Some(m) = s.msf() {
+                println!("mean safe flight: {m:.2} m");
+            }
+            if let Some(c) = &s.checkpoint {
+                println!(
+                    "fine-tuned weights in {} ({} expert steps kept)",
+                    c.display(),
+                    s.expert_steps
+                );
+            }
+            println!("flight log in {}", out.display());
+            let landed = if s.landed {
+                "landed"
+            } else {
+                "landing NOT confirmed"
+            };
+            match s.stop {
+                StopReason::LinkLost(_) | StopReason::Failure(_) => {
+                    bail!("the flight ended by {} ({landed})", s.stop)
+                }
+                _ => println!("the flight ended by {} ({landed})", s.stop),
+            }
+        }
+        Command::FakeTello {
+            cfg,
+            env,
+            start,
+            port,
+            state_to,
+            video_to,
+            video_size,
+            fps,
+            drop,
+            latency_ms,
+            silent_after,
+            battery,
+            drain_per_min,
+            instant,
+        } => {
+            let (w, h) = video_size
+                .split_once('x')
+                .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+                .with_context(|| format!("--video-size {video_size:?} is not WIDTHxHEIGHT"))?;
+            let addr = |s: &str| -> Result<std::net::SocketAddr> {
+                s.parse()
+                    .with_context(|| format!("{s:?} is not an address:port"))
+            };
+            let opts = FakeOptions {
+                bind: ([127, 0, 0, 1], port).into(),
+                video_to: Some(addr(&video_to)?),
+                video_size: (w, h),
+                video_fps: fps,
+                drop_replies: drop,
+                latency: std::time::Duration::from_millis(latency_ms),
+                silent_after,
+                battery,
+                drain_per_min,
+                realtime: !instant,
+                ..FakeOptions::default()
+            };
+            let world: Box<dyn FakeWorld> = if env == "flat" {
+                Box::new(FlatWorld)
+            } else {
+                Box::new(navrl::fly::SimWorld::new(&cfg.load()?, &env, start, w, h)?)
+            };
+            let fake = FakeTello::start_in(addr(&state_to)?, opts, world)?;
+            navrl::pipeline::interrupt::install();
+            println!(
+                "emulated Tello in {env} listening on {}; state to {state_to}, video to {video_to}; Ctrl-C stops",
+                fake.addr
+            );
+            let mut seen = 0;
+            while !navrl::pipeline::interrupt::requested() {
+                std::thread::sleep(std::time::Duration::from_millis(100));
+                let log = fake.log();
+                for c in &log.received[seen..] {
+                    println!("< {c}");
+                }
+                seen = log.received.len();
+            }
+            let log = fake.log();
+            println!(
+                "{} commands, {} moves, {} collisions, {} video frames",
+                log.received.len(),
+                log.executed.len(),
+                log.collisions,
+                log.frames_sent
+            );
         }
         Command::Drive {
             cfg,

@@ -11,6 +11,9 @@ use navrl::pipeline::commands::{self, FinetuneArgs};
 use navrl::pipeline::msf;
 use navrl::sim::Library;
 
+mod common;
+use common::weights;
+
 fn tiny(extra: &[&str]) -> Config {
     let mut o: Vec<String> = vec![
         "meta.steps=120".into(),
@@ -20,19 +23,6 @@ fn tiny(extra: &[&str]) -> Config {
     ];
     o.extend(extra.iter().map(|s| s.to_string()));
     Config::load("tiny", &o).unwrap()
-}
-
-fn weights(m: &AlexNetDuel) -> Vec<Vec<f32>> {
-    let mut out: Vec<Vec<f32>> = m
-        .convs
-        .iter()
-        .map(|c| c.weight.val().into_data().try_to_vec::<f32>().unwrap())
-        .collect();
-    for (a, v) in m.adv.iter().zip(&m.val) {
-        out.push(a.weight.val().into_data().try_to_vec::<f32>().unwrap());
-        out.push(v.weight.val().into_data().try_to_vec::<f32>().unwrap());
-    }
-    out
 }
 
 fn load(cfg: &Config, dir: &Path) -> AlexNetDuel {

@@ -165,11 +165,11 @@ fn the_camera_stream_decodes_to_the_emulated_view_and_only_the_newest_frame_is_k
     assert!(video.newest().is_none(), "nothing before streamon");
     tello.send(Command::StreamOn).unwrap();
     let first = video
-        .wait_newer(None, Duration::from_secs(10))
+        .wait_until(Duration::from_secs(10), |_| true)
         .expect("a decoded frame within 10 s");
     assert_eq!((first.width, first.height), (320, 240));
     let later = video
-        .wait_newer(Some(first.seq + 5), Duration::from_secs(10))
+        .wait_until(Duration::from_secs(10), |f| f.seq > first.seq + 5)
         .expect("the stream keeps coming");
     // The drone sits on the floor at the start pose: the picture is the world's view of it.
     let expected = FlatWorld
@@ -210,7 +210,7 @@ fn a_stream_joined_midway_is_decoded_from_the_next_keyframe() {
     std::thread::sleep(Duration::from_millis(350));
     let video = VideoReceiver::start(port).unwrap();
     let f = video
-        .wait_newer(None, Duration::from_secs(10))
+        .wait_until(Duration::from_secs(10), |_| true)
         .expect("decoding starts at the next keyframe");
     assert_eq!((f.width, f.height), (160, 120));
 }

@@ -17,7 +17,7 @@ use crate::sim::{DronePose, Library};
 
 /// The Q-values as a grid of cells (rows x cols = the action grid), warm = high; the chosen
 /// action is framed in white.
-fn heat_map(q: &[f32], rows: usize, cols: usize, size: u32) -> RgbImage {
+pub(crate) fn heat_map(q: &[f32], rows: usize, cols: usize, size: u32) -> RgbImage {
     let (lo, hi) = q
         .iter()
         .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));

@@ -104,6 +104,11 @@ impl Replay {
         self.len == 0
     }
 
+    /// Expert transitions held (never evicted).
+    pub fn pinned(&self) -> usize {
+        self.pinned
+    }
+
     pub fn capacity(&self) -> usize {
         self.cfg.capacity
     }

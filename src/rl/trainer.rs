@@ -32,6 +32,8 @@ pub struct EpisodeRecord {
 /// What a call to [`Trainer::step`] did.
 #[derive(Debug, Clone, Default)]
 pub struct StepReport {
+    /// The action each drone flew.
+    pub actions: Vec<usize>,
     pub episodes: Vec<EpisodeRecord>,
     pub loss: Option<f32>,
     pub greedy: f32,
@@ -144,6 +146,16 @@ impl Trainer {
 
     /// One environment step of every drone, then learning as the schedule says.
     pub fn step(&mut self, env: &mut dyn Environment) -> Result<StepReport> {
+        self.step_with(env, &[])
+    }
+
+    /// As [`Trainer::step`], but drone `i` flies `expert[i]` where that is given (an operator
+    /// in control); expert transitions are pinned in the replay, never evicted.
+    pub fn step_with(
+        &mut self,
+        env: &mut dyn Environment,
+        expert: &[Option<usize>],
+    ) -> Result<StepReport> {
         let k = env.num_envs();
         let a_n = self.learner.spec().actions;
         let greedy = if self.learn {
@@ -153,7 +165,9 @@ impl Trainer {
         };
         let actions: Vec<usize> = (0..k)
             .map(|i| {
-                if self.rng.random::<f32>() < greedy {
+                if let Some(a) = expert.get(i).copied().flatten() {
+                    a
+                } else if self.rng.random::<f32>() < greedy {
                     argmax(self.q_values(i))
                 } else {
                     self.rng.random_range(0..a_n)
@@ -165,6 +179,7 @@ impl Trainer {
         let ev = self.learner.evaluate(&frames)?;
         let d = self.learner.feature_dim();
         let mut report = StepReport {
+            actions: actions.clone(),
             greedy,
             ..Default::default()
         };
@@ -174,12 +189,17 @@ impl Trainer {
                 .add_frame(frames[i], (d > 0).then(|| &ev.features[i * d..(i + 1) * d]));
             let s = steps[i];
             if self.learn {
-                self.replay.push(Transition {
+                let t = Transition {
                     state: self.current[i],
                     action: actions[i] as u16,
                     reward: s.reward,
                     next: (!s.done).then_some(next),
-                });
+                };
+                if expert.get(i).copied().flatten().is_some() {
+                    self.replay.push_pinned(t);
+                } else {
+                    self.replay.push(t);
+                }
             }
             let run = &mut self.running[self.context][i];
             run.ret += s.reward;

@@ -49,6 +49,10 @@ impl Default for TelloConfig {
 
 struct Shared {
     socket: UdpSocket,
+    /// Log lines are stamped with seconds since this instant.
+    epoch: Instant,
+    /// Raw state samples, stamped, until taken for the flight log.
+    state_lines: Mutex<Vec<String>>,
     last_sent: Mutex<Instant>,
     state: Mutex<Option<TelloState>>,
     /// When a state sample last showed motion (speed, or a change of height or heading).
@@ -76,6 +80,8 @@ impl Tello {
         state_socket.set_read_timeout(Some(Duration::from_millis(200)))?;
         let shared = Arc::new(Shared {
             socket,
+            epoch: Instant::now(),
+            state_lines: Mutex::default(),
             last_sent: Mutex::new(Instant::now()),
             state: Mutex::new(None),
             last_motion: Mutex::new(None),
@@ -89,6 +95,13 @@ impl Tello {
             let mut buf = [0u8; 1024];
             while !s.stop.load(Ordering::Relaxed) {
                 if let Ok((n, _)) = state_socket.recv_from(&mut buf) {
+                    if let Ok(mut lines) = s.state_lines.lock() {
+                        // Bounded, for a caller that never takes the log.
+                        if lines.len() < 100_000 {
+                            let raw = String::from_utf8_lossy(&buf[..n]);
+                            lines.push(stamp(s.epoch, raw.trim_end()));
+                        }
+                    }
                     if let Some(st) = parse_state(&buf[..n]) {
                         if let Ok(mut g) = s.state.lock() {
                             if moving(g.as_ref(), &st) {
@@ -207,9 +220,23 @@ impl Tello {
 
     fn note(&self, line: String) {
         if let Ok(mut l) = self.log.lock() {
-            l.push(line);
+            l.push(stamp(self.shared.epoch, &line));
         }
     }
+
+    /// Takes the command lines and the state samples logged since the last call.
+    pub fn take_log(&self) -> (Vec<String>, Vec<String>) {
+        fn take(m: &Mutex<Vec<String>>) -> Vec<String> {
+            m.lock()
+                .map(|mut v| std::mem::take(&mut *v))
+                .unwrap_or_default()
+        }
+        (take(&self.log), take(&self.shared.state_lines))
+    }
+}
+
+fn stamp(epoch: Instant, line: &str) -> String {
+    format!("{:10.3} {line}", epoch.elapsed().as_secs_f64())
 }
 
 /// Does a sample show motion: speed, or a change of height or heading since the last one?
@@ -241,7 +268,7 @@ fn exchange(
         *t = Instant::now();
     }
     if let Ok(mut l) = log.lock() {
-        l.push(format!("> {wire}"));
+        l.push(stamp(s.epoch, &format!("> {wire}")));
     }
     let deadline = Instant::now() + timeout;
     loop {
@@ -253,7 +280,8 @@ fn exchange(
         match s.socket.recv_from(&mut buf) {
             Ok((n, from)) if from == cfg.drone => {
                 if let Ok(mut l) = log.lock() {
-                    l.push(format!("< {}", String::from_utf8_lossy(&buf[..n]).trim()));
+                    let reply = String::from_utf8_lossy(&buf[..n]);
+                    l.push(stamp(s.epoch, &format!("< {}", reply.trim())));
                 }
                 return Ok(parse_reply(&buf[..n])?);
             }

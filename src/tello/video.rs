@@ -84,14 +84,16 @@ impl VideoReceiver {
         self.shared.newest.lock().ok().and_then(|g| g.clone())
     }
 
-    /// Waits up to `timeout` for a picture newer than `after` (any picture when None).
-    pub fn wait_newer(&self, after: Option<u64>, timeout: Duration) -> Option<Arc<VideoFrame>> {
+    /// Waits up to `timeout` for the newest picture to satisfy `wanted`.
+    pub fn wait_until(
+        &self,
+        timeout: Duration,
+        wanted: impl Fn(&VideoFrame) -> bool,
+    ) -> Option<Arc<VideoFrame>> {
         let t0 = Instant::now();
         loop {
-            if let Some(f) = self.newest() {
-                if after.is_none_or(|s| f.seq > s) {
-                    return Some(f);
-                }
+            if let Some(f) = self.newest().filter(|f| wanted(f)) {
+                return Some(f);
             }
             if t0.elapsed() >= timeout {
                 return None;

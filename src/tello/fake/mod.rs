@@ -34,6 +34,9 @@ pub struct FakeOptions {
     pub silent_after: Option<usize>,
     /// Metres per second of simulated moves (while moving, the state shows speed).
     pub speed_mps: f32,
+    /// Reply to a move once it has been flown at `speed_mps`, as the real drone does
+    /// (otherwise at once: fast tests).
+    pub realtime: bool,
     /// Battery at start, percent, and its drain per minute of flight.
     pub battery: f32,
     pub drain_per_min: f32,
@@ -51,6 +54,7 @@ impl Default for FakeOptions {
             latency: Duration::ZERO,
             silent_after: None,
             speed_mps: 2.0,
+            realtime: false,
             battery: 87.0,
             drain_per_min: 0.0,
             seed: 1,
@@ -77,6 +81,8 @@ pub struct FakeLog {
 #[derive(Debug, Clone, Copy)]
 struct Body {
     pose: BodyPose,
+    /// Height reached by takeoff.
+    hover_m: f32,
     battery: f32,
     moving_until: Option<Instant>,
     last_command: Option<Instant>,
@@ -113,8 +119,10 @@ impl FakeTello {
             .with_context(|| format!("binding the emulated drone to {}", opts.bind))?;
         sock.set_read_timeout(Some(Duration::from_millis(50)))?;
         let addr = sock.local_addr()?;
+        let start = world.start();
         let body = Body {
-            pose: world.start(),
+            pose: BodyPose { z_m: 0.0, ..start },
+            hover_m: if start.z_m > 0.2 { start.z_m } else { 0.8 },
             battery: opts.battery,
             moving_until: None,
             last_command: None,
@@ -181,8 +189,12 @@ fn command_loop(sock: &UdpSocket, s: &Shared, opts: &FakeOptions) {
             b.last_command = Some(Instant::now());
             let r = apply(&text, &mut b, &mut l, w.as_mut(), opts.speed_mps);
             l.pose = b.pose;
-            r
+            (r, b.moving_until.filter(|_| opts.realtime))
         };
+        let (reply, busy_until) = reply;
+        if let Some(t) = busy_until {
+            std::thread::sleep(t.saturating_duration_since(Instant::now()));
+        }
         if let Some(r) = reply {
             if rng.random::<f64>() >= opts.drop_replies {
                 std::thread::sleep(opts.latency);
@@ -324,10 +336,10 @@ fn apply(
             if !l.flying {
                 l.flying = true;
                 b.took_off = Some(Instant::now());
-                b.pose.z_m = 0.8;
+                b.pose.z_m = b.hover_m;
             }
             l.executed.push(text.into());
-            busy(b, 0.8);
+            busy(b, b.hover_m);
             ok
         }
         ("land", _) | ("emergency", _) => {

@@ -1,0 +1,42 @@
+//! Flying a policy on a DJI Tello (`navrl fly --tello`), real or emulated: connect, stream,
+//! take off, then at every step the newest frame, the policy's action (or the operator's), the
+//! move; optionally fine-tuning the last layers in flight with the simulator's training loop.
+//! Every ending lands: the operator, Ctrl-C, low battery, maximum time, link loss, an error or
+//! a panic in the loop. Also the simulator-backed world of `navrl fake-tello`.
+
+pub mod keys;
+pub mod safety;
+mod session;
+pub mod sim_world;
+pub mod tello_env;
+pub mod tui;
+
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+
+pub use keys::{Key, KeySource, ScriptedKeys, TerminalKeys};
+pub use safety::StopReason;
+pub use session::{fly, FlightSummary, FlyArgs};
+pub use sim_world::SimWorld;
+pub use tello_env::TelloEnv;
+
+use crate::config::FlyConfig;
+use crate::tello::TelloConfig;
+
+/// The driver's settings from the `[fly]` config section.
+pub fn tello_config(cfg: &FlyConfig) -> Result<TelloConfig> {
+    let drone = cfg
+        .drone
+        .parse()
+        .with_context(|| format!("fly.drone = {:?} is not an address:port", cfg.drone))?;
+    Ok(TelloConfig {
+        drone,
+        state: ([0, 0, 0, 0], cfg.state_port).into(),
+        reply_timeout: Duration::from_millis(cfg.reply_timeout_ms),
+        move_timeout: Duration::from_millis(cfg.move_timeout_ms),
+        retries: cfg.retries,
+        link_timeout: Duration::from_millis(cfg.link_timeout_ms),
+        ..TelloConfig::default()
+    })
+}

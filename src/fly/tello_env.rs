@@ -1,0 +1,176 @@
+//! The drone as an [`Environment`] for the same training loop as the simulator: action 0 flies
+//! forward, 1 turns clockwise, 2 counter-clockwise (as `ActionSpace::Tello`); the observation
+//! is the newest video frame after the move, resized to the network's input. The Tello has no
+//! depth camera, so the reward is per move kind, and a crash is either a collision the drone
+//! reports or one the operator marks.
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context, Result};
+use image::imageops::{self, FilterType};
+use image::RgbImage;
+
+use crate::config::Config;
+use crate::env::{Environment, Step};
+use crate::tello::{Command, ProtocolError, Tello, VideoFrame, VideoReceiver};
+
+pub struct TelloEnv<'a> {
+    tello: &'a Tello,
+    video: &'a VideoReceiver,
+    input: (u32, u32),
+    obs: Vec<u8>,
+    forward_cm: i32,
+    turn_deg: i32,
+    reward_forward: f32,
+    reward_turn: f32,
+    turn_after_crash: i32,
+    frame_timeout: Duration,
+    episode_m: f32,
+    crash_marked: bool,
+    /// The full-size frame behind the current observation (for the display).
+    pub frame: Arc<VideoFrame>,
+    /// Distance flown in this flight, all episodes.
+    pub flown_m: f32,
+}
+
+impl<'a> TelloEnv<'a> {
+    /// Waits for the first video frame; `input` is the network's (width, height).
+    pub fn new(
+        cfg: &Config,
+        tello: &'a Tello,
+        video: &'a VideoReceiver,
+        input: (u32, u32),
+    ) -> Result<Self> {
+        let frame_timeout = Duration::from_millis(cfg.fly.frame_timeout_ms);
+        let frame = video.wait_until(frame_timeout, |_| true).with_context(|| {
+            format!(
+                "no video frame on {} within {frame_timeout:?} of streamon",
+                video.addr
+            )
+        })?;
+        let forward_cm = (cfg.actions.tello_forward_m * 100.0).round() as i32;
+        let turn_deg = cfg.actions.tello_turn_deg.round() as i32;
+        // Checked here so that a bad config fails before takeoff, not at the first move.
+        for c in [Command::Forward(forward_cm), Command::Cw(turn_deg)] {
+            c.to_wire()
+                .context("actions.tello_forward_m / tello_turn_deg are outside the SDK's ranges")?;
+        }
+        let mut env = TelloEnv {
+            tello,
+            video,
+            input,
+            obs: vec![],
+            forward_cm,
+            turn_deg,
+            reward_forward: cfg.fly.reward_forward,
+            reward_turn: cfg.fly.reward_turn,
+            turn_after_crash: cfg.fly.turn_after_crash_deg,
+            frame_timeout,
+            episode_m: 0.0,
+            crash_marked: false,
+            frame: frame.clone(),
+            flown_m: 0.0,
+        };
+        env.set_frame(frame)?;
+        Ok(env)
+    }
+
+    /// The operator saw a crash coming: the next step ends the episode in the current state.
+    pub fn mark_crash(&mut self) {
+        self.crash_marked = true;
+    }
+
+    /// Safe flight of the episode so far.
+    pub fn episode_m(&self) -> f32 {
+        self.episode_m
+    }
+
+    fn set_frame(&mut self, frame: Arc<VideoFrame>) -> Result<()> {
+        let img = RgbImage::from_raw(frame.width, frame.height, frame.rgb.clone())
+            .context("a video frame of the wrong size")?;
+        let small = imageops::resize(&img, self.input.0, self.input.1, FilterType::Triangle);
+        self.obs = small.into_raw();
+        self.frame = frame;
+        Ok(())
+    }
+
+    /// The newest frame decoded after `t` (the move's reply).
+    fn refresh(&mut self, t: Instant) -> Result<()> {
+        let f = self
+            .video
+            .wait_until(self.frame_timeout, |f| f.decoded_at > t)
+            .with_context(|| format!("no new video frame for {:?}", self.frame_timeout))?;
+        self.set_frame(f)
+    }
+
+    fn crash(&mut self) -> Result<Step> {
+        let episode_m = self.episode_m;
+        self.episode_m = 0.0;
+        if self.turn_after_crash != 0 {
+            self.tello
+                .send(Command::Cw(self.turn_after_crash))
+                .context("turning away after a crash")?;
+        }
+        self.refresh(Instant::now())?;
+        Ok(Step {
+            reward: -1.0,
+            done: true,
+            crash: None,
+            distance_m: 0.0,
+            episode_m,
+        })
+    }
+}
+
+impl Environment for TelloEnv<'_> {
+    fn num_envs(&self) -> usize {
+        1
+    }
+
+    fn num_actions(&self) -> usize {
+        3
+    }
+
+    fn frame_size(&self) -> (u32, u32) {
+        self.input
+    }
+
+    fn observation(&self, _i: usize) -> &[u8] {
+        &self.obs
+    }
+
+    fn step(&mut self, actions: &[usize]) -> Result<Vec<Step>> {
+        if std::mem::take(&mut self.crash_marked) {
+            return Ok(vec![self.crash()?]);
+        }
+        let (cmd, reward, metres) = match actions.first() {
+            Some(0) => (
+                Command::Forward(self.forward_cm),
+                self.reward_forward,
+                self.forward_cm as f32 / 100.0,
+            ),
+            Some(1) => (Command::Cw(self.turn_deg), self.reward_turn, 0.0),
+            Some(2) => (Command::Ccw(self.turn_deg), self.reward_turn, 0.0),
+            other => bail!("the Tello has actions 0..3, not {other:?}"),
+        };
+        match self.tello.send(cmd) {
+            Ok(_) => {}
+            Err(e) if matches!(e.downcast_ref::<ProtocolError>(), Some(ProtocolError::Drone(t)) if t.contains("collision")) =>
+            {
+                return Ok(vec![self.crash()?]);
+            }
+            Err(e) => return Err(e).with_context(|| format!("flying {cmd:?}")),
+        }
+        self.refresh(Instant::now())?;
+        self.episode_m += metres;
+        self.flown_m += metres;
+        Ok(vec![Step {
+            reward,
+            done: false,
+            crash: None,
+            distance_m: metres,
+            episode_m: self.episode_m,
+        }])
+    }
+}

@@ -1,0 +1,424 @@
+//! `navrl fly --tello` against the emulated Tello on loopback: a full flight through a
+//! simulator environment, Ctrl-C, a drone that goes silent, low battery, maximum time, a panic
+//! in the loop (each must end in `land`), lost replies, and last2 fine-tuning in flight with an
+//! operator taking over.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use navrl::config::Config;
+use navrl::fly::{self, FlyArgs, SimWorld, StopReason};
+use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
+use navrl::tello::fake::{FakeOptions, FakeTello};
+
+mod common;
+use common::{free_port, weights};
+
+const BIN: &str = env!("CARGO_BIN_EXE_navrl");
+
+fn tello_cfg(extra: &[String]) -> Config {
+    let mut o = vec![
+        "actions.kind=tello".to_string(),
+        "camera.renderer=cpu".into(),
+        "fly.reply_timeout_ms=400".into(),
+        "fly.move_timeout_ms=800".into(),
+        "fly.link_timeout_ms=1000".into(),
+    ];
+    o.extend(extra.iter().cloned());
+    Config::load("tiny", &o).unwrap()
+}
+
+/// A seeded 3-action tiny network, as `train-meta --set actions.kind=tello` would write.
+fn checkpoint(dir: &Path, cfg: &Config) -> PathBuf {
+    let spec = NetSpec::from_config(cfg).unwrap();
+    let device = model::device_for(&cfg.model.backend).unwrap();
+    let m = AlexNetDuel::init(&spec, cfg.seed, &device);
+    let p = dir.join("tello.safetensors");
+    let h = navrl::pipeline::training::header(cfg, &spec, TrainType::E2e, 0);
+    model::save(&m, &h, &p).unwrap();
+    p
+}
+
+struct Ports {
+    state: u16,
+    video: u16,
+}
+
+impl Ports {
+    fn new() -> Ports {
+        Ports {
+            state: free_port(),
+            video: free_port(),
+        }
+    }
+
+    fn state_to(&self) -> SocketAddr {
+        ([127, 0, 0, 1], self.state).into()
+    }
+
+    fn video_to(&self) -> SocketAddr {
+        ([127, 0, 0, 1], self.video).into()
+    }
+
+    fn overrides(&self) -> Vec<String> {
+        vec![
+            format!("fly.state_port={}", self.state),
+            format!("fly.video_port={}", self.video),
+        ]
+    }
+}
+
+fn fake(ports: &Ports, opts: FakeOptions) -> FakeTello {
+    FakeTello::start(
+        ports.state_to(),
+        FakeOptions {
+            video_to: Some(ports.video_to()),
+            video_size: (160, 120),
+            video_fps: 15.0,
+            ..opts
+        },
+    )
+    .unwrap()
+}
+
+/// `navrl fly --tello` on the tiny preset against `drone`.
+fn fly_cmd(dir: &Path, drone: SocketAddr, ports: &Ports, extra: &[&str]) -> Command {
+    let cfg = tello_cfg(&[]);
+    let ck = checkpoint(dir, &cfg);
+    let mut c = Command::new(BIN);
+    c.args(["fly", "--tello", "--config", "tiny", "--checkpoint"])
+        .arg(&ck)
+        .args(["--drone", &drone.to_string(), "--out"])
+        .arg(dir.join("fly"))
+        .args([
+            "--set",
+            "fly.reply_timeout_ms=400",
+            "--set",
+            "fly.move_timeout_ms=800",
+            "--set",
+            "fly.link_timeout_ms=1000",
+        ]);
+    for o in ports.overrides() {
+        c.args(["--set", &o]);
+    }
+    c.args(extra)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    c
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn wait_bounded(mut child: Child, limit: Duration) -> (Output, Duration) {
+    let t0 = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t0.elapsed() > limit {
+            let _ = child.kill();
+            panic!("navrl fly did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    (child.wait_with_output().unwrap(), t0.elapsed())
+}
+
+#[test]
+fn a_full_flight_through_a_simulated_hallway_against_navrl_fake_tello() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let port = free_port();
+    let mut emulator = Command::new(BIN)
+        .args([
+            "fake-tello",
+            "--config",
+            "tiny",
+            "--set",
+            "camera.renderer=cpu",
+        ])
+        .args(["--env", "cloud", "--port", &port.to_string(), "--instant"])
+        .args(["--state-to", &ports.state_to().to_string()])
+        .args(["--video-to", &ports.video_to().to_string()])
+        .args(["--video-size", "160x120", "--fps", "15"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let drone: SocketAddr = ([127, 0, 0, 1], port).into();
+    let child = fly_cmd(tmp.path(), drone, &ports, &["--max-steps", "25"])
+        .spawn()
+        .unwrap();
+    let (out, _) = wait_bounded(child, Duration::from_secs(60));
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(emulator.id() as i32, libc::SIGINT) };
+    let t0 = Instant::now();
+    while emulator.try_wait().unwrap().is_none() && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = emulator.kill();
+    let emu = text(&emulator.wait_with_output().unwrap());
+    let log = text(&out);
+    assert!(out.status.success(), "{log}\n--- emulator:\n{emu}");
+    assert!(
+        log.contains("25 steps") && log.contains("step budget"),
+        "{log}"
+    );
+    for c in ["< command", "< streamon", "< takeoff", "< land"] {
+        assert!(emu.contains(c), "the emulator never got {c:?}:\n{emu}");
+    }
+    let frames: u64 = emu
+        .split(" video frames")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(frames >= 10, "{emu}");
+    let dir = tmp.path().join("fly");
+    let cmds = std::fs::read_to_string(dir.join("commands.log")).unwrap();
+    assert!(cmds.contains("> takeoff") && cmds.trim_end().lines().any(|l| l.ends_with("> land")));
+    assert!(std::fs::read_to_string(dir.join("state.log"))
+        .unwrap()
+        .contains("bat:"));
+    let csv = std::fs::read_to_string(dir.join("flights.csv")).unwrap();
+    assert!(csv.starts_with("episode,safe_flight_m,ended_by"), "{csv}");
+    assert!(dir.join("live.png").exists());
+}
+
+#[test]
+fn ctrl_c_during_a_flight_lands() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let drone = fake(&ports, FakeOptions::default());
+    let mut child = fly_cmd(tmp.path(), drone.addr, &ports, &[])
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while drone.log().executed.len() < 5 {
+        if child.try_wait().unwrap().is_some() {
+            panic!(
+                "fly ended early: {}",
+                text(&child.wait_with_output().unwrap())
+            );
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "the flight never got going"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let (out, took) = wait_bounded(child, Duration::from_secs(10));
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("Ctrl-C") && log.contains("(landed)"), "{log}");
+    let l = drone.log();
+    assert_eq!(
+        l.executed.last().map(String::as_str),
+        Some("land"),
+        "{took:?}"
+    );
+    assert!(!l.flying);
+}
+
+#[test]
+fn a_drone_that_goes_silent_mid_flight_is_given_up_on_in_bounded_time() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let drone = fake(
+        &ports,
+        FakeOptions {
+            silent_after: Some(12),
+            ..Default::default()
+        },
+    );
+    let child = fly_cmd(tmp.path(), drone.addr, &ports, &[])
+        .spawn()
+        .unwrap();
+    let (out, took) = wait_bounded(child, Duration::from_secs(30));
+    let log = text(&out);
+    assert!(!out.status.success(), "a lost drone is a failure: {log}");
+    assert!(log.contains("link lost"), "{log}");
+    assert!(log.contains("landing NOT confirmed"), "{log}");
+    assert!(took < Duration::from_secs(20), "gave up after {took:?}");
+}
+
+#[test]
+fn low_battery_refuses_takeoff_and_lands_in_flight() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let drone = fake(
+        &ports,
+        FakeOptions {
+            battery: 15.0,
+            ..Default::default()
+        },
+    );
+    let child = fly_cmd(tmp.path(), drone.addr, &ports, &[])
+        .spawn()
+        .unwrap();
+    let (out, _) = wait_bounded(child, Duration::from_secs(20));
+    assert!(!out.status.success());
+    assert!(
+        text(&out).contains("below fly.min_battery"),
+        "{}",
+        text(&out)
+    );
+    assert!(drone.log().executed.is_empty(), "never took off");
+    drop(drone);
+
+    let ports = Ports::new();
+    let drone = fake(
+        &ports,
+        FakeOptions {
+            battery: 24.0,
+            drain_per_min: 300.0,
+            ..Default::default()
+        },
+    );
+    let child = fly_cmd(tmp.path(), drone.addr, &ports, &[])
+        .spawn()
+        .unwrap();
+    let (out, _) = wait_bounded(child, Duration::from_secs(30));
+    let log = text(&out);
+    assert!(out.status.success() && log.contains("low battery"), "{log}");
+    assert_eq!(
+        drone.log().executed.last().map(String::as_str),
+        Some("land")
+    );
+}
+
+#[test]
+fn the_maximum_flight_time_and_a_panic_in_the_loop_both_land() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let drone = fake(&ports, FakeOptions::default());
+    let child = fly_cmd(
+        tmp.path(),
+        drone.addr,
+        &ports,
+        &["--set", "fly.max_flight_s=1"],
+    )
+    .spawn()
+    .unwrap();
+    let (out, _) = wait_bounded(child, Duration::from_secs(30));
+    let log = text(&out);
+    assert!(
+        out.status.success() && log.contains("maximum flight time"),
+        "{log}"
+    );
+    assert_eq!(
+        drone.log().executed.last().map(String::as_str),
+        Some("land")
+    );
+    drop(drone);
+
+    let ports = Ports::new();
+    let drone = fake(&ports, FakeOptions::default());
+    let child = fly_cmd(tmp.path(), drone.addr, &ports, &["--inject-panic-at", "3"])
+        .spawn()
+        .unwrap();
+    let (out, _) = wait_bounded(child, Duration::from_secs(30));
+    let log = text(&out);
+    assert!(
+        !out.status.success() && log.contains("injected panic"),
+        "{log}"
+    );
+    let l = drone.log();
+    assert_eq!(l.executed.last().map(String::as_str), Some("land"), "{l:?}");
+    assert_eq!(
+        l.executed.len(),
+        1 + 3 + 1,
+        "takeoff, 3 moves, land: {:?}",
+        l.executed
+    );
+}
+
+#[test]
+fn last2_fine_tuning_in_flight_keeps_the_frozen_layers_and_the_operators_steps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let mut o = ports.overrides();
+    o.extend([
+        "finetune.wait_before_train=8".to_string(),
+        "finetune.epsilon_saturation=20".into(),
+        "rl.batch=8".into(),
+        "fly.checkpoint_every=10".into(),
+    ]);
+    let cfg = tello_cfg(&o);
+    let world = SimWorld::new(&cfg, "cloud", 0, 160, 120).unwrap();
+    let drone = FakeTello::start_in(
+        ports.state_to(),
+        FakeOptions {
+            video_to: Some(ports.video_to()),
+            video_size: (160, 120),
+            video_fps: 15.0,
+            drop_replies: 0.3,
+            seed: 3,
+            ..Default::default()
+        },
+        Box::new(world),
+    )
+    .unwrap();
+    let mut cfg = cfg;
+    cfg.fly.drone = drone.addr.to_string();
+    let ck = checkpoint(tmp.path(), &cfg);
+    let out = tmp.path().join("fly");
+    // The operator takes over for three moves, gives control back, then marks a crash.
+    let s = fly::fly(
+        &cfg,
+        &FlyArgs {
+            checkpoint: &ck,
+            train_type: Some(TrainType::Last(2)),
+            out: &out,
+            max_steps: Some(40),
+            episodes: None,
+            keys: Some("2:t,3:w,4:d,5:w,6:t,12:c"),
+            inject_panic_at: None,
+        },
+    )
+    .unwrap();
+    assert_eq!(s.stop, StopReason::StepBudget, "{s:?}");
+    assert!(s.landed);
+    assert_eq!(s.expert_steps, 3, "the operator's steps stay in the replay");
+    assert!(!s.flights_m.is_empty(), "the marked crash ends an episode");
+    let spec = NetSpec::from_config(&cfg).unwrap();
+    let device = model::device_for(&cfg.model.backend).unwrap();
+    let before = weights(&model::load(&ck, &spec, &device).unwrap().0);
+    let after = weights(
+        &model::load(&out.join("weights.safetensors"), &spec, &device)
+            .unwrap()
+            .0,
+    );
+    let frozen = 5 + 2 * TrainType::Last(2).frozen_fc_levels().unwrap();
+    for (i, (a, b)) in after.iter().zip(&before).enumerate() {
+        if i < frozen {
+            assert_eq!(a, b, "tensor {i} is frozen and must be bit-identical");
+        } else {
+            assert_ne!(a, b, "tensor {i} trains and must change");
+        }
+    }
+    // 30% of the replies were lost, yet no move was flown twice: the emulator executed one
+    // move per step, plus the turn away after each collision it reported.
+    let l = drone.log();
+    let moves = l
+        .executed
+        .iter()
+        .filter(|c| *c != "takeoff" && *c != "land")
+        .count() as u64;
+    assert!(
+        moves >= s.steps && moves <= s.steps + l.collisions as u64,
+        "{moves} moves for {} steps and {} collisions: {:?}",
+        s.steps,
+        l.collisions,
+        l.executed
+    );
+}
