@@ -11,8 +11,8 @@ use navrl::tello::fake::{BodyPose, FakeOptions, FakeTello, FakeWorld};
 use navrl::tello::{Command, Query, Tello, TelloConfig, VideoReceiver};
 use openh264::decoder::Decoder;
 use openh264::encoder::{Encoder, EncoderConfig, QpRange, RateControlMode};
-use openh264::OpenH264API;
 use openh264::formats::{RgbSliceU8, YUVBuffer, YUVSource};
+use openh264::OpenH264API;
 
 fn pct(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -20,7 +20,10 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
 }
 
 fn free() -> std::net::SocketAddr {
-    UdpSocket::bind("127.0.0.1:0").unwrap().local_addr().unwrap()
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
 }
 
 fn main() {

@@ -9,7 +9,7 @@ use navrl::config::Config;
 use navrl::fly::StopReason;
 use navrl::model::TrainType;
 use navrl::pipeline::{commands, model_info, profile, report, sim_tools};
-use navrl::tello::fake::{FakeOptions, FakeTello, FakeWorld, FlatWorld};
+use navrl::tello::fake::FakeOptions;
 
 #[derive(Parser)]
 #[command(
@@ -491,34 +491,7 @@ fn run(cli: Cli) -> Result<()> {
                 realtime: !instant,
                 ..FakeOptions::default()
             };
-            let world: Box<dyn FakeWorld> = if env == "flat" {
-                Box::new(FlatWorld)
-            } else {
-                Box::new(navrl::fly::SimWorld::new(&cfg.load()?, &env, start, w, h)?)
-            };
-            let fake = FakeTello::start_in(addr(&state_to)?, opts, world)?;
-            navrl::pipeline::interrupt::install();
-            println!(
-                "emulated Tello in {env} listening on {}; state to {state_to}, video to {video_to}; Ctrl-C stops",
-                fake.addr
-            );
-            let mut seen = 0;
-            while !navrl::pipeline::interrupt::requested() {
-                std::thread::sleep(std::time::Duration::from_millis(100));
-                let log = fake.log();
-                for c in &log.received[seen..] {
-                    println!("< {c}");
-                }
-                seen = log.received.len();
-            }
-            let log = fake.log();
-            println!(
-                "{} commands, {} moves, {} collisions, {} video frames",
-                log.received.len(),
-                log.executed.len(),
-                log.collisions,
-                log.frames_sent
-            );
+            navrl::fly::emulator::serve(&cfg.load()?, &env, start, addr(&state_to)?, opts)?;
         }
         Command::Drive {
             cfg,

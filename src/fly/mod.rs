@@ -4,6 +4,7 @@
 //! Every ending lands: the operator, Ctrl-C, low battery, maximum time, link loss, an error or
 //! a panic in the loop. Also the simulator-backed world of `navrl fake-tello`.
 
+pub mod emulator;
 pub mod keys;
 pub mod safety;
 mod session;
