@@ -201,7 +201,11 @@ impl GpuRenderer {
                     attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32],
                 })],
             },
-            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            primitive: wgpu::PrimitiveState {
+                front_face: wgpu::FrontFace::Ccw,
+                cull_mode: Some(wgpu::Face::Back),
+                ..Default::default()
+            },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: ZBUFFER_FORMAT,
                 depth_write_enabled: Some(true),
@@ -390,7 +394,14 @@ fn scene_mesh(world: &World) -> (Vec<Vertex>, Vec<u32>) {
                         layer: b.layer,
                     });
                 }
-                idx.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+                // The quad runs counter-clockwise around +axis; faces looking down -axis are
+                // wound the other way so that every face is CCW seen from outside its box,
+                // and back faces can be culled (the camera is never inside a box).
+                if side > 0.0 {
+                    idx.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
+                } else {
+                    idx.extend_from_slice(&[base, base + 2, base + 1, base, base + 3, base + 2]);
+                }
             }
         }
     }
