@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::{bail, Result};
 
 use super::commands::{finetune_or_reuse, meta_phase, msf_of, run_or_reuse, variant_name};
-use super::plot::bar_chart;
+use super::plot::grouped_bar_chart;
 use crate::config::{ActionVariant, Config};
 use crate::model::TrainType;
 use crate::sim::Library;
@@ -79,18 +79,22 @@ pub fn experiment(
         };
         writeln!(md, "| {env} | {v} | {} |", cells(1, " | "))?;
         writeln!(csv, "{env},{v},{}", cells(3, ","))?;
-        for (name, m) in cols.iter().zip(&msf) {
-            bars.push((format!("{env}-{v}-{name}"), (*m / msf[0].max(1e-6)) as f64));
-        }
+        let e2e = msf[0].max(1e-6);
+        bars.push((
+            format!("{env} {v}"),
+            msf.iter().map(|m| (*m / e2e) as f64).collect::<Vec<_>>(),
+        ));
     }
     writeln!(
         md,
-        "\nmsf_normalized.png: MSF / e2e MSF per row, bars in the order {} for each row.",
+        "\nmsf_normalized.png: MSF / e2e MSF per row, one bar per column ({}).",
         cols.join(", ")
     )?;
     std::fs::write(out.join("msf.md"), &md)?;
     std::fs::write(out.join("msf.csv"), csv)?;
-    bar_chart("MSF normalised to e2e", &bars).save(out.join("msf_normalized.png"))?;
+    let series: Vec<String> = cols.iter().map(|c| c.to_string()).collect();
+    grouped_bar_chart("Mean Safe Flight normalised to e2e", &series, &bars)
+        .save(out.join("msf_normalized.png"))?;
     super::report::report(out, cfg.finetune.return_window)?;
     Ok(md)
 }

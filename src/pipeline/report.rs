@@ -1,13 +1,14 @@
 //! `navrl report DIR`: regenerates a run's (or a folder of runs') tables and plots from the
-//! files in its directory alone: return curves (moving average, one curve per run) as PNG and
-//! a Markdown table of the runs.
+//! files in its directory alone: return curves (moving average) as PNG, one panel per phase,
+//! environment and action space with one curve per train type, and a Markdown table of the
+//! runs.
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 
-use super::plot::line_chart;
+use super::plot::{line_chart, panels};
 use super::run_dir::{moving_average, RunDir};
 
 /// Run directories at `dir` itself or one level below it, sorted by name.
@@ -38,9 +39,9 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
     let mut md = String::new();
     writeln!(md, "| run | phase | train type | envs | steps | episodes | training time (s) | final return (MA {window}) | mean safe flight in training (m) |")?;
     writeln!(md, "|---|---|---|---|---:|---:|---:|---:|---:|")?;
-    let mut series = vec![];
-    let mut legend = vec![];
-    for (k, run) in runs.iter().enumerate() {
+    // (panel title, curves named by train type), panels in order of first appearance.
+    let mut groups: Vec<(String, Vec<(String, Vec<(f64, f64)>)>)> = vec![];
+    for run in &runs {
         let s = run.state()?;
         let eps = run.episodes()?;
         let returns: Vec<f32> = eps.iter().map(|e| e.ret).collect();
@@ -68,14 +69,42 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
             s.train_s,
             moving_average(&returns, window).map_or("-".into(), |r| format!("{r:.2}"))
         )?;
-        legend.push(format!("curve {}: {name}", k + 1));
-        series.push(curve);
+        let variant = run.config().map_or("?".into(), |c| {
+            format!("{:?}", c.actions.variant).to_lowercase()
+        });
+        let envs = match s.envs.len() {
+            0..=2 => s.envs.join("+"),
+            n => format!("{n} envs"),
+        };
+        let title = format!("{} {envs} {variant}", s.phase);
+        let curve = (s.train_type.to_string(), curve);
+        match groups.iter_mut().find(|g| g.0 == title) {
+            Some(g) => g.1.push(curve),
+            None => groups.push((title, vec![curve])),
+        }
     }
-    line_chart(&series, 800, 400).save(dir.join("returns.png"))?;
+    let charts: Vec<_> = groups
+        .iter()
+        .map(|(title, curves)| {
+            line_chart(
+                &format!("{title}: return (MA {window})"),
+                "environment steps",
+                curves,
+                480,
+                300,
+            )
+        })
+        .collect();
+    panels(&charts, 2).save(dir.join("returns.png"))?;
     writeln!(
         md,
-        "\nreturns.png: moving-average return against environment steps; {}",
-        legend.join(", ")
+        "\nreturns.png: moving-average return against environment steps, one panel per phase, \
+         environments and action space ({}), one curve per train type.",
+        groups
+            .iter()
+            .map(|g| g.0.as_str())
+            .collect::<Vec<_>>()
+            .join("; ")
     )?;
     std::fs::write(dir.join("report.md"), &md)?;
     Ok(md)
