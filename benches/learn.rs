@@ -1,7 +1,9 @@
 //! Learning-core costs: one training step (batch 32: forward, Huber, backward, Adam) per train
 //! type, on the paper's path (full forward through frozen layers) and navrl's cached path
 //! (frozen trunk outputs stored with the frames); replay push and batch sampling.
-//! `cargo bench --bench learn`; NAVRL_BENCH_PAPER=1 adds the 227-px paper preset (slow).
+//! `cargo bench --bench learn`; NAVRL_BENCH_PAPER=1 adds the 227-px paper preset (slow);
+//! NAVRL_BENCH_BACKEND=tch runs on libtorch (build with `--features tch`, see README), the
+//! backend to hold against PyTorch itself (`benches/pytorch_peer.py`).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use navrl::config::Config;
@@ -14,11 +16,12 @@ fn bench_train_step(c: &mut Criterion) {
     if std::env::var_os("NAVRL_BENCH_PAPER").is_some() {
         presets.push("paper");
     }
-    let dev = device_for("flex").unwrap();
+    let backend = std::env::var("NAVRL_BENCH_BACKEND").unwrap_or_else(|_| "flex".into());
+    let dev = device_for(&backend).unwrap();
     for preset in presets {
         let cfg = Config::load(preset, &[]).unwrap();
         let spec = NetSpec::from_config(&cfg).unwrap();
-        let mut g = c.benchmark_group(format!("train_step_{preset}"));
+        let mut g = c.benchmark_group(format!("train_step_{preset}_{backend}"));
         g.sample_size(10);
         for tt in [
             TrainType::E2e,

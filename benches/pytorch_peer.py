@@ -1,0 +1,145 @@
+"""The PyTorch peer of `cargo bench --bench learn`: the same AlexNetDuel (read from a navrl
+preset), the same Double-DQN training step (online and target forward on s', online forward
+on s, importance-weighted Huber, backward, Adam), batch 32, on the CPU.
+
+    python benches/pytorch_peer.py configs/cpu.toml [--steps 20]
+
+Prints ms per training step for e2e, last4 and last2 on the paper's path (full forward,
+frozen layers without gradients) and last2 on the cached path (the head only, from stored
+trunk features) -- the rows navrl's bench prints, so the two can be compared line by line.
+"""
+
+import argparse
+import time
+import tomllib
+
+import torch
+from torch import nn
+
+FC_LEVELS = 5
+
+
+class AlexNetDuel(nn.Module):
+    def __init__(self, cfg):
+        super().__init__()
+        m = cfg["model"]
+        h, w = cfg["camera"]["height"], cfg["camera"]["width"]
+        a = cfg["actions"]
+        actions = 3 if a["kind"] == "tello" else a["grid"] ** 2
+        layers, c = [], 3
+        for i, (out, k, s, p) in enumerate(m["conv"], start=1):
+            layers += [nn.Conv2d(c, out, k, s, p), nn.ReLU()]
+            if i in m["pool_after"]:
+                layers.append(nn.MaxPool2d(3, 2))
+            c = out
+        self.convs = nn.Sequential(*layers)
+        with torch.no_grad():
+            flat = self.convs(torch.zeros(1, 3, h, w)).flatten(1).shape[1]
+        widths = [flat] + list(m["fc"])
+        self.adv = nn.ModuleList(
+            [nn.Linear(widths[i], widths[i + 1]) for i in range(4)] + [nn.Linear(widths[4], actions)])
+        self.val = nn.ModuleList(
+            [nn.Linear(widths[i], widths[i + 1]) for i in range(4)] + [nn.Linear(widths[4], 1)])
+        self.input = (h, w)
+        self.actions = actions
+
+    def trunk(self, x, cut):
+        f = self.convs(x).flatten(1)
+        a, v = f, f
+        for l in range(cut):
+            a, v = torch.relu(self.adv[l](a)), torch.relu(self.val[l](v))
+        return a, v
+
+    def head(self, a, v, cut):
+        for l in range(cut, FC_LEVELS):
+            a, v = self.adv[l](a), self.val[l](v)
+            if l + 1 < FC_LEVELS:
+                a, v = torch.relu(a), torch.relu(v)
+        return v + a - a.mean(1, keepdim=True)
+
+    def forward(self, x):
+        return self.head(*self.trunk(x, 0), 0)
+
+    def freeze(self, cut):
+        for p in self.convs.parameters():
+            p.requires_grad_(False)
+        for l in range(cut):
+            for p in list(self.adv[l].parameters()) + list(self.val[l].parameters()):
+                p.requires_grad_(False)
+
+
+def standardize(u8):
+    x = u8.float() / 255.0
+    n = x[0].numel()
+    mean = x.mean((1, 2, 3), keepdim=True)
+    std = x.std((1, 2, 3), keepdim=True, unbiased=False).clamp_min(1.0 / n ** 0.5)
+    return (x - mean) / std
+
+
+def step_fn(cfg, net, target, opt, batch, cut, cached):
+    rl = cfg["rl"]
+    s, s2, act, r, nd, w = batch
+    with torch.no_grad():
+        if cached:
+            q2, qt = net.head(*s2, cut), target.head(*s2, cut)
+        else:
+            x2 = standardize(s2)
+            q2, qt = net(x2), target(x2)
+        y = r + rl["gamma"] * nd * qt.gather(1, q2.argmax(1, keepdim=True)).squeeze(1)
+    q = net.head(*s, cut) if cached else net(standardize(s))
+    td = q.gather(1, act[:, None]).squeeze(1) - y
+    if rl["td_clip"] > 0:
+        td = td.clamp(-rl["td_clip"], rl["td_clip"])
+    d = rl["huber_delta"]
+    absd = td.abs()
+    quad = absd.clamp(max=d)
+    huber = 0.5 * quad ** 2 + d * (absd - quad)
+    loss = (huber * w).mean() if rl["reduction"] == "mean" else (huber * w).sum()
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss.item()
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("preset")
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--batch", type=int, default=32)
+    args = ap.parse_args()
+    with open(args.preset, "rb") as f:
+        cfg = tomllib.load(f)
+    torch.manual_seed(1)
+    n = args.batch
+    print(f"PyTorch {torch.__version__}, {torch.get_num_threads()} threads, {args.preset}, batch {n}")
+    for name, cut, cached in [("e2e", None, False), ("last4", 1, False),
+                              ("last2", 3, False), ("last2", 3, True)]:
+        net = AlexNetDuel(cfg)
+        h, w = net.input
+        if cut is not None:
+            net.freeze(cut)
+        target = AlexNetDuel(cfg)
+        target.load_state_dict(net.state_dict())
+        params = [p for p in net.parameters() if p.requires_grad]
+        opt = torch.optim.Adam(params, lr=cfg["rl"]["lr"],
+                               betas=(cfg["rl"]["adam_beta1"], cfg["rl"]["adam_beta2"]))
+        frames = lambda: torch.randint(0, 256, (n, 3, h, w), dtype=torch.uint8)
+        if cached:
+            with torch.no_grad():
+                s, s2 = net.trunk(standardize(frames()), cut), net.trunk(standardize(frames()), cut)
+        else:
+            s, s2 = frames(), frames()
+        batch = (s, s2, torch.arange(n) % net.actions, torch.arange(n) * 0.1,
+                 (torch.arange(n) % 3 != 0).float(), torch.ones(n))
+        for _ in range(3):
+            step_fn(cfg, net, target, opt, batch, cut or 0, cached)
+        t = time.perf_counter()
+        for _ in range(args.steps):
+            step_fn(cfg, net, target, opt, batch, cut or 0, cached)
+        ms = (time.perf_counter() - t) * 1e3 / args.steps
+        path = "cached" if cached else "full"
+        print(f"train_step {name}/{path}: {ms:.2f} ms")
+
+
+if __name__ == "__main__":
+    main()
