@@ -29,6 +29,12 @@ impl Camera {
         }
     }
 
+    /// The z-buffer mapping z = a + b / d of planar depth d: 0 at the near plane, 1 at far.
+    pub fn depth_coeffs(&self) -> (f32, f32) {
+        let (n, f) = (self.near, self.far);
+        (f / (f - n), -n * f / (f - n))
+    }
+
     pub fn pixels(&self) -> usize {
         (self.width * self.height) as usize
     }

@@ -1,6 +1,10 @@
 //! wgpu off-screen renderer. A batch of K views is drawn into the K layers of array targets
-//! (colour RGBA8, depth-as-bits R32Uint) in one command buffer, copied out with one copy per
-//! target, submitted once and read back once, so per-submit overhead is shared by the batch.
+//! (colour RGBA8 and the z-buffer) in one command buffer, copied out with one copy per target,
+//! submitted once and read back once, so per-submit overhead is shared by the batch.
+//!
+//! Metric depth comes from the z-buffer itself (Depth32Float copied out and un-projected on
+//! the CPU), which spares a second colour target's writes. GL cannot copy depth textures out,
+//! so there the shader also writes planar depth as f32 bits into an R32Uint target.
 
 use std::num::NonZeroU64;
 use std::sync::{Arc, Mutex};
@@ -50,11 +54,11 @@ struct Scene {
 struct Targets {
     capacity: u32,
     color: wgpu::Texture,
-    depth_bits: wgpu::Texture,
+    /// Only where depth cannot be copied out of the z-buffer (GL).
+    depth_bits: Option<(wgpu::Texture, Vec<wgpu::TextureView>)>,
     color_views: Vec<wgpu::TextureView>,
-    depth_bits_views: Vec<wgpu::TextureView>,
     zbuffer_views: Vec<wgpu::TextureView>,
-    _zbuffer: wgpu::Texture,
+    zbuffer: wgpu::Texture,
     uniforms: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
     color_readback: wgpu::Buffer,
@@ -66,6 +70,8 @@ pub struct GpuRenderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
     pipeline: wgpu::RenderPipeline,
+    /// Depth is read from the z-buffer (true) or from the R32Uint target (GL).
+    zbuffer_depth: bool,
     bind_layout: wgpu::BindGroupLayout,
     texture_view: wgpu::TextureView,
     tile_m: f32,
@@ -104,6 +110,7 @@ impl GpuRenderer {
             })?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?})", info.name, info.backend);
+        let zbuffer_depth = info.backend != wgpu::Backend::Gl;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("navrl"),
             required_features: wgpu::Features::empty(),
@@ -216,12 +223,12 @@ impl GpuRenderer {
             multisample: Default::default(),
             fragment: Some(wgpu::FragmentState {
                 module: &shader,
-                entry_point: Some("fs"),
+                entry_point: Some(if zbuffer_depth { "fs_color" } else { "fs" }),
                 compilation_options: Default::default(),
                 targets: &[
                     Some(wgpu::ColorTargetState { format: COLOR_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL }),
                     Some(wgpu::ColorTargetState { format: DEPTH_BITS_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL }),
-                ],
+                ][..if zbuffer_depth { 1 } else { 2 }],
             }),
             multiview_mask: None,
             cache: None,
@@ -231,6 +238,7 @@ impl GpuRenderer {
             device,
             queue,
             pipeline,
+            zbuffer_depth,
             bind_layout,
             texture_view,
             tile_m: textures.tile_m,
@@ -283,12 +291,7 @@ impl GpuRenderer {
         };
         let rt = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
         let color = make("color", COLOR_FORMAT, rt);
-        let depth_bits = make("depth bits", DEPTH_BITS_FORMAT, rt);
-        let zbuffer = make(
-            "zbuffer",
-            ZBUFFER_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+        let zbuffer = make("zbuffer", ZBUFFER_FORMAT, rt);
         let layer_views = |t: &wgpu::Texture| -> Vec<wgpu::TextureView> {
             (0..capacity)
                 .map(|k| {
@@ -336,11 +339,14 @@ impl GpuRenderer {
         Targets {
             capacity,
             color_views: layer_views(&color),
-            depth_bits_views: layer_views(&depth_bits),
+            depth_bits: (!self.zbuffer_depth).then(|| {
+                let t = make("depth bits", DEPTH_BITS_FORMAT, rt);
+                let views = layer_views(&t);
+                (t, views)
+            }),
             zbuffer_views: layer_views(&zbuffer),
             color,
-            depth_bits,
-            _zbuffer: zbuffer,
+            zbuffer,
             uniforms,
             bind_group,
             color_readback: readback("color readback"),
@@ -354,17 +360,13 @@ impl GpuRenderer {
         let v4 = |v: Vec3, w: f32| [v.x, v.y, v.z, w];
         let sun = Vec3::from(world.light.sun).normalize_or_zero();
         let t = world.light.tint;
+        let (za, zb) = c.depth_coeffs();
         ViewUniform {
             cam: v4(b.origin, 1.0),
             fwd: v4(b.forward, 0.0),
             right: v4(b.right, 0.0),
             up: v4(b.up, 0.0),
-            proj: [
-                1.0 / c.tan_h,
-                1.0 / c.tan_v,
-                c.far / (c.far - c.near),
-                -c.near * c.far / (c.far - c.near),
-            ],
+            proj: [1.0 / c.tan_h, 1.0 / c.tan_v, za, zb],
             sun: v4(sun, world.light.intensity),
             tint: [t[0], t[1], t[2], world.light.ambient],
             params: [self.tile_m, TEXTURE_SIZE as f32, 0.0, 0.0],
@@ -458,27 +460,27 @@ impl Renderer for GpuRenderer {
         let s = &self.scenes[scene.0];
         self.queue.write_buffer(&t.uniforms, 0, &bytes);
         let mut enc = self.device.create_command_encoder(&Default::default());
-        for i in 0..k as usize {
-            let clear_depth = wgpu::Color {
-                r: self.camera.far.to_bits() as f64,
-                g: 0.0,
-                b: 0.0,
-                a: 0.0,
-            };
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("view"),
-                color_attachments: &[
-                    Some(wgpu::RenderPassColorAttachment {
-                        view: &t.color_views[i],
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                            store: wgpu::StoreOp::Store,
-                        },
-                    }),
-                    Some(wgpu::RenderPassColorAttachment {
-                        view: &t.depth_bits_views[i],
+        let clear_depth = wgpu::Color {
+            r: self.camera.far.to_bits() as f64,
+            g: 0.0,
+            b: 0.0,
+            a: 0.0,
+        };
+        let attachments = |i: usize| {
+            [
+                Some(wgpu::RenderPassColorAttachment {
+                    view: &t.color_views[i],
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                }),
+                t.depth_bits
+                    .as_ref()
+                    .map(|(_, views)| wgpu::RenderPassColorAttachment {
+                        view: &views[i],
                         depth_slice: None,
                         resolve_target: None,
                         ops: wgpu::Operations {
@@ -486,12 +488,22 @@ impl Renderer for GpuRenderer {
                             store: wgpu::StoreOp::Store,
                         },
                     }),
-                ],
+            ]
+        };
+        let targets = if t.depth_bits.is_some() { 2 } else { 1 };
+        for i in 0..k as usize {
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("view"),
+                color_attachments: &attachments(i)[..targets],
                 depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                     view: &t.zbuffer_views[i],
                     depth_ops: Some(wgpu::Operations {
                         load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
+                        store: if self.zbuffer_depth {
+                            wgpu::StoreOp::Store
+                        } else {
+                            wgpu::StoreOp::Discard
+                        },
                     }),
                     stencil_ops: None,
                 }),
@@ -506,16 +518,20 @@ impl Renderer for GpuRenderer {
             pass.draw_indexed(0..s.index_count, 0, 0..1);
         }
         let row = padded_row(w);
-        for (tex, buf) in [
-            (&t.color, &t.color_readback),
-            (&t.depth_bits, &t.depth_readback),
+        let (depth_tex, depth_aspect) = match &t.depth_bits {
+            Some((tex, _)) => (tex, wgpu::TextureAspect::All),
+            None => (&t.zbuffer, wgpu::TextureAspect::DepthOnly),
+        };
+        for (tex, buf, aspect) in [
+            (&t.color, &t.color_readback, wgpu::TextureAspect::All),
+            (depth_tex, &t.depth_readback, depth_aspect),
         ] {
             enc.copy_texture_to_buffer(
                 wgpu::TexelCopyTextureInfo {
                     texture: tex,
                     mip_level: 0,
                     origin: wgpu::Origin3d::ZERO,
-                    aspect: wgpu::TextureAspect::All,
+                    aspect,
                 },
                 wgpu::TexelCopyBufferInfo {
                     buffer: buf,
@@ -551,6 +567,10 @@ impl Renderer for GpuRenderer {
                 .slice(..len)
                 .get_mapped_range()
                 .map_err(|e| anyhow!("cannot read back depth: {e:?}"))?;
+            // z-buffer values z = a + b / planar depth (the vertex shader's projection), so
+            // depth = b / (z - a); the cleared 1.0 comes out as the far plane.
+            let (a, b) = self.camera.depth_coeffs();
+            let zbuffer_depth = self.zbuffer_depth;
             for (i, frame) in out.iter_mut().enumerate() {
                 frame.width = w;
                 frame.height = h;
@@ -567,7 +587,8 @@ impl Renderer for GpuRenderer {
                     }
                     let d = &mut frame.depth[base..base + w as usize];
                     for (dst, src) in d.iter_mut().zip(drow.chunks_exact(4)) {
-                        *dst = f32::from_le_bytes([src[0], src[1], src[2], src[3]]);
+                        let v = f32::from_le_bytes([src[0], src[1], src[2], src[3]]);
+                        *dst = if zbuffer_depth { b / (v - a) } else { v };
                     }
                 }
             }

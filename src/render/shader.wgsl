@@ -41,8 +41,7 @@ struct FOut {
     @location(1) depth: u32,
 }
 
-@fragment
-fn fs(in: VOut) -> FOut {
+fn shade(in: VOut) -> vec4f {
     let n = in.normal;
     var uv: vec2f;
     if abs(n.x) > 0.5 {
@@ -57,10 +56,20 @@ fn fs(in: VOut) -> FOut {
     let t = vec2i(min(floor(fract(uv) * size), vec2f(size - 1.0)));
     let albedo = textureLoad(tex, t, in.layer, 0).rgb;
     let lit = view.tint.w + view.sun.w * max(dot(n, view.sun.xyz), 0.0);
-    let c = clamp(albedo * view.tint.rgb * lit, vec3f(0.0), vec3f(1.0));
-    let depth = dot(in.world - view.cam.xyz, view.fwd.xyz);
+    return vec4f(clamp(albedo * view.tint.rgb * lit, vec3f(0.0), vec3f(1.0)), 1.0);
+}
+
+// Colour only: depth is read back from the z-buffer.
+@fragment
+fn fs_color(in: VOut) -> @location(0) vec4f {
+    return shade(in);
+}
+
+// Colour and planar depth, for backends that cannot copy the z-buffer out (GL).
+@fragment
+fn fs(in: VOut) -> FOut {
     var out: FOut;
-    out.color = vec4f(c, 1.0);
-    out.depth = bitcast<u32>(depth);
+    out.color = shade(in);
+    out.depth = bitcast<u32>(dot(in.world - view.cam.xyz, view.fwd.xyz));
     return out;
 }
