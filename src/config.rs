@@ -118,6 +118,9 @@ pub struct FinetuneConfig {
     /// before training, and the step at which the greedy probability saturates.
     pub wait_before_train: u64,
     pub epsilon_saturation: u64,
+    /// Greedy probability the online phase starts at (it acts on the meta policy at once).
+    #[serde(default)]
+    pub greedy_start: f32,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -170,6 +173,10 @@ pub struct RlConfig {
     pub epsilon_saturation: u64,
     /// Highest probability of the greedy action.
     pub greedy_max: f32,
+    /// Greedy probability at the start of the schedule (also before `wait_before_train`);
+    /// 0 is the original: purely random flight first.
+    #[serde(default)]
+    pub greedy_start: f32,
     pub per_alpha: f32,
     /// Importance-sampling exponent at the start; annealed linearly to 1 over `per_beta_steps`.
     pub per_beta0: f32,
@@ -368,8 +375,17 @@ impl Config {
         if rl.batch == 0 || rl.buffer < rl.batch || rl.train_every == 0 || rl.target_every == 0 {
             bail!("rl.batch, rl.train_every and rl.target_every must be positive and rl.buffer >= rl.batch");
         }
-        if !(0.0..=1.0).contains(&rl.gamma) || !(0.0..=1.0).contains(&rl.greedy_max) {
-            bail!("rl.gamma and rl.greedy_max must lie in 0..1");
+        let unit = |v: f32| (0.0..=1.0).contains(&v);
+        if ![
+            rl.gamma,
+            rl.greedy_max,
+            rl.greedy_start,
+            self.finetune.greedy_start,
+        ]
+        .into_iter()
+        .all(unit)
+        {
+            bail!("rl.gamma, rl.greedy_max, rl.greedy_start and finetune.greedy_start must lie in 0..1");
         }
         if self.drone.radius_m <= 0.0 {
             bail!("drone.radius_m must be positive");

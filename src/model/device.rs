@@ -9,7 +9,9 @@ pub fn device_for(backend: &str) -> Result<Device> {
     match backend {
         #[cfg(feature = "flex")]
         "flex" => Ok(Device::flex()),
+        // Deprecated in burn 0.22 but still the fastest CPU backend here (PyTorch's kernels).
         #[cfg(feature = "tch")]
+        #[allow(deprecated)]
         "tch" => Ok(Device::libtorch()),
         #[cfg(feature = "cuda")]
         "cuda" => Ok(Device::cuda(0)),

@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 
 use super::msf::{eval_msf, MsfResult, Policy};
 use super::run_dir::{RunDir, RunState, WEIGHTS};
-use super::training::{load_model, run_phase, InitWeights, Phase};
+use super::training::{load_model, run_phase, Exploration, InitWeights, Phase};
 use crate::config::{ActionVariant, Config};
 use crate::model::TrainType;
 use crate::sim::{Library, Role};
@@ -111,10 +111,11 @@ fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
         return_window: cfg.finetune.return_window,
         init: InitWeights::Checkpoint(meta),
         resume: a.resume,
-        exploration: Some((
-            cfg.finetune.wait_before_train,
-            cfg.finetune.epsilon_saturation,
-        )),
+        exploration: Some(Exploration {
+            wait_before_train: cfg.finetune.wait_before_train,
+            epsilon_saturation: cfg.finetune.epsilon_saturation,
+            greedy_start: cfg.finetune.greedy_start,
+        }),
     };
     Ok(phase)
 }

@@ -41,8 +41,17 @@ pub struct Phase {
     pub return_window: usize,
     pub init: InitWeights,
     pub resume: bool,
-    /// Exploration (wait, saturation) replacing the config's `rl` values for this phase.
-    pub exploration: Option<(u64, u64)>,
+    /// Exploration replacing the config's `rl` values for this phase.
+    pub exploration: Option<Exploration>,
+}
+
+/// The exploration schedule of a phase (the online phase has its own: it starts from trained
+/// weights).
+#[derive(Debug, Clone)]
+pub struct Exploration {
+    pub wait_before_train: u64,
+    pub epsilon_saturation: u64,
+    pub greedy_start: f32,
 }
 
 pub fn load_model(cfg: &Config, path: &Path) -> Result<(AlexNetDuel, CheckpointHeader)> {
@@ -94,9 +103,10 @@ fn world_at(step: u64, switch_every: u64, worlds: usize) -> usize {
 pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     interrupt::install();
     let mut cfg = cfg.clone();
-    if let Some((wait, saturation)) = phase.exploration {
-        cfg.rl.wait_before_train = wait;
-        cfg.rl.epsilon_saturation = saturation;
+    if let Some(e) = &phase.exploration {
+        cfg.rl.wait_before_train = e.wait_before_train;
+        cfg.rl.epsilon_saturation = e.epsilon_saturation;
+        cfg.rl.greedy_start = e.greedy_start;
     }
     let cfg = &cfg;
     let (dir, prior) = RunDir::open(out, cfg, phase.resume)?;

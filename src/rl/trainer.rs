@@ -132,8 +132,8 @@ impl Trainer {
         greedy_probability(
             c.epsilon_schedule,
             self.step,
-            c.wait_before_train,
-            c.epsilon_saturation,
+            (c.wait_before_train, c.epsilon_saturation),
+            c.greedy_start,
             c.greedy_max,
         )
     }
