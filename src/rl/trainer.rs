@@ -85,6 +85,12 @@ impl Trainer {
             alpha: cfg.per_alpha,
             eps: cfg.per_eps,
         });
+        let per = replay.bytes_per_transition();
+        tracing::info!(
+            "replay: {} transitions x {per} bytes (frame, cached features, record) = {:.0} MB",
+            cfg.buffer,
+            (per * cfg.buffer) as f64 / 1e6
+        );
         let mut t = Trainer {
             learner,
             replay,
