@@ -82,12 +82,16 @@ impl RunDir {
         }
         std::fs::create_dir_all(path)
             .with_context(|| format!("cannot create run directory {}", path.display()))?;
-        if state.is_none() {
-            std::fs::write(path.join(CONFIG), cfg.to_toml()?)
-                .context("writing the resolved config")?;
-            for f in [EPISODES, STEPS] {
-                let _ = std::fs::remove_file(path.join(f));
+        match &state {
+            None => {
+                std::fs::write(path.join(CONFIG), cfg.to_toml()?)
+                    .context("writing the resolved config")?;
+                for f in [EPISODES, STEPS] {
+                    let _ = std::fs::remove_file(path.join(f));
+                }
             }
+            // Metrics logged after the last checkpoint describe steps the resumed run redoes.
+            Some(s) => dir.truncate_metrics(s.step)?,
         }
         Ok((dir, state))
     }
@@ -147,6 +151,31 @@ impl RunDir {
     pub fn episodes(&self) -> Result<Vec<EpisodeLine>> {
         read_lines(&self.path.join(EPISODES))
     }
+
+    /// Drops metric lines past `step` (written beside and renamed).
+    fn truncate_metrics(&self, step: u64) -> Result<()> {
+        #[derive(Deserialize)]
+        struct At {
+            step: u64,
+        }
+        for f in [EPISODES, STEPS] {
+            let p = self.path.join(f);
+            let Ok(text) = std::fs::read_to_string(&p) else {
+                continue;
+            };
+            let kept: String = text
+                .lines()
+                .filter(|l| serde_json::from_str::<At>(l).is_ok_and(|a| a.step <= step))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            if kept.len() != text.len() {
+                let tmp = self.path.join(format!("{f}.tmp"));
+                std::fs::write(&tmp, kept)?;
+                std::fs::rename(&tmp, &p).with_context(|| format!("truncating {}", p.display()))?;
+            }
+        }
+        Ok(())
+    }
 }
 
 fn read_lines<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
@@ -171,4 +200,51 @@ pub fn moving_average(values: &[f32], n: usize) -> Option<f32> {
     }
     let tail = &values[values.len().saturating_sub(n)..];
     Some(tail.iter().sum::<f32>() / tail.len() as f32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resuming_drops_metrics_logged_after_the_last_checkpoint() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cfg = Config::load("tiny", &[]).unwrap();
+        let (dir, _) = RunDir::open(tmp.path(), &cfg, false).unwrap();
+        let line = |step| StepLine {
+            step,
+            loss: None,
+            greedy: 0.5,
+            steps_per_s: 1.0,
+            return_ma: None,
+        };
+        for step in [100, 200, 300] {
+            dir.log_step(&line(step)).unwrap();
+        }
+        dir.save_state(&RunState {
+            phase: "meta".into(),
+            train_type: TrainType::E2e,
+            envs: vec![],
+            step: 200,
+            episodes: 0,
+            finished: false,
+            train_s: 0.0,
+            final_return_ma: None,
+            stop_reason: "interrupted".into(),
+        })
+        .unwrap();
+        // A crash after step 300 was logged but before its checkpoint: resume from 200.
+        let (dir, state) = RunDir::open(tmp.path(), &cfg, true).unwrap();
+        assert_eq!(state.map(|s| s.step), Some(200));
+        let text = std::fs::read_to_string(dir.path.join(STEPS)).unwrap();
+        let steps: Vec<u64> = text
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<serde_json::Value>(l).unwrap()["step"]
+                    .as_u64()
+                    .unwrap()
+            })
+            .collect();
+        assert_eq!(steps, vec![100, 200]);
+    }
 }
