@@ -92,8 +92,7 @@ pub fn experiment(
     )?;
     std::fs::write(out.join("msf.md"), &md)?;
     std::fs::write(out.join("msf.csv"), csv)?;
-    let series: Vec<String> = cols.iter().map(|c| c.to_string()).collect();
-    grouped_bar_chart("Mean Safe Flight normalised to e2e", &series, &bars)
+    grouped_bar_chart("Mean Safe Flight normalised to e2e", &cols, &bars)
         .save(out.join("msf_normalized.png"))?;
     super::report::report(out, cfg.finetune.return_window)?;
     Ok(md)

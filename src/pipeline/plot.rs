@@ -24,7 +24,7 @@ const PAD_R: i64 = 16;
 const PAD_T: i64 = 28;
 const PAD_B: i64 = 40;
 
-pub fn colour(k: usize) -> Rgb<u8> {
+fn colour(k: usize) -> Rgb<u8> {
     PALETTE[k % PALETTE.len()]
 }
 
@@ -148,22 +148,39 @@ impl Frame {
     }
 }
 
+/// The frame of a bar chart: y from 0 to a little above the largest value (and at least 1.0,
+/// the normalisation reference).
+fn bar_frame(img: &RgbImage, values: impl Iterator<Item = f64>) -> Frame {
+    let max = values.fold(1.0f64, f64::max) * 1.1;
+    Frame::new(img, (0.0, 1.0), (0.0, max))
+}
+
+/// One bar from the x axis up to `v`, its value written above it.
+fn bar(img: &mut RgbImage, f: &Frame, (x0, x1): (i64, i64), v: f64, c: Rgb<u8>, digits: usize) {
+    rect(img, x0, f.py(v), x1, f.bottom, c);
+    text_centred(
+        img,
+        (x0 + x1) / 2,
+        f.py(v) - 10,
+        &format!("{v:.digits$}"),
+        AXIS,
+    );
+}
+
 /// Vertical bars (one colour per bar) with their values on top and labels below, y from 0,
 /// and a dashed line at 1.0 (the normalisation reference) when it is in range.
 pub fn bar_chart(title: &str, bars: &[(String, f64)]) -> RgbImage {
     let n = bars.len().max(1) as i64;
     let w = (PAD_L + PAD_R + n * 64).max(480) as u32;
     let mut img = RgbImage::from_pixel(w, 360, BG);
-    let max = bars.iter().map(|b| b.1).fold(1.0f64, f64::max) * 1.1;
-    let f = Frame::new(&img, (0.0, 1.0), (0.0, max));
+    let f = bar_frame(&img, bars.iter().map(|b| b.1));
     let slot = (f.right - f.left) / n;
     let max_chars = ((slot - 4) / CHAR_W).max(1) as usize;
     for (i, (label, v)) in bars.iter().enumerate() {
         let x0 = f.left + i as i64 * slot + slot / 6;
         let x1 = x0 + slot * 2 / 3;
-        rect(&mut img, x0, f.py(*v), x1, f.bottom, colour(i));
+        bar(&mut img, &f, (x0, x1), *v, colour(i), 2);
         let cx = (x0 + x1) / 2;
-        text_centred(&mut img, cx, f.py(*v) - 10, &format!("{v:.2}"), AXIS);
         // Long labels wrap onto two lines at a '-' or are cut.
         let (a, b) = split_label(label, max_chars);
         text_centred(&mut img, cx, f.bottom + 8, &a, AXIS);
@@ -176,43 +193,20 @@ pub fn bar_chart(title: &str, bars: &[(String, f64)]) -> RgbImage {
 
 /// Bars in groups (one group per row of a table, one colour per series, a legend on top),
 /// values on the bars, y from 0, a dashed line at 1.0 when it is in range.
-pub fn grouped_bar_chart(
-    title: &str,
-    series: &[String],
-    groups: &[(String, Vec<f64>)],
-) -> RgbImage {
+pub fn grouped_bar_chart(title: &str, series: &[&str], groups: &[(String, Vec<f64>)]) -> RgbImage {
     let per = series.len().max(1) as i64;
     let n = groups.len().max(1) as i64;
-    let bar = 36i64;
-    let w = (PAD_L + PAD_R + n * (per * bar + bar)).max(480) as u32;
+    let width = 36i64;
+    let w = (PAD_L + PAD_R + n * (per * width + width)).max(480) as u32;
     let mut img = RgbImage::from_pixel(w, 380, BG);
-    let max = groups
-        .iter()
-        .flat_map(|g| g.1.iter().copied())
-        .fold(1.0f64, f64::max)
-        * 1.1;
-    let mut f = Frame::new(&img, (0.0, 1.0), (0.0, max));
+    let mut f = bar_frame(&img, groups.iter().flat_map(|g| g.1.iter().copied()));
     f.top += 16;
     let slot = (f.right - f.left) / n;
     for (gi, (label, values)) in groups.iter().enumerate() {
-        let x0 = f.left + gi as i64 * slot + (slot - per * bar) / 2;
+        let x0 = f.left + gi as i64 * slot + (slot - per * width) / 2;
         for (si, v) in values.iter().enumerate() {
-            let bx = x0 + si as i64 * bar;
-            rect(
-                &mut img,
-                bx + 2,
-                f.py(*v),
-                bx + bar - 2,
-                f.bottom,
-                colour(si),
-            );
-            text_centred(
-                &mut img,
-                bx + bar / 2,
-                f.py(*v) - 10,
-                &format!("{v:.1}"),
-                AXIS,
-            );
+            let bx = x0 + si as i64 * width;
+            bar(&mut img, &f, (bx + 2, bx + width - 2), *v, colour(si), 1);
         }
         text_centred(
             &mut img,
@@ -362,7 +356,7 @@ mod tests {
         line_chart("empty", "steps", &[], 200, 100);
         let g = grouped_bar_chart(
             "msf",
-            &["e2e".into(), "meta".into()],
+            &["e2e", "meta"],
             &[
                 ("condo".into(), vec![1.0, 0.5]),
                 ("cloud".into(), vec![1.0, 2.0]),

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Result};
 
+use super::commands::variant_name;
 use super::plot::{line_chart, panels};
 use super::run_dir::{moving_average, RunDir};
 
@@ -69,9 +70,9 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
             s.train_s,
             moving_average(&returns, window).map_or("-".into(), |r| format!("{r:.2}"))
         )?;
-        let variant = run.config().map_or("?".into(), |c| {
-            format!("{:?}", c.actions.variant).to_lowercase()
-        });
+        let variant = run
+            .config()
+            .map_or("?", |c| variant_name(c.actions.variant));
         let envs = match s.envs.len() {
             0..=2 => s.envs.join("+"),
             n => format!("{n} envs"),

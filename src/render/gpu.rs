@@ -490,7 +490,9 @@ impl Renderer for GpuRenderer {
                     }),
             ]
         };
-        let targets = if t.depth_bits.is_some() { 2 } else { 1 };
+        // Without the R32Uint target, depth is the z-buffer: keep it for the copy.
+        let zbuffer_depth = t.depth_bits.is_none();
+        let targets = if zbuffer_depth { 1 } else { 2 };
         for i in 0..k as usize {
             let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("view"),
@@ -499,7 +501,7 @@ impl Renderer for GpuRenderer {
                     view: &t.zbuffer_views[i],
                     depth_ops: Some(wgpu::Operations {
                         load: wgpu::LoadOp::Clear(1.0),
-                        store: if self.zbuffer_depth {
+                        store: if zbuffer_depth {
                             wgpu::StoreOp::Store
                         } else {
                             wgpu::StoreOp::Discard
@@ -570,7 +572,6 @@ impl Renderer for GpuRenderer {
             // z-buffer values z = a + b / planar depth (the vertex shader's projection), so
             // depth = b / (z - a); the cleared 1.0 comes out as the far plane.
             let (a, b) = self.camera.depth_coeffs();
-            let zbuffer_depth = self.zbuffer_depth;
             for (i, frame) in out.iter_mut().enumerate() {
                 frame.width = w;
                 frame.height = h;
