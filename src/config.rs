@@ -242,6 +242,11 @@ pub struct DroneConfig {
     pub altitude_m: f32,
     /// A translating move shorter than this counts as stuck (a collision).
     pub stuck_m: f32,
+    /// Extra start poses per environment that training episodes reset to, drawn in free cells
+    /// and never an MSF start (0: the listed starts only, as the original; the default keeps
+    /// run directories written before the key existed loadable).
+    #[serde(default)]
+    pub train_starts: usize,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

@@ -304,3 +304,47 @@ fn every_start_pose_is_safe_to_fly_from() {
     }
     assert!(bad.is_empty(), "{bad:#?}");
 }
+
+#[test]
+fn training_episodes_reset_to_seeded_free_poses_that_are_never_msf_starts() {
+    use navrl::pipeline::msf::{add_training_starts, msf_starts};
+    let cfg = Config::load(
+        "tiny",
+        &["camera.renderer=cpu".into(), "drone.train_starts=12".into()],
+    )
+    .unwrap();
+    let lib = Library::load(&cfg.library.env_dirs).unwrap();
+    let build = || {
+        let mut env = SimEnvBuilder::new(&cfg, &lib, &["condo", "pyramid"])
+            .unwrap()
+            .build()
+            .unwrap();
+        add_training_starts(&mut env, &cfg, &["condo", "pyramid"]).unwrap();
+        env
+    };
+    let mut env = build();
+    let listed = lib.get("condo").unwrap().starts.len();
+    assert_eq!(env.starts().len(), listed + 12);
+    let pool = env.starts()[listed..].to_vec();
+    let msf = msf_starts(&cfg, &lib, "condo", cfg.eval.starts).unwrap();
+    assert!(pool.iter().all(|p| !msf.contains(p)));
+    assert_eq!(build().starts(), env.starts(), "the pool follows the seed");
+    env.switch_world(1).unwrap();
+    assert_eq!(
+        env.starts().len(),
+        lib.get("pyramid").unwrap().starts.len() + 12
+    );
+    env.switch_world(0).unwrap();
+
+    // Random flight: every reset lands on a pose of the pool, and the drawn ones are used.
+    let mut resets = vec![];
+    for t in 0..400 {
+        let s = env.step(&[(t * 7) % env.num_actions()]).unwrap()[0];
+        if s.done {
+            resets.push(env.poses()[0]);
+        }
+    }
+    assert!(resets.len() > 10, "only {} episodes ended", resets.len());
+    assert!(resets.iter().all(|p| env.starts().contains(p)));
+    assert!(resets.iter().any(|p| pool.contains(p)));
+}

@@ -93,10 +93,11 @@ mod tests {
     fn close_room_uses_the_whole_image() {
         // Mean depth below the divisor: n = 1, the window is the whole image.
         let (w, h) = (20, 20);
-        let mut d = vec![2.0; w * h];
+        let mut d = vec![0.5; w * h];
         d[0] = 0.1;
+        assert!(cfg().window_divisor_m > 0.5);
         let c = centre_depth(&d, w, h, &cfg(), &mut vec![]);
-        // The 5% smallest of 400 values = 20 values: one 0.01 and nineteen 0.2.
-        assert!((c - (0.01 + 19.0 * 0.2) / 20.0).abs() < 1e-5, "{c}");
+        // The 5% smallest of 400 values = 20 values: one 0.01 and nineteen 0.05.
+        assert!((c - (0.01 + 19.0 * 0.05) / 20.0).abs() < 1e-5, "{c}");
     }
 }

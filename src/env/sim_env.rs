@@ -26,7 +26,10 @@ struct Agent {
 struct Place {
     world: Arc<World>,
     scene: SceneId,
+    /// The poses an ended episode resets to: the listed starts, plus any added ones.
     starts: Vec<DronePose>,
+    /// Centres of the plan's free cells at flight altitude (where extra start poses are drawn).
+    free: Vec<Vec3>,
     agents: Vec<Agent>,
 }
 
@@ -124,10 +127,29 @@ impl<'a> SimEnvBuilder<'a> {
                     }
                 })
                 .collect();
+            let free = spec
+                .rows
+                .iter()
+                .enumerate()
+                .flat_map(|(r, row)| {
+                    row.iter()
+                        .enumerate()
+                        .filter(|(_, c)| **c == '.')
+                        .map(move |(c, _)| (c, r))
+                })
+                .map(|(c, r)| {
+                    Vec3::new(
+                        (c as f32 + 0.5) * spec.cell_m,
+                        (spec.rows.len() - 1 - r) as f32 * spec.cell_m + 0.5 * spec.cell_m,
+                        cfg.drone.altitude_m,
+                    )
+                })
+                .collect();
             places.push(Place {
                 world,
                 scene,
                 starts,
+                free,
                 agents,
             });
         }
@@ -228,6 +250,68 @@ impl SimEnv {
             a.episode_m = 0.0;
         }
         self.render_current()
+    }
+
+    /// Draws `n` start poses in the current world from `seed`: centred in a free cell, facing
+    /// along one of the plan's axes, clear of every wall and with room ahead (C >= 0.1, so
+    /// the first step is not a crash), none of them in `exclude`. The same seed gives the
+    /// same poses; no drone moves.
+    pub fn sample_free_poses(
+        &mut self,
+        n: usize,
+        seed: u64,
+        exclude: &[DronePose],
+    ) -> Result<Vec<DronePose>> {
+        let mut poses: Vec<DronePose> = Vec::with_capacity(n);
+        if n == 0 {
+            return Ok(poses);
+        }
+        let p = &self.places[self.current];
+        if p.free.is_empty() {
+            bail!("{} has no free cell to draw start poses from", p.world.name);
+        }
+        let (scene, world) = (p.scene, p.world.clone());
+        let mut rng = StdRng::seed_from_u64(seed);
+        let (w, h) = self.frame_size();
+        let mut frame = vec![];
+        for _ in 0..(n * 50).max(5000) {
+            if poses.len() == n {
+                return Ok(poses);
+            }
+            let p = &self.places[self.current];
+            let pose = DronePose {
+                pos: p.free[rng.random_range(0..p.free.len())],
+                yaw: rng.random_range(0..4) as f32 * std::f32::consts::FRAC_PI_2,
+            };
+            if exclude.contains(&pose)
+                || poses.contains(&pose)
+                || self.drone.overlaps(&world, pose.pos)
+            {
+                continue;
+            }
+            self.renderer.render(scene, &[pose], &mut frame)?;
+            let c = centre_depth(
+                &frame[0].depth,
+                w as usize,
+                h as usize,
+                &self.reward,
+                &mut self.scratch,
+            );
+            if c >= 0.1 {
+                poses.push(pose);
+            }
+        }
+        bail!(
+            "could not find {n} safe start poses in {} ({} found)",
+            world.name,
+            poses.len()
+        )
+    }
+
+    /// Adds poses to the current world's reset pool: an ended episode restarts at one of the
+    /// listed starts or of these, drawn uniformly.
+    pub fn add_starts(&mut self, poses: &[DronePose]) {
+        self.places[self.current].starts.extend_from_slice(poses);
     }
 
     fn reset_agent(&mut self, i: usize) {

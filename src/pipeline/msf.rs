@@ -1,15 +1,15 @@
 //! Mean Safe Flight: from the same fixed start poses for every policy, fly greedily until the
 //! first crash; the distance flown (capped at a maximum) per start, then mean and spread.
 
-use anyhow::{bail, Result};
+use anyhow::{Context, Result};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 use crate::config::Config;
-use crate::env::{centre_depth, Environment, SimEnvBuilder};
+use crate::env::{Environment, SimEnv, SimEnvBuilder};
 use crate::model::{frames_to_tensor, AlexNetDuel};
 use crate::rl::argmax;
-use crate::sim::{DronePose, Library, Vec3};
+use crate::sim::{DronePose, Library};
 
 pub enum Policy<'a> {
     /// Uniformly random actions (the floor).
@@ -44,72 +44,55 @@ impl MsfResult {
     }
 }
 
-/// The evaluation start poses of an environment: its listed starts, then poses in free cells
-/// drawn from a seed derived from the config seed and the environment's name (the same for
-/// every policy and train type), each checked to be collision-free and not a crash at once.
+/// The evaluation start poses of an environment: its listed starts, then safe poses in free
+/// cells drawn from a seed derived from the config seed and the environment's name (the same
+/// for every policy and train type).
 pub fn msf_starts(cfg: &Config, lib: &Library, env_name: &str, n: usize) -> Result<Vec<DronePose>> {
-    let spec = lib.get(env_name)?;
     let mut env = SimEnvBuilder::new(cfg, lib, &[env_name])?.build()?;
+    msf_starts_in(&mut env, cfg, env_name, n)
+}
+
+/// [`msf_starts`] in the current world of an environment already built.
+pub fn msf_starts_in(
+    env: &mut SimEnv,
+    cfg: &Config,
+    env_name: &str,
+    n: usize,
+) -> Result<Vec<DronePose>> {
     let mut starts: Vec<DronePose> = env.starts().iter().copied().take(n).collect();
-    let name_hash = env_name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
-    });
-    let mut rng = StdRng::seed_from_u64(cfg.seed ^ name_hash);
-    let free: Vec<(usize, usize)> = spec
-        .rows
-        .iter()
-        .enumerate()
-        .flat_map(|(r, row)| {
-            row.iter()
-                .enumerate()
-                .filter(|(_, c)| **c == '.')
-                .map(move |(c, _)| (c, r))
-        })
-        .collect();
-    let drone = crate::sim::Drone {
-        radius: cfg.drone.radius_m,
-        stuck_m: cfg.drone.stuck_m,
-    };
-    if free.is_empty() && starts.len() < n {
-        bail!(
-            "{env_name} lists {} start poses and has no free cell for more; ask for --starts {}",
-            starts.len(),
-            starts.len()
-        );
-    }
-    let mut tries = 0;
-    while starts.len() < n {
-        tries += 1;
-        if tries > 5000 {
-            bail!("could not find {n} safe start poses in {env_name}");
-        }
-        let (c, r) = free[rng.random_range(0..free.len())];
-        let pos = Vec3::new(
-            (c as f32 + 0.5) * spec.cell_m,
-            (spec.rows.len() - 1 - r) as f32 * spec.cell_m + 0.5 * spec.cell_m,
-            cfg.drone.altitude_m,
-        );
-        let pose = DronePose {
-            pos,
-            yaw: rng.random_range(0..4) as f32 * std::f32::consts::FRAC_PI_2,
-        };
-        if drone.overlaps(env.world(), pos) {
-            continue;
-        }
-        env.place_drone(0, pose)?;
-        let f = env.frame(0);
-        if centre_depth(
-            &f.depth,
-            f.width as usize,
-            f.height as usize,
-            &cfg.reward,
-            &mut vec![],
-        ) >= 0.1
-        {
-            starts.push(pose);
-        }
-    }
+    let extra = env
+        .sample_free_poses(n - starts.len(), cfg.seed ^ name_hash(env_name), &[])
+        .with_context(|| format!("{n} MSF start poses in {env_name}"))?;
+    starts.extend(extra);
     Ok(starts)
+}
+
+/// Adds `drone.train_starts` poses to the reset pool of every world of a training environment
+/// (`names` in world order): drawn with their own seed, never one of the world's MSF starts, so
+/// training episodes begin all over the plan and MSF flies from poses none of them began at
+/// (beyond the listed starts, which both use).
+pub fn add_training_starts(env: &mut SimEnv, cfg: &Config, names: &[&str]) -> Result<()> {
+    let n = cfg.drone.train_starts;
+    if n == 0 {
+        return Ok(());
+    }
+    let current = env.current_world();
+    for (w, name) in names.iter().enumerate() {
+        env.switch_world(w)?;
+        let held_out = msf_starts_in(env, cfg, name, cfg.eval.starts)?;
+        let seed = cfg.seed ^ name_hash(name) ^ 0x7124_1A57_0000_0000;
+        let pool = env
+            .sample_free_poses(n, seed, &held_out)
+            .with_context(|| format!("drone.train_starts = {n} in {name}"))?;
+        env.add_starts(&pool);
+    }
+    env.switch_world(current)
+}
+
+fn name_hash(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 /// Flies `policy` from every start at once (one drone per start, rendered in one batch).

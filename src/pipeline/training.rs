@@ -116,6 +116,7 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     let mut env: SimEnv = SimEnvBuilder::new(cfg, &lib, &names)?
         .agents(phase.drones)
         .build()?;
+    super::msf::add_training_starts(&mut env, cfg, &names)?;
     let device = model::device_for(&cfg.model.backend)?;
     let model = match &prior {
         Some(_) => model::load(&dir.weights(), &spec, &device)?.0,
