@@ -107,8 +107,12 @@ pub struct MetaConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct FinetuneConfig {
-    /// Step budget of the online phase.
+    /// Step budget of the online phase for lastK.
     pub steps: u64,
+    /// Step budget of e2e, the run whose return sets lastK's threshold (the paper: 150,000
+    /// against lastK's 300,000); absent (run directories written before the key): `steps`.
+    #[serde(default)]
+    pub e2e_steps: Option<u64>,
     /// Stop once the moving-average return over this many episodes reaches the e2e return.
     pub return_window: usize,
     /// Drones flying at once.

@@ -83,7 +83,7 @@ enum Command {
         /// Default: runs/<env>-<action space>-<train type>.
         #[arg(long)]
         out: Option<PathBuf>,
-        /// An e2e run whose final return this run must reach (default: the sibling e2e run, if finished).
+        /// An e2e run whose peak moving-average return this run must reach (default: the sibling e2e run, if finished).
         #[arg(long)]
         threshold_from: Option<PathBuf>,
         #[arg(long)]
@@ -288,7 +288,7 @@ fn run(cli: Cli) -> Result<()> {
                 out.unwrap_or_else(|| PathBuf::from(format!("runs/{env}-{action_space}-{tt}")));
             let sibling = out.with_file_name(format!("{env}-{action_space}-e2e"));
             let threshold_from = threshold_from.or_else(|| {
-                (tt != TrainType::E2e && commands::e2e_threshold(&sibling).is_ok())
+                (tt != TrainType::E2e && commands::e2e_threshold(&sibling, 1).is_ok())
                     .then_some(sibling)
             });
             let args = commands::FinetuneArgs {

@@ -19,6 +19,7 @@ fn tiny(extra: &[&str]) -> Config {
         "meta.steps=120".into(),
         "meta.switch_every=40".into(),
         "finetune.steps=80".into(),
+        "finetune.e2e_steps=60".into(),
         "camera.renderer=cpu".into(),
     ];
     o.extend(extra.iter().map(|s| s.to_string()));
@@ -56,6 +57,8 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
         };
         let s = commands::finetune(&cfg, &args).unwrap();
         assert!(s.finished, "{tt}: {s:?}");
+        let budget = if tt == TrainType::E2e { 60 } else { 80 };
+        assert_eq!(s.step, budget, "{tt}: its own step budget");
         let w = weights(&load(&cfg, &out));
         // Layers in order: 5 convs, then (fc_a, fc_v) for fc6..fc10.
         let frozen = match tt.frozen_fc_levels() {
@@ -262,7 +265,12 @@ fn profile_command_prints_the_cost_table() {
 #[test]
 fn experiment_writes_the_msf_table_in_the_papers_layout() {
     let tmp = tempfile::tempdir().unwrap();
-    let cfg = tiny(&["meta.steps=60", "finetune.steps=40", "eval.starts=3"]);
+    let cfg = tiny(&[
+        "meta.steps=60",
+        "finetune.steps=40",
+        "finetune.e2e_steps=40",
+        "eval.starts=3",
+    ]);
     let rows = navrl::pipeline::experiment::parse_rows("condo:rotated").unwrap();
     let md = navrl::pipeline::experiment::experiment(&cfg, tmp.path(), &rows, false).unwrap();
     assert!(

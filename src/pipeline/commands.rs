@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 
 use super::msf::{eval_msf, MsfResult, Policy};
-use super::run_dir::{RunDir, RunState, WEIGHTS};
+use super::run_dir::{peak_moving_average, RunDir, RunState, WEIGHTS};
 use super::training::{load_model, run_phase, Exploration, InitWeights, Phase};
 use crate::config::{ActionVariant, Config};
 use crate::model::TrainType;
@@ -64,20 +64,24 @@ pub struct FinetuneArgs<'a> {
     pub train_type: TrainType,
     pub out: &'a Path,
     pub resume: bool,
-    /// The e2e run whose final moving-average return lastK must reach.
+    /// The e2e run whose peak moving-average return lastK must reach.
     pub threshold_from: Option<&'a Path>,
 }
 
-/// The e2e return a lastK run must reach, from a finished e2e run.
-pub fn e2e_threshold(run: &Path) -> Result<f32> {
-    let s = RunDir {
+/// The return a lastK run must reach: the peak of a finished e2e run's moving-average return
+/// over `window` episodes. Its final value would do as well if DQN's return settled, but it
+/// swings by a factor of two from one thousand steps to the next here, and a threshold taken in
+/// a dip would stop lastK before it learnt anything.
+pub fn e2e_threshold(run: &Path, window: usize) -> Result<f32> {
+    let dir = RunDir {
         path: run.to_path_buf(),
-    }
-    .state()?;
+    };
+    let s = dir.state()?;
     if s.train_type != TrainType::E2e || !s.finished {
         bail!("{} is not a finished e2e run", run.display());
     }
-    s.final_return_ma
+    let returns: Vec<f32> = dir.episodes()?.iter().map(|e| e.ret).collect();
+    peak_moving_average(&returns, window)
         .with_context(|| format!("{} recorded no episodes", run.display()))
 }
 
@@ -97,13 +101,16 @@ fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
     }
     let threshold = match (a.train_type, a.threshold_from) {
         (TrainType::E2e, _) | (_, None) => None,
-        (_, Some(run)) => Some(e2e_threshold(run)?),
+        (_, Some(run)) => Some(e2e_threshold(run, cfg.finetune.return_window)?),
     };
     let phase = Phase {
         name: "finetune".into(),
         envs: vec![a.env.to_string()],
         train_type: a.train_type,
-        steps: cfg.finetune.steps,
+        steps: match a.train_type {
+            TrainType::E2e => cfg.finetune.e2e_steps.unwrap_or(cfg.finetune.steps),
+            TrainType::Last(_) => cfg.finetune.steps,
+        },
         switch_every: 0,
         drones: cfg.finetune.drones,
         checkpoint_every: cfg.finetune.checkpoint_every,

@@ -202,9 +202,33 @@ pub fn moving_average(values: &[f32], n: usize) -> Option<f32> {
     Some(tail.iter().sum::<f32>() / tail.len() as f32)
 }
 
+/// The highest mean of `n` consecutive values (the mean of all of them when there are fewer).
+pub fn peak_moving_average(values: &[f32], n: usize) -> Option<f32> {
+    if n == 0 || values.len() <= n {
+        return moving_average(values, n);
+    }
+    let mut sum: f64 = values[..n].iter().map(|&v| v as f64).sum();
+    let mut best = sum;
+    for i in n..values.len() {
+        sum += values[i] as f64 - values[i - n] as f64;
+        best = best.max(sum);
+    }
+    Some((best / n as f64) as f32)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn peak_moving_average_is_the_best_window() {
+        let v = [1.0, 5.0, 5.0, 1.0, 1.0];
+        assert_eq!(peak_moving_average(&v, 2), Some(5.0));
+        assert_eq!(peak_moving_average(&v, 5), Some(2.6));
+        assert_eq!(peak_moving_average(&v, 9), Some(2.6));
+        assert_eq!(peak_moving_average(&v, 0), None);
+        assert_eq!(peak_moving_average(&[], 3), None);
+    }
 
     #[test]
     fn resuming_drops_metrics_logged_after_the_last_checkpoint() {
