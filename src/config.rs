@@ -125,6 +125,9 @@ pub struct FinetuneConfig {
     /// Greedy probability the online phase starts at (it acts on the meta policy at once).
     #[serde(default)]
     pub greedy_start: f32,
+    /// lastK trains every this many steps (e2e keeps `rl.train_every`); absent: `rl.train_every`.
+    #[serde(default)]
+    pub lastk_train_every: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -383,6 +386,9 @@ impl Config {
         let rl = &self.rl;
         if rl.batch == 0 || rl.buffer < rl.batch || rl.train_every == 0 || rl.target_every == 0 {
             bail!("rl.batch, rl.train_every and rl.target_every must be positive and rl.buffer >= rl.batch");
+        }
+        if self.finetune.lastk_train_every == Some(0) {
+            bail!("finetune.lastk_train_every must be positive");
         }
         let unit = |v: f32| (0.0..=1.0).contains(&v);
         if ![

@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 
 use super::msf::{eval_msf, MsfResult, Policy};
 use super::run_dir::{peak_moving_average, RunDir, RunState, WEIGHTS};
-use super::training::{load_model, run_phase, Exploration, InitWeights, Phase};
+use super::training::{load_model, run_phase, InitWeights, Phase, Schedule};
 use crate::config::{ActionVariant, Config};
 use crate::model::TrainType;
 use crate::sim::{Library, Role};
@@ -49,7 +49,7 @@ pub fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
         return_window: cfg.finetune.return_window,
         init: InitWeights::Random,
         resume,
-        exploration: None,
+        schedule: None,
     }
 }
 
@@ -89,8 +89,8 @@ pub fn finetune(cfg: &Config, a: &FinetuneArgs) -> Result<RunState> {
     run_phase(cfg, a.out, &finetune_phase(cfg, a)?)
 }
 
-/// The online phase: meta weights in, the train type's layers trained, the fine-tune budget and
-/// exploration, and (for lastK) the e2e return to reach.
+/// The online phase: meta weights in, the train type's layers trained, the fine-tune budget,
+/// exploration and training cadence, and (for lastK) the e2e return to reach.
 fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
     let meta = a.meta.join(WEIGHTS);
     if !meta.exists() {
@@ -118,10 +118,14 @@ fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
         return_window: cfg.finetune.return_window,
         init: InitWeights::Checkpoint(meta),
         resume: a.resume,
-        exploration: Some(Exploration {
+        schedule: Some(Schedule {
             wait_before_train: cfg.finetune.wait_before_train,
             epsilon_saturation: cfg.finetune.epsilon_saturation,
             greedy_start: cfg.finetune.greedy_start,
+            train_every: match a.train_type {
+                TrainType::E2e => cfg.rl.train_every,
+                TrainType::Last(_) => cfg.finetune.lastk_train_every.unwrap_or(cfg.rl.train_every),
+            },
         }),
     };
     Ok(phase)

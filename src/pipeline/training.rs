@@ -41,17 +41,18 @@ pub struct Phase {
     pub return_window: usize,
     pub init: InitWeights,
     pub resume: bool,
-    /// Exploration replacing the config's `rl` values for this phase.
-    pub exploration: Option<Exploration>,
+    /// Exploration and training cadence replacing the config's `rl` values for this phase.
+    pub schedule: Option<Schedule>,
 }
 
-/// The exploration schedule of a phase (the online phase has its own: it starts from trained
-/// weights).
+/// The exploration schedule and training cadence of a phase (the online phase has its own: it
+/// starts from trained weights, and lastK's training steps are cheap).
 #[derive(Debug, Clone)]
-pub struct Exploration {
+pub struct Schedule {
     pub wait_before_train: u64,
     pub epsilon_saturation: u64,
     pub greedy_start: f32,
+    pub train_every: u64,
 }
 
 pub fn load_model(cfg: &Config, path: &Path) -> Result<(AlexNetDuel, CheckpointHeader)> {
@@ -103,10 +104,11 @@ fn world_at(step: u64, switch_every: u64, worlds: usize) -> usize {
 pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     interrupt::install();
     let mut cfg = cfg.clone();
-    if let Some(e) = &phase.exploration {
+    if let Some(e) = &phase.schedule {
         cfg.rl.wait_before_train = e.wait_before_train;
         cfg.rl.epsilon_saturation = e.epsilon_saturation;
         cfg.rl.greedy_start = e.greedy_start;
+        cfg.rl.train_every = e.train_every;
     }
     let cfg = &cfg;
     let (dir, prior) = RunDir::open(out, cfg, phase.resume)?;
