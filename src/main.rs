@@ -288,7 +288,7 @@ fn run(cli: Cli) -> Result<()> {
                 out.unwrap_or_else(|| PathBuf::from(format!("runs/{env}-{action_space}-{tt}")));
             let sibling = out.with_file_name(format!("{env}-{action_space}-e2e"));
             let threshold_from = threshold_from.or_else(|| {
-                (tt != TrainType::E2e && commands::e2e_threshold(&sibling, 1).is_ok())
+                (tt != TrainType::E2e && commands::finished_e2e(&sibling).is_ok())
                     .then_some(sibling)
             });
             let args = commands::FinetuneArgs {

@@ -128,22 +128,8 @@ impl<'a> SimEnvBuilder<'a> {
                 })
                 .collect();
             let free = spec
-                .rows
-                .iter()
-                .enumerate()
-                .flat_map(|(r, row)| {
-                    row.iter()
-                        .enumerate()
-                        .filter(|(_, c)| **c == '.')
-                        .map(move |(c, _)| (c, r))
-                })
-                .map(|(c, r)| {
-                    Vec3::new(
-                        (c as f32 + 0.5) * spec.cell_m,
-                        (spec.rows.len() - 1 - r) as f32 * spec.cell_m + 0.5 * spec.cell_m,
-                        cfg.drone.altitude_m,
-                    )
-                })
+                .free_cell_centres()
+                .map(|(x, y)| Vec3::new(x, y, cfg.drone.altitude_m))
                 .collect();
             places.push(Place {
                 world,
@@ -266,44 +252,45 @@ impl SimEnv {
         if n == 0 {
             return Ok(poses);
         }
-        let p = &self.places[self.current];
+        let (w, h) = self.frame_size();
+        let SimEnv {
+            places,
+            current,
+            renderer,
+            reward,
+            drone,
+            scratch,
+            ..
+        } = self;
+        let p = &places[*current];
         if p.free.is_empty() {
             bail!("{} has no free cell to draw start poses from", p.world.name);
         }
-        let (scene, world) = (p.scene, p.world.clone());
         let mut rng = StdRng::seed_from_u64(seed);
-        let (w, h) = self.frame_size();
         let mut frame = vec![];
         for _ in 0..(n * 50).max(5000) {
             if poses.len() == n {
                 return Ok(poses);
             }
-            let p = &self.places[self.current];
             let pose = DronePose {
                 pos: p.free[rng.random_range(0..p.free.len())],
                 yaw: rng.random_range(0..4) as f32 * std::f32::consts::FRAC_PI_2,
             };
             if exclude.contains(&pose)
                 || poses.contains(&pose)
-                || self.drone.overlaps(&world, pose.pos)
+                || drone.overlaps(&p.world, pose.pos)
             {
                 continue;
             }
-            self.renderer.render(scene, &[pose], &mut frame)?;
-            let c = centre_depth(
-                &frame[0].depth,
-                w as usize,
-                h as usize,
-                &self.reward,
-                &mut self.scratch,
-            );
+            renderer.render(p.scene, &[pose], &mut frame)?;
+            let c = centre_depth(&frame[0].depth, w as usize, h as usize, reward, scratch);
             if c >= 0.1 {
                 poses.push(pose);
             }
         }
         bail!(
             "could not find {n} safe start poses in {} ({} found)",
-            world.name,
+            p.world.name,
             poses.len()
         )
     }

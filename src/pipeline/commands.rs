@@ -68,11 +68,8 @@ pub struct FinetuneArgs<'a> {
     pub threshold_from: Option<&'a Path>,
 }
 
-/// The return a lastK run must reach: the peak of a finished e2e run's moving-average return
-/// over `window` episodes. Its final value would do as well if DQN's return settled, but it
-/// swings by a factor of two from one thousand steps to the next here, and a threshold taken in
-/// a dip would stop lastK before it learnt anything.
-pub fn e2e_threshold(run: &Path, window: usize) -> Result<f32> {
+/// A finished e2e run, the only kind that can set lastK's threshold.
+pub fn finished_e2e(run: &Path) -> Result<RunDir> {
     let dir = RunDir {
         path: run.to_path_buf(),
     };
@@ -80,7 +77,19 @@ pub fn e2e_threshold(run: &Path, window: usize) -> Result<f32> {
     if s.train_type != TrainType::E2e || !s.finished {
         bail!("{} is not a finished e2e run", run.display());
     }
-    let returns: Vec<f32> = dir.episodes()?.iter().map(|e| e.ret).collect();
+    Ok(dir)
+}
+
+/// The return a lastK run must reach: the peak of a finished e2e run's moving-average return
+/// over `window` episodes. Its final value would do as well if DQN's return settled, but it
+/// swings by a factor of two from one thousand steps to the next here, and a threshold taken in
+/// a dip would stop lastK before it learnt anything.
+pub fn e2e_threshold(run: &Path, window: usize) -> Result<f32> {
+    let returns: Vec<f32> = finished_e2e(run)?
+        .episodes()?
+        .iter()
+        .map(|e| e.ret)
+        .collect();
     peak_moving_average(&returns, window)
         .with_context(|| format!("{} recorded no episodes", run.display()))
 }

@@ -103,11 +103,11 @@ pub fn eval_msf(
     policy: &Policy,
     n_starts: usize,
 ) -> Result<MsfResult> {
-    let starts = msf_starts(cfg, lib, env_name, n_starts)?;
-    let k = starts.len();
     let mut env = SimEnvBuilder::new(cfg, lib, &[env_name])?
-        .agents(k)
+        .agents(n_starts)
         .build()?;
+    let starts = msf_starts_in(&mut env, cfg, env_name, n_starts)?;
+    let k = starts.len();
     env.place_drones(&starts)?;
     let (w, h) = env.frame_size();
     let device = crate::model::device_for(&cfg.model.backend)?;

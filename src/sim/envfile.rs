@@ -135,6 +135,21 @@ impl EnvSpec {
         let row = self.rows.len() - 1 - (y / self.cell_m) as usize;
         Some((col, row))
     }
+    /// World (x, y) of the centre of every free ('.') cell, row by row.
+    pub fn free_cell_centres(&self) -> impl Iterator<Item = (f32, f32)> + '_ {
+        let n = self.rows.len();
+        self.rows.iter().enumerate().flat_map(move |(r, row)| {
+            row.iter()
+                .enumerate()
+                .filter(|(_, ch)| **ch == '.')
+                .map(move |(c, _)| {
+                    (
+                        (c as f32 + 0.5) * self.cell_m,
+                        ((n - 1 - r) as f32 + 0.5) * self.cell_m,
+                    )
+                })
+        })
+    }
 }
 
 /// Furniture every environment knows; a file's `[legend]` adds characters or replaces these.
