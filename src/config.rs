@@ -128,6 +128,24 @@ pub struct FinetuneConfig {
     /// lastK trains every this many steps (e2e keeps `rl.train_every`); absent: `rl.train_every`.
     #[serde(default)]
     pub lastk_train_every: Option<u64>,
+    /// Every this many steps the weights fly greedily from `probe_starts` validation poses
+    /// (never MSF starts), and the best of them are the run's policy; 0 or absent: the last
+    /// step's weights, as in the paper.
+    #[serde(default)]
+    pub probe_every: u64,
+    #[serde(default = "default_probe_starts")]
+    pub probe_starts: usize,
+    /// A probe flight stops here (it ranks weights; it does not measure how far they fly).
+    #[serde(default = "default_probe_max_m")]
+    pub probe_max_m: f32,
+}
+
+fn default_probe_starts() -> usize {
+    16
+}
+
+fn default_probe_max_m() -> f32 {
+    30.0
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -389,6 +407,10 @@ impl Config {
         }
         if self.finetune.lastk_train_every == Some(0) {
             bail!("finetune.lastk_train_every must be positive");
+        }
+        let f = &self.finetune;
+        if f.probe_every > 0 && (f.probe_starts == 0 || f.probe_max_m <= 0.0) {
+            bail!("finetune.probe_starts and finetune.probe_max_m must be positive when probe_every is set");
         }
         let unit = |v: f32| (0.0..=1.0).contains(&v);
         if ![

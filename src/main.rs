@@ -69,7 +69,7 @@ enum Command {
     Finetune {
         #[command(flatten)]
         cfg: ConfigArgs,
-        /// The meta run (its weights.safetensors).
+        /// The meta run (its best.safetensors when it probed, else weights.safetensors).
         #[arg(long, default_value = "runs/meta")]
         meta: PathBuf,
         #[arg(long)]
@@ -331,8 +331,7 @@ fn run(cli: Cli) -> Result<()> {
                 commands::msf_line("random", &commands::msf_of(&config, None, &env, n)?)
             );
             if let Some(gif) = record {
-                let weights = run.join("weights.safetensors");
-                let (model, _) = navrl::pipeline::training::load_model(&config, &weights)?;
+                let (model, _) = commands::load_policy(&config, &run)?;
                 let (d, steps) =
                     navrl::pipeline::record::record_flight(&config, &env, &model, 0, 2000, &gif)?;
                 println!("recorded {steps} steps ({d:.1} m) to {}", gif.display());

@@ -9,6 +9,8 @@ use navrl::config::Config;
 use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
 use navrl::pipeline::commands::{self, FinetuneArgs};
 use navrl::pipeline::msf;
+use navrl::pipeline::probe::Probe;
+use navrl::pipeline::run_dir::{policy_weights, RunDir, RunState};
 use navrl::sim::Library;
 
 mod common;
@@ -59,6 +61,7 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
         assert!(s.finished, "{tt}: {s:?}");
         let budget = if tt == TrainType::E2e { 60 } else { 80 };
         assert_eq!(s.step, budget, "{tt}: its own step budget");
+        assert_probes_pick_the_best(&cfg, &out, &s, budget);
         let w = weights(&load(&cfg, &out));
         // Layers in order: 5 convs, then (fc_a, fc_v) for fc6..fc10.
         let frozen = match tt.frozen_fc_levels() {
@@ -100,6 +103,29 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
         .distances
         .iter()
         .all(|d| *d >= 0.0 && *d <= cfg.eval.max_distance_m));
+}
+
+/// The tiny preset probes every 50 steps: at the start, at 50 and at the end. The best of
+/// them is the run's policy, and flying the probe again gives the same score.
+fn assert_probes_pick_the_best(cfg: &Config, out: &Path, s: &RunState, budget: u64) {
+    let dir = RunDir {
+        path: out.to_path_buf(),
+    };
+    let probes = dir.probes().unwrap();
+    let steps: Vec<u64> = probes.iter().map(|p| p.step).collect();
+    assert_eq!(steps, vec![0, 50, budget]);
+    let best = s.best.expect("a probing run has a best probe");
+    let top = probes.iter().map(|p| p.msf_m).fold(f32::MIN, f32::max);
+    assert_eq!(best.msf_m, top);
+    assert_eq!(policy_weights(out), dir.best_weights());
+    let (m, h) = commands::load_policy(cfg, out).unwrap();
+    assert_eq!(
+        h.step, best.step,
+        "best.safetensors holds the best probe's weights"
+    );
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let mut probe = Probe::new(cfg, &lib, &["condo"], 50).unwrap();
+    assert_eq!(probe.score(cfg, &m).unwrap(), best.msf_m);
 }
 
 #[test]

@@ -238,6 +238,14 @@ impl SimEnv {
         self.render_current()
     }
 
+    /// Restarts the action noise of the current world's drones from `seed`, so flights that
+    /// are repeated (a probe of successive weights) draw the same noise.
+    pub fn reseed_drones(&mut self, seed: u64) {
+        for (k, a) in self.places[self.current].agents.iter_mut().enumerate() {
+            a.rng = StdRng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        }
+    }
+
     /// Draws `n` start poses in the current world from `seed`: centred in a free cell, facing
     /// along one of the plan's axes, clear of every wall and with room ahead (C >= 0.1, so
     /// the first step is not a crash), none of them in `exclude`. The same seed gives the

@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 
 use super::msf::{eval_msf, MsfResult, Policy};
-use super::run_dir::{peak_moving_average, RunDir, RunState, WEIGHTS};
+use super::run_dir::{peak_moving_average, policy_weights, RunDir, RunState};
 use super::training::{load_model, run_phase, InitWeights, Phase, Schedule};
 use crate::config::{ActionVariant, Config};
-use crate::model::TrainType;
+use crate::model::{AlexNetDuel, CheckpointHeader, TrainType};
 use crate::sim::{Library, Role};
 
 pub fn meta_envs(cfg: &Config, lib: &Library) -> Vec<String> {
@@ -50,6 +50,7 @@ pub fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
         init: InitWeights::Random,
         resume,
         schedule: None,
+        probe_every: 0,
     }
 }
 
@@ -101,7 +102,7 @@ pub fn finetune(cfg: &Config, a: &FinetuneArgs) -> Result<RunState> {
 /// The online phase: meta weights in, the train type's layers trained, the fine-tune budget,
 /// exploration and training cadence, and (for lastK) the e2e return to reach.
 fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
-    let meta = a.meta.join(WEIGHTS);
+    let meta = policy_weights(a.meta);
     if !meta.exists() {
         bail!(
             "no meta weights at {} (run `navrl train-meta` first)",
@@ -136,8 +137,14 @@ fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
                 TrainType::Last(_) => cfg.finetune.lastk_train_every.unwrap_or(cfg.rl.train_every),
             },
         }),
+        probe_every: cfg.finetune.probe_every,
     };
     Ok(phase)
+}
+
+/// The weights that stand for a run (see [`policy_weights`]).
+pub fn load_policy(cfg: &Config, run: &Path) -> Result<(AlexNetDuel, CheckpointHeader)> {
+    load_model(cfg, &policy_weights(run))
 }
 
 /// MSF of a run's weights (or the random floor, with `run = None`).
@@ -146,7 +153,7 @@ pub fn msf_of(cfg: &Config, run: Option<&Path>, env: &str, starts: usize) -> Res
     match run {
         None => eval_msf(cfg, &lib, env, &Policy::Random, starts),
         Some(r) => {
-            let (model, _) = load_model(cfg, &r.join(WEIGHTS))?;
+            let (model, _) = load_policy(cfg, r)?;
             eval_msf(cfg, &lib, env, &Policy::Greedy(&model), starts)
         }
     }
@@ -162,6 +169,18 @@ pub fn msf_line(name: &str, r: &MsfResult) -> String {
         r.distances.len(),
         per.join(" ")
     )
+}
+
+/// Which weights stand for a run: the best probe's (with the probes' share of the training
+/// time), or the last step's.
+pub fn policy_line(s: &RunState) -> String {
+    match s.best {
+        Some(b) => format!(
+            "best probe: step {} ({:.1} m; probes {:.0} s)",
+            b.step, b.msf_m, s.probe_s
+        ),
+        None => "last step".into(),
+    }
 }
 
 pub const MSF_HEADER: &str =
@@ -237,18 +256,19 @@ pub fn pipeline(cfg: &Config, out: &Path, env: &str, resume: bool) -> Result<Str
             msf_line(name, &msf_of(cfg, Some(d), env, starts)?)
         )?;
     }
-    writeln!(table, "\n| run | train type | steps | episodes | training time (s) | steps/s | stopped by | final return (moving avg) |\n|---|---|---:|---:|---:|---:|---|---:|")?;
+    writeln!(table, "\n| run | train type | steps | episodes | training time (s) | steps/s | stopped by | final return (moving avg) | policy |\n|---|---|---:|---:|---:|---:|---|---:|---|")?;
     for (name, s) in &runs {
         writeln!(
             table,
-            "| {name} | {} | {} | {} | {:.0} | {:.1} | {} | {} |",
+            "| {name} | {} | {} | {} | {:.0} | {:.1} | {} | {} | {} |",
             s.train_type,
             s.step,
             s.episodes,
             s.train_s,
             s.step as f64 / s.train_s.max(1e-9),
             s.stop_reason,
-            s.final_return_ma.map_or("-".into(), |r| format!("{r:.2}"))
+            s.final_return_ma.map_or("-".into(), |r| format!("{r:.2}")),
+            policy_line(s)
         )?;
     }
     std::fs::write(out.join("summary.md"), &table).context("writing summary.md")?;

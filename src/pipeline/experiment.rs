@@ -85,6 +85,17 @@ pub fn experiment(
             msf.iter().map(|m| (*m / e2e) as f64).collect::<Vec<_>>(),
         ));
     }
+    let mean_ratio: Vec<String> = (0..cols.len())
+        .map(|c| {
+            let r = bars.iter().map(|(_, b)| b[c]).sum::<f64>() / bars.len().max(1) as f64;
+            format!("{:.0}%", 100.0 * r)
+        })
+        .collect();
+    writeln!(
+        md,
+        "| mean of MSF / e2e MSF | | {} |",
+        mean_ratio.join(" | ")
+    )?;
     writeln!(
         md,
         "\nmsf_normalized.png: MSF / e2e MSF per row, one bar per column ({}).",

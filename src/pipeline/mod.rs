@@ -7,6 +7,7 @@ pub mod interrupt;
 pub mod model_info;
 pub mod msf;
 pub mod plot;
+pub mod probe;
 pub mod profile;
 pub mod record;
 pub mod report;

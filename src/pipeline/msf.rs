@@ -79,14 +79,36 @@ pub fn add_training_starts(env: &mut SimEnv, cfg: &Config, names: &[&str]) -> Re
     let current = env.current_world();
     for (w, name) in names.iter().enumerate() {
         env.switch_world(w)?;
-        let held_out = msf_starts_in(env, cfg, name, cfg.eval.starts)?;
-        let seed = cfg.seed ^ name_hash(name) ^ 0x7124_1A57_0000_0000;
-        let pool = env
-            .sample_free_poses(n, seed, &held_out)
+        let pool = poses_beside_msf(env, cfg, name, n, TRAIN_SALT)
             .with_context(|| format!("drone.train_starts = {n} in {name}"))?;
         env.add_starts(&pool);
     }
     env.switch_world(current)
+}
+
+const TRAIN_SALT: u64 = 0x7124_1A57_0000_0000;
+const PROBE_SALT: u64 = 0x960B_E000_0000_0000;
+
+/// `n` safe poses in the current world, drawn with a seed of their own (`salt`), none of them
+/// one of the world's `eval.starts` MSF starts.
+fn poses_beside_msf(
+    env: &mut SimEnv,
+    cfg: &Config,
+    name: &str,
+    n: usize,
+    salt: u64,
+) -> Result<Vec<DronePose>> {
+    let held_out = msf_starts_in(env, cfg, name, cfg.eval.starts)?;
+    env.sample_free_poses(n, cfg.seed ^ name_hash(name) ^ salt, &held_out)
+}
+
+/// The validation poses a fine-tune's probe flies from (`finetune.probe_starts`): drawn like
+/// the training pool but with another seed, and never an MSF start, so choosing weights by
+/// them does not look at the test.
+pub fn probe_starts_in(env: &mut SimEnv, cfg: &Config, name: &str) -> Result<Vec<DronePose>> {
+    let n = cfg.finetune.probe_starts;
+    poses_beside_msf(env, cfg, name, n, PROBE_SALT)
+        .with_context(|| format!("finetune.probe_starts = {n} in {name}"))
 }
 
 fn name_hash(name: &str) -> u64 {
@@ -107,12 +129,23 @@ pub fn eval_msf(
         .agents(n_starts)
         .build()?;
     let starts = msf_starts_in(&mut env, cfg, env_name, n_starts)?;
+    fly_from(&mut env, cfg, &starts, policy, cfg.eval.max_distance_m)
+}
+
+/// Flies `policy` in the current world of `env` (one drone per start) until every drone has
+/// crashed or covered `max` metres (then it counts as capped).
+pub fn fly_from(
+    env: &mut SimEnv,
+    cfg: &Config,
+    starts: &[DronePose],
+    policy: &Policy,
+    max: f32,
+) -> Result<MsfResult> {
     let k = starts.len();
-    env.place_drones(&starts)?;
+    env.place_drones(starts)?;
     let (w, h) = env.frame_size();
     let device = crate::model::device_for(&cfg.model.backend)?;
     let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x5AFE);
-    let max = cfg.eval.max_distance_m;
     let mut distance = vec![0.0f32; k];
     let mut done = vec![false; k];
     let mut capped = vec![false; k];

@@ -6,9 +6,9 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 
-use super::commands::variant_name;
+use super::commands::{policy_line, variant_name};
 use super::plot::{line_chart, panels};
 use super::run_dir::{moving_average, RunDir};
 
@@ -35,13 +35,42 @@ fn runs_under(dir: &Path) -> Result<Vec<RunDir>> {
     Ok(runs.into_iter().map(|path| RunDir { path }).collect())
 }
 
+/// A panel's title and its curves, named by train type.
+type Panel = (String, Vec<(String, Vec<(f64, f64)>)>);
+
+/// Panels in order of first appearance.
+fn add_curve(groups: &mut Vec<Panel>, title: &str, name: String, curve: Vec<(f64, f64)>) {
+    match groups.iter_mut().find(|g| g.0 == title) {
+        Some(g) => g.1.push((name, curve)),
+        None => groups.push((title.to_string(), vec![(name, curve)])),
+    }
+}
+
+fn save_panels(groups: &[Panel], what: &str, path: &Path) -> Result<()> {
+    let charts: Vec<_> = groups
+        .iter()
+        .map(|(title, curves)| {
+            line_chart(
+                &format!("{title}: {what}"),
+                "environment steps",
+                curves,
+                480,
+                300,
+            )
+        })
+        .collect();
+    panels(&charts, 2)
+        .save(path)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 pub fn report(dir: &Path, window: usize) -> Result<String> {
     let runs = runs_under(dir)?;
     let mut md = String::new();
-    writeln!(md, "| run | phase | train type | envs | steps | episodes | training time (s) | final return (MA {window}) | mean safe flight in training (m) |")?;
-    writeln!(md, "|---|---|---|---|---:|---:|---:|---:|---:|")?;
-    // (panel title, curves named by train type), panels in order of first appearance.
-    let mut groups: Vec<(String, Vec<(String, Vec<(f64, f64)>)>)> = vec![];
+    writeln!(md, "| run | phase | train type | envs | steps | episodes | training time (s) | stopped by | final return (MA {window}) | mean safe flight in training (m) | policy |")?;
+    writeln!(md, "|---|---|---|---|---:|---:|---:|---|---:|---:|---|")?;
+    let mut groups: Vec<Panel> = vec![];
+    let mut probe_groups: Vec<Panel> = vec![];
     for run in &runs {
         let s = run.state()?;
         let eps = run.episodes()?;
@@ -61,14 +90,16 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
             .map_or("run".into(), |n| n.to_string_lossy().to_string());
         writeln!(
             md,
-            "| {name} | {} | {} | {} | {} | {} | {:.0} | {} | {dist:.1} |",
+            "| {name} | {} | {} | {} | {} | {} | {:.0} | {} | {} | {dist:.1} | {} |",
             s.phase,
             s.train_type,
             s.envs.join(" "),
             s.step,
             s.episodes,
             s.train_s,
-            moving_average(&returns, window).map_or("-".into(), |r| format!("{r:.2}"))
+            s.stop_reason,
+            moving_average(&returns, window).map_or("-".into(), |r| format!("{r:.2}")),
+            policy_line(&s)
         )?;
         let variant = run
             .config()
@@ -78,25 +109,29 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
             n => format!("{n} envs"),
         };
         let title = format!("{} {envs} {variant}", s.phase);
-        let curve = (s.train_type.to_string(), curve);
-        match groups.iter_mut().find(|g| g.0 == title) {
-            Some(g) => g.1.push(curve),
-            None => groups.push((title, vec![curve])),
+        add_curve(&mut groups, &title, s.train_type.to_string(), curve);
+        let probes: Vec<(f64, f64)> = run
+            .probes()?
+            .iter()
+            .map(|p| (p.step as f64, p.msf_m as f64))
+            .collect();
+        if !probes.is_empty() {
+            add_curve(&mut probe_groups, &title, s.train_type.to_string(), probes);
         }
     }
-    let charts: Vec<_> = groups
-        .iter()
-        .map(|(title, curves)| {
-            line_chart(
-                &format!("{title}: return (MA {window})"),
-                "environment steps",
-                curves,
-                480,
-                300,
-            )
-        })
-        .collect();
-    panels(&charts, 2).save(dir.join("returns.png"))?;
+    save_panels(
+        &groups,
+        &format!("return (MA {window})"),
+        &dir.join("returns.png"),
+    )?;
+    if !probe_groups.is_empty() {
+        save_panels(&probe_groups, "probe flight (m)", &dir.join("probes.png"))?;
+        writeln!(
+            md,
+            "\nprobes.png: mean flight from the validation poses at each probe, one curve per \
+             train type; the best probe's weights are the run's policy."
+        )?;
+    }
     writeln!(
         md,
         "\nreturns.png: moving-average return against environment steps, one panel per phase, \

@@ -13,6 +13,9 @@ use crate::model::TrainType;
 use crate::rl::EpisodeRecord;
 
 pub const WEIGHTS: &str = "weights.safetensors";
+/// The weights of the best probe (`finetune.probe_every`), the run's policy when present.
+pub const BEST: &str = "best.safetensors";
+const PROBES: &str = "probes.jsonl";
 const STATE: &str = "state.json";
 const CONFIG: &str = "config.toml";
 const EPISODES: &str = "episodes.jsonl";
@@ -33,6 +36,29 @@ pub struct RunState {
     pub final_return_ma: Option<f32>,
     /// Why training stopped: "budget", "threshold", "interrupted".
     pub stop_reason: String,
+    /// The best probe so far, whose weights are in `best.safetensors` (runs that probe).
+    #[serde(default)]
+    pub best: Option<ProbeMark>,
+    /// Seconds of `train_s` spent flying probes.
+    #[serde(default)]
+    pub probe_s: f64,
+}
+
+/// One probe: the weights at `step` flew `msf_m` metres on average from the validation poses.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct ProbeMark {
+    pub step: u64,
+    pub msf_m: f32,
+}
+
+/// The weights that stand for a run: the best probe's when it probed, else the last step's.
+pub fn policy_weights(run: &Path) -> PathBuf {
+    let best = run.join(BEST);
+    if best.exists() {
+        best
+    } else {
+        run.join(WEIGHTS)
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -86,7 +112,7 @@ impl RunDir {
             None => {
                 std::fs::write(path.join(CONFIG), cfg.to_toml()?)
                     .context("writing the resolved config")?;
-                for f in [EPISODES, STEPS] {
+                for f in [EPISODES, STEPS, PROBES, BEST] {
                     let _ = std::fs::remove_file(path.join(f));
                 }
             }
@@ -98,6 +124,10 @@ impl RunDir {
 
     pub fn weights(&self) -> PathBuf {
         self.path.join(WEIGHTS)
+    }
+
+    pub fn best_weights(&self) -> PathBuf {
+        self.path.join(BEST)
     }
 
     pub fn state(&self) -> Result<RunState> {
@@ -148,6 +178,14 @@ impl RunDir {
         self.append(STEPS, s)
     }
 
+    pub fn log_probe(&self, p: &ProbeMark) -> Result<()> {
+        self.append(PROBES, p)
+    }
+
+    pub fn probes(&self) -> Result<Vec<ProbeMark>> {
+        read_lines(&self.path.join(PROBES))
+    }
+
     pub fn episodes(&self) -> Result<Vec<EpisodeLine>> {
         read_lines(&self.path.join(EPISODES))
     }
@@ -158,7 +196,7 @@ impl RunDir {
         struct At {
             step: u64,
         }
-        for f in [EPISODES, STEPS] {
+        for f in [EPISODES, STEPS, PROBES] {
             let p = self.path.join(f);
             let Ok(text) = std::fs::read_to_string(&p) else {
                 continue;
@@ -255,6 +293,8 @@ mod tests {
             train_s: 0.0,
             final_return_ma: None,
             stop_reason: "interrupted".into(),
+            best: None,
+            probe_s: 0.0,
         })
         .unwrap();
         // A crash after step 300 was logged but before its checkpoint: resume from 200.

@@ -9,6 +9,7 @@ use burn::prelude::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::interrupt;
+use super::probe::Probe;
 use super::run_dir::{moving_average, RunDir, RunState, StepLine};
 use crate::config::Config;
 use crate::env::{SimEnv, SimEnvBuilder};
@@ -43,6 +44,8 @@ pub struct Phase {
     pub resume: bool,
     /// Exploration and training cadence replacing the config's `rl` values for this phase.
     pub schedule: Option<Schedule>,
+    /// Probe the weights every this many steps and keep the best (0: never; see `probe`).
+    pub probe_every: u64,
 }
 
 /// The exploration schedule and training cadence of a phase (the online phase has its own: it
@@ -136,6 +139,8 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
         train_s: 0.0,
         final_return_ma: None,
         stop_reason: String::new(),
+        best: None,
+        probe_s: 0.0,
     });
     let mut returns: Vec<f32> = dir.episodes()?.iter().map(|e| e.ret).collect();
     if prior.is_some() {
@@ -169,6 +174,24 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
         prior_train_s: state.train_s,
         started,
     };
+    let mut probe = match phase.probe_every {
+        0 => None,
+        every => Some(Probe::new(cfg, &lib, &names, every)?),
+    };
+    let mut probe_at = |trainer: &Trainer, state: &mut RunState, last: bool| -> Result<()> {
+        match &mut probe {
+            Some(p) if p.due(trainer.step, last) => {
+                let h = header(cfg, &spec, phase.train_type, trainer.step);
+                let m = p.check(cfg, &dir, trainer.learner.model(), &h, state)?;
+                tracing::debug!("probe at step {}: {:.1} m", m.step, m.msf_m);
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    };
+    if state.best.is_none() {
+        probe_at(&trainer, &mut state, false)?;
+    }
     let (mut window_start, mut window_step) = (Instant::now(), trainer.step);
     let mut last_loss = None;
     state.stop_reason = "budget".into();
@@ -213,12 +236,16 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
             ));
         }
         bar.set_position(trainer.step);
+        probe_at(&trainer, &mut state, false)?;
         if trainer.step % phase.checkpoint_every == 0 {
             saver.save(&trainer, &mut state, &returns, false)?;
         }
     }
     bar.finish_and_clear();
     let done = state.stop_reason != "interrupted";
+    if done {
+        probe_at(&trainer, &mut state, true)?;
+    }
     saver.save(&trainer, &mut state, &returns, done)?;
     tracing::info!(
         "{} {}: {} steps, {} episodes, stopped by {}",
