@@ -129,6 +129,37 @@ fn assert_probes_pick_the_best(cfg: &Config, out: &Path, s: &RunState, budget: u
 }
 
 #[test]
+fn probing_chooses_weights_but_does_not_change_training() {
+    let tmp = tempfile::tempdir().unwrap();
+    let meta = tmp.path().join("meta");
+    commands::train_meta(&tiny(&["meta.steps=40"]), &meta, false).unwrap();
+    let run = |every: &str| {
+        let cfg = tiny(&[&format!("finetune.probe_every={every}")]);
+        let out = tmp.path().join(format!("probe-{every}"));
+        let args = FinetuneArgs {
+            meta: &meta,
+            env: "condo",
+            train_type: TrainType::Last(3),
+            out: &out,
+            resume: false,
+            threshold_from: None,
+        };
+        let s = commands::finetune(&cfg, &args).unwrap();
+        let episodes = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
+        (s, episodes, weights(&load(&cfg, &out)), out)
+    };
+    let (plain, plain_eps, plain_w, plain_out) = run("0");
+    let (probed, probed_eps, probed_w, _) = run("20");
+    assert_eq!(plain_eps, probed_eps, "probes must not touch training");
+    assert_eq!(plain_w, probed_w, "the last weights are the same");
+    assert!(plain.best.is_none() && probed.best.is_some());
+    assert_eq!(
+        policy_weights(&plain_out),
+        plain_out.join("weights.safetensors")
+    );
+}
+
+#[test]
 fn msf_starts_are_fixed_by_environment_and_seed() {
     let cfg = tiny(&[]);
     let lib = Library::load(&[] as &[&str]).unwrap();
