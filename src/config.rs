@@ -133,6 +133,9 @@ pub struct FinetuneConfig {
     /// step's weights, as in the paper.
     #[serde(default)]
     pub probe_every: u64,
+    /// lastK stops only once its best probe also reaches e2e's best probe (both must probe).
+    #[serde(default)]
+    pub threshold_probe: bool,
     #[serde(default = "default_probe_starts")]
     pub probe_starts: usize,
     /// A probe flight stops here (it ranks weights; it does not measure how far they fly).
@@ -412,6 +415,9 @@ impl Config {
         if f.probe_every > 0 && (f.probe_starts == 0 || f.probe_max_m <= 0.0) {
             bail!("finetune.probe_starts and finetune.probe_max_m must be positive when probe_every is set");
         }
+        if f.threshold_probe && f.probe_every == 0 {
+            bail!("finetune.threshold_probe needs probes: set finetune.probe_every > 0");
+        }
         let unit = |v: f32| (0.0..=1.0).contains(&v);
         if ![
             rl.gamma,
@@ -475,5 +481,13 @@ mod tests {
         assert_eq!(cfg.seed, 9);
         let err = Config::load("tiny", &["camera.widht=3".into()]).unwrap_err();
         assert!(format!("{err:#}").contains("widht"), "{err:#}");
+    }
+
+    #[test]
+    fn a_probe_threshold_without_probes_is_a_clear_error() {
+        let o = |s: &str| vec![s.to_string(), "finetune.threshold_probe=true".into()];
+        let err = Config::load("tiny", &o("finetune.probe_every=0")).unwrap_err();
+        assert!(format!("{err:#}").contains("probe_every"), "{err:#}");
+        assert!(Config::load("tiny", &o("finetune.probe_every=10")).is_ok());
     }
 }

@@ -134,7 +134,10 @@ fn probing_chooses_weights_but_does_not_change_training() {
     let meta = tmp.path().join("meta");
     commands::train_meta(&tiny(&["meta.steps=40"]), &meta, false).unwrap();
     let run = |every: &str| {
-        let cfg = tiny(&[&format!("finetune.probe_every={every}")]);
+        let cfg = tiny(&[
+            &format!("finetune.probe_every={every}"),
+            "finetune.threshold_probe=false",
+        ]);
         let out = tmp.path().join(format!("probe-{every}"));
         let args = FinetuneArgs {
             meta: &meta,

@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 
 use super::msf::{eval_msf, MsfResult, Policy};
 use super::run_dir::{peak_moving_average, policy_weights, RunDir, RunState};
-use super::training::{load_model, run_phase, InitWeights, Phase, Schedule};
+use super::training::{load_model, run_phase, InitWeights, Phase, Schedule, Threshold};
 use crate::config::{ActionVariant, Config};
 use crate::model::{AlexNetDuel, CheckpointHeader, TrainType};
 use crate::sim::{Library, Role};
@@ -81,18 +81,24 @@ pub fn finished_e2e(run: &Path) -> Result<RunDir> {
     Ok(dir)
 }
 
-/// The return a lastK run must reach: the peak of a finished e2e run's moving-average return
-/// over `window` episodes. Its final value would do as well if DQN's return settled, but it
-/// swings by a factor of two from one thousand steps to the next here, and a threshold taken in
-/// a dip would stop lastK before it learnt anything.
-pub fn e2e_threshold(run: &Path, window: usize) -> Result<f32> {
-    let returns: Vec<f32> = finished_e2e(run)?
-        .episodes()?
-        .iter()
-        .map(|e| e.ret)
-        .collect();
-    peak_moving_average(&returns, window)
-        .with_context(|| format!("{} recorded no episodes", run.display()))
+/// What a lastK run must reach: the peak of a finished e2e run's moving-average return over
+/// `window` episodes (its final value would do as well if DQN's return settled, but it swings
+/// by a factor of two from one thousand steps to the next here, and a threshold taken in a dip
+/// would stop lastK before it learnt anything); with `probe`, also e2e's best probe flight.
+pub fn e2e_threshold(run: &Path, window: usize, probe: bool) -> Result<Threshold> {
+    let dir = finished_e2e(run)?;
+    let returns: Vec<f32> = dir.episodes()?.iter().map(|e| e.ret).collect();
+    let return_ma = peak_moving_average(&returns, window)
+        .with_context(|| format!("{} recorded no episodes", run.display()))?;
+    let probe_m = match (probe, dir.state()?.best) {
+        (false, _) => None,
+        (true, Some(b)) => Some(b.msf_m),
+        (true, None) => bail!(
+            "{} was not probed, so it sets no probe threshold (finetune.threshold_probe): rerun it with finetune.probe_every > 0, or set finetune.threshold_probe = false",
+            run.display()
+        ),
+    };
+    Ok(Threshold { return_ma, probe_m })
 }
 
 pub fn finetune(cfg: &Config, a: &FinetuneArgs) -> Result<RunState> {
@@ -111,7 +117,11 @@ fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
     }
     let threshold = match (a.train_type, a.threshold_from) {
         (TrainType::E2e, _) | (_, None) => None,
-        (_, Some(run)) => Some(e2e_threshold(run, cfg.finetune.return_window)?),
+        (_, Some(run)) => Some(e2e_threshold(
+            run,
+            cfg.finetune.return_window,
+            cfg.finetune.threshold_probe,
+        )?),
     };
     let phase = Phase {
         name: "finetune".into(),

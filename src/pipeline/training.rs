@@ -37,8 +37,8 @@ pub struct Phase {
     pub switch_every: u64,
     pub drones: usize,
     pub checkpoint_every: u64,
-    /// Stop once the moving-average return reaches this (lastK against e2e).
-    pub threshold: Option<f32>,
+    /// Stop once this is reached (lastK against e2e).
+    pub threshold: Option<Threshold>,
     pub return_window: usize,
     pub init: InitWeights,
     pub resume: bool,
@@ -46,6 +46,24 @@ pub struct Phase {
     pub schedule: Option<Schedule>,
     /// Probe the weights every this many steps and keep the best (0: never; see `probe`).
     pub probe_every: u64,
+}
+
+/// lastK's bar, set by the e2e run of the same environment and action space.
+#[derive(Debug, Clone, Copy)]
+pub struct Threshold {
+    /// The moving-average return to reach (over the phase's `return_window` episodes).
+    pub return_ma: f32,
+    /// And, when set, the probe flight (m) the run's best probe must reach as well.
+    pub probe_m: Option<f32>,
+}
+
+impl Threshold {
+    fn reached(&self, return_ma: f32, state: &RunState) -> bool {
+        return_ma >= self.return_ma
+            && self
+                .probe_m
+                .is_none_or(|p| state.best.is_some_and(|b| b.msf_m >= p))
+    }
 }
 
 /// The exploration schedule and training cadence of a phase (the online phase has its own: it
@@ -213,7 +231,10 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
         }
         let ma = moving_average(&returns, phase.return_window);
         if let (Some(t), Some(m)) = (phase.threshold, ma) {
-            if returns.len() >= phase.return_window && m >= t && !report.episodes.is_empty() {
+            if returns.len() >= phase.return_window
+                && !report.episodes.is_empty()
+                && t.reached(m, &state)
+            {
                 state.stop_reason = "threshold".into();
                 break;
             }
@@ -287,5 +308,45 @@ impl Saver<'_> {
         state.train_s = self.prior_train_s + self.started.elapsed().as_secs_f64();
         state.final_return_ma = moving_average(returns, self.phase.return_window);
         self.dir.save_state(state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::run_dir::ProbeMark;
+
+    fn state(best: Option<f32>) -> RunState {
+        RunState {
+            phase: "finetune".into(),
+            train_type: TrainType::Last(4),
+            envs: vec![],
+            step: 0,
+            episodes: 0,
+            finished: false,
+            train_s: 0.0,
+            final_return_ma: None,
+            stop_reason: String::new(),
+            best: best.map(|msf_m| ProbeMark { step: 0, msf_m }),
+            probe_s: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_probe_threshold_needs_both_return_and_flight() {
+        let ret = Threshold {
+            return_ma: 2.0,
+            probe_m: None,
+        };
+        assert!(ret.reached(2.0, &state(None)));
+        assert!(!ret.reached(1.9, &state(Some(99.0))));
+        let both = Threshold {
+            probe_m: Some(10.0),
+            ..ret
+        };
+        assert!(!both.reached(3.0, &state(None)));
+        assert!(!both.reached(3.0, &state(Some(9.9))));
+        assert!(!both.reached(1.0, &state(Some(11.0))));
+        assert!(both.reached(3.0, &state(Some(10.0))));
     }
 }
