@@ -44,6 +44,25 @@ pub struct RunState {
     pub probe_s: f64,
 }
 
+impl RunState {
+    /// The state of a phase before its first step.
+    pub fn start(phase: &str, train_type: TrainType, envs: &[String]) -> RunState {
+        RunState {
+            phase: phase.to_string(),
+            train_type,
+            envs: envs.to_vec(),
+            step: 0,
+            episodes: 0,
+            finished: false,
+            train_s: 0.0,
+            final_return_ma: None,
+            stop_reason: String::new(),
+            best: None,
+            probe_s: 0.0,
+        }
+    }
+}
+
 /// One probe: the weights at `step` flew `msf_m` metres on average from the validation poses.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct ProbeMark {
@@ -284,17 +303,9 @@ mod tests {
             dir.log_step(&line(step)).unwrap();
         }
         dir.save_state(&RunState {
-            phase: "meta".into(),
-            train_type: TrainType::E2e,
-            envs: vec![],
             step: 200,
-            episodes: 0,
-            finished: false,
-            train_s: 0.0,
-            final_return_ma: None,
             stop_reason: "interrupted".into(),
-            best: None,
-            probe_s: 0.0,
+            ..RunState::start("meta", TrainType::E2e, &[])
         })
         .unwrap();
         // A crash after step 300 was logged but before its checkpoint: resume from 200.

@@ -147,19 +147,9 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     };
     let learner = Learner::new(model, spec.clone(), phase.train_type, &cfg.rl, &device)?;
     let mut trainer = Trainer::new(learner, &cfg.rl, &env, cfg.seed)?;
-    let mut state = prior.clone().unwrap_or(RunState {
-        phase: phase.name.clone(),
-        train_type: phase.train_type,
-        envs: phase.envs.clone(),
-        step: 0,
-        episodes: 0,
-        finished: false,
-        train_s: 0.0,
-        final_return_ma: None,
-        stop_reason: String::new(),
-        best: None,
-        probe_s: 0.0,
-    });
+    let mut state = prior
+        .clone()
+        .unwrap_or_else(|| RunState::start(&phase.name, phase.train_type, &phase.envs));
     let mut returns: Vec<f32> = dir.episodes()?.iter().map(|e| e.ret).collect();
     if prior.is_some() {
         trainer.step = state.step;
@@ -318,17 +308,8 @@ mod tests {
 
     fn state(best: Option<f32>) -> RunState {
         RunState {
-            phase: "finetune".into(),
-            train_type: TrainType::Last(4),
-            envs: vec![],
-            step: 0,
-            episodes: 0,
-            finished: false,
-            train_s: 0.0,
-            final_return_ma: None,
-            stop_reason: String::new(),
             best: best.map(|msf_m| ProbeMark { step: 0, msf_m }),
-            probe_s: 0.0,
+            ..RunState::start("finetune", TrainType::Last(4), &[])
         }
     }
 
