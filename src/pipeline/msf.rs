@@ -164,15 +164,20 @@ pub fn fly_from(
         let actions: Vec<usize> = match policy {
             Policy::Random => (0..k).map(|_| rng.random_range(0..n_actions)).collect(),
             Policy::Greedy(model) => {
-                let frames: Vec<&[u8]> = (0..k).map(|i| env.observation(i)).collect();
+                // Only drones still flying need the network; the others fly on unrecorded
+                // (each drone has its own noise, so theirs does not touch the rest).
+                let flying: Vec<usize> = (0..k).filter(|&i| !done[i]).collect();
+                let frames: Vec<&[u8]> = flying.iter().map(|&i| env.observation(i)).collect();
                 let q = model
                     .forward(frames_to_tensor(&frames, w as usize, h as usize, &device))
                     .into_data()
                     .try_to_vec::<f32>()
                     .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-                (0..k)
-                    .map(|i| argmax(&q[i * n_actions..(i + 1) * n_actions]))
-                    .collect()
+                let mut actions = vec![0; k];
+                for (j, &i) in flying.iter().enumerate() {
+                    actions[i] = argmax(&q[j * n_actions..(j + 1) * n_actions]);
+                }
+                actions
             }
         };
         let steps = env.step(&actions)?;
