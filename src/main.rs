@@ -366,7 +366,10 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Report { dir, window } => {
             print!("{}", report::report(&dir, window)?);
-            println!("wrote {}/report.md and returns.png", dir.display());
+            println!(
+                "wrote {}/report.md and returns.png (and probes.png for probing runs)",
+                dir.display()
+            );
         }
         Command::Profile {
             cfg,

@@ -124,14 +124,6 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
         &format!("return (MA {window})"),
         &dir.join("returns.png"),
     )?;
-    if !probe_groups.is_empty() {
-        save_panels(&probe_groups, "probe flight (m)", &dir.join("probes.png"))?;
-        writeln!(
-            md,
-            "\nprobes.png: mean flight from the validation poses at each probe, one curve per \
-             train type; the best probe's weights are the run's policy."
-        )?;
-    }
     writeln!(
         md,
         "\nreturns.png: moving-average return against environment steps, one panel per phase, \
@@ -142,6 +134,14 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
             .collect::<Vec<_>>()
             .join("; ")
     )?;
+    if !probe_groups.is_empty() {
+        save_panels(&probe_groups, "probe flight (m)", &dir.join("probes.png"))?;
+        writeln!(
+            md,
+            "\nprobes.png: mean flight from the validation poses at each probe, one curve per \
+             train type; the best probe's weights are the run's policy."
+        )?;
+    }
     std::fs::write(dir.join("report.md"), &md)?;
     Ok(md)
 }
