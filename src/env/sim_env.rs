@@ -45,6 +45,11 @@ pub struct SimEnv {
     scratch: Vec<f32>,
 }
 
+/// Drone `k`'s own noise stream under a seed: drones never share draws.
+fn drone_rng(seed: u64, k: usize) -> StdRng {
+    StdRng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+}
+
 /// Options for [`SimEnv`]; `agent_base` offsets the drones' seeds, so drone k of a K-drone env
 /// and a 1-drone env with `agent_base = k` fly identically.
 pub struct SimEnvBuilder<'a> {
@@ -115,10 +120,7 @@ impl<'a> SimEnvBuilder<'a> {
                 .collect();
             let agents = (0..self.agents)
                 .map(|k| {
-                    let seed = cfg.seed
-                        ^ ((w as u64 + 1) << 40)
-                        ^ ((self.agent_base + k) as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-                    let mut rng = StdRng::seed_from_u64(seed);
+                    let mut rng = drone_rng(cfg.seed ^ ((w as u64 + 1) << 40), self.agent_base + k);
                     let pose = starts[rng.random_range(0..starts.len())];
                     Agent {
                         pose,
@@ -242,7 +244,7 @@ impl SimEnv {
     /// are repeated (a probe of successive weights) draw the same noise.
     pub fn reseed_drones(&mut self, seed: u64) {
         for (k, a) in self.places[self.current].agents.iter_mut().enumerate() {
-            a.rng = StdRng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            a.rng = drone_rng(seed, k);
         }
     }
 

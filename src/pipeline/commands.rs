@@ -69,8 +69,8 @@ pub struct FinetuneArgs<'a> {
     pub threshold_from: Option<&'a Path>,
 }
 
-/// A finished e2e run, the only kind that can set lastK's threshold.
-pub fn finished_e2e(run: &Path) -> Result<RunDir> {
+/// A finished e2e run (the only kind that can set lastK's threshold) and its state.
+pub fn finished_e2e(run: &Path) -> Result<(RunDir, RunState)> {
     let dir = RunDir {
         path: run.to_path_buf(),
     };
@@ -78,7 +78,7 @@ pub fn finished_e2e(run: &Path) -> Result<RunDir> {
     if s.train_type != TrainType::E2e || !s.finished {
         bail!("{} is not a finished e2e run", run.display());
     }
-    Ok(dir)
+    Ok((dir, s))
 }
 
 /// What a lastK run must reach: the peak of a finished e2e run's moving-average return over
@@ -86,11 +86,11 @@ pub fn finished_e2e(run: &Path) -> Result<RunDir> {
 /// by a factor of two from one thousand steps to the next here, and a threshold taken in a dip
 /// would stop lastK before it learnt anything); with `probe`, also e2e's best probe flight.
 pub fn e2e_threshold(run: &Path, window: usize, probe: bool) -> Result<Threshold> {
-    let dir = finished_e2e(run)?;
+    let (dir, state) = finished_e2e(run)?;
     let returns: Vec<f32> = dir.episodes()?.iter().map(|e| e.ret).collect();
     let return_ma = peak_moving_average(&returns, window)
         .with_context(|| format!("{} recorded no episodes", run.display()))?;
-    let probe_m = match (probe, dir.state()?.best) {
+    let probe_m = match (probe, state.best) {
         (false, _) => None,
         (true, Some(b)) => Some(b.msf_m),
         (true, None) => bail!(
