@@ -141,6 +141,13 @@ pub struct FinetuneConfig {
     /// A probe flight stops here (it ranks weights; it does not measure how far they fly).
     #[serde(default = "default_probe_max_m")]
     pub probe_max_m: f32,
+    /// At the end, the `confirm_top` best probed weights fly again from `confirm_starts` other
+    /// validation poses, and the best of that flight is the run's policy: the maximum of many
+    /// noisy probes overrates its winner. 0 or 1 (or absent): the best probe is the policy.
+    #[serde(default)]
+    pub confirm_top: usize,
+    #[serde(default)]
+    pub confirm_starts: usize,
 }
 
 fn default_probe_starts() -> usize {
@@ -418,6 +425,9 @@ impl Config {
         if f.threshold_probe && f.probe_every == 0 {
             bail!("finetune.threshold_probe needs probes: set finetune.probe_every > 0");
         }
+        if f.probe_every > 0 && f.confirm_top > 1 && f.confirm_starts == 0 {
+            bail!("finetune.confirm_top needs poses to fly the candidates from: set finetune.confirm_starts > 0 (or confirm_top = 0)");
+        }
         let unit = |v: f32| (0.0..=1.0).contains(&v);
         if ![
             rl.gamma,
@@ -489,5 +499,13 @@ mod tests {
         let err = Config::load("tiny", &o("finetune.probe_every=0")).unwrap_err();
         assert!(format!("{err:#}").contains("probe_every"), "{err:#}");
         assert!(Config::load("tiny", &o("finetune.probe_every=10")).is_ok());
+    }
+
+    #[test]
+    fn confirming_without_poses_is_a_clear_error() {
+        let o = |s: &str| vec![s.to_string(), "finetune.confirm_top=3".into()];
+        let err = Config::load("tiny", &o("finetune.confirm_starts=0")).unwrap_err();
+        assert!(format!("{err:#}").contains("confirm_starts"), "{err:#}");
+        assert!(Config::load("tiny", &o("finetune.confirm_starts=4")).is_ok());
     }
 }

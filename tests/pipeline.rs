@@ -106,7 +106,8 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
 }
 
 /// The tiny preset probes every 50 steps: at the start, at 50 and at the end. The best of
-/// them is the run's policy, and flying the probe again gives the same score.
+/// them is in best.safetensors, and flying the probe again gives the same score. Its best two
+/// fly again from the confirmation poses, and the better of that flight is the run's policy.
 fn assert_probes_pick_the_best(cfg: &Config, out: &Path, s: &RunState, budget: u64) {
     let dir = RunDir {
         path: out.to_path_buf(),
@@ -117,8 +118,7 @@ fn assert_probes_pick_the_best(cfg: &Config, out: &Path, s: &RunState, budget: u
     let best = s.best.expect("a probing run has a best probe");
     let top = probes.iter().map(|p| p.msf_m).fold(f32::MIN, f32::max);
     assert_eq!(best.msf_m, top);
-    assert_eq!(policy_weights(out), dir.best_weights());
-    let (m, h) = commands::load_policy(cfg, out).unwrap();
+    let (m, h) = navrl::pipeline::training::load_model(cfg, &dir.best_weights()).unwrap();
     assert_eq!(
         h.step, best.step,
         "best.safetensors holds the best probe's weights"
@@ -126,6 +126,47 @@ fn assert_probes_pick_the_best(cfg: &Config, out: &Path, s: &RunState, budget: u
     let lib = Library::load(&[] as &[&str]).unwrap();
     let mut probe = Probe::new(cfg, &lib, &["condo"], 50).unwrap();
     assert_eq!(probe.score(cfg, &m).unwrap(), best.msf_m);
+
+    let mut ranked = probes.clone();
+    ranked.sort_by(|a, b| b.msf_m.total_cmp(&a.msf_m));
+    assert_eq!(
+        s.candidates,
+        ranked[..2],
+        "the best two probes are the candidates"
+    );
+    let confirms = dir.confirms().unwrap();
+    let flown: Vec<u64> = confirms.iter().map(|c| c.step).collect();
+    assert_eq!(flown, vec![ranked[0].step, ranked[1].step]);
+    let chosen = s.chosen.expect("a run with candidates is confirmed");
+    let winner = confirms.iter().fold(
+        confirms[0],
+        |w, c| {
+            if c.confirm_m > w.confirm_m {
+                *c
+            } else {
+                w
+            }
+        },
+    );
+    assert_eq!(chosen, winner);
+    assert_eq!(policy_weights(out), dir.policy());
+    let (m, h) = commands::load_policy(cfg, out).unwrap();
+    assert_eq!(
+        h.step, chosen.step,
+        "policy.safetensors holds the chosen weights"
+    );
+    assert_eq!(
+        probe.confirm_score(cfg, &lib, &m).unwrap(),
+        chosen.confirm_m
+    );
+    let left = std::fs::read_dir(out)
+        .unwrap()
+        .filter(|e| {
+            let name = e.as_ref().unwrap().file_name();
+            name.to_string_lossy().starts_with("candidate-")
+        })
+        .count();
+    assert_eq!(left, 0, "a confirmed run keeps no candidate weights");
 }
 
 #[test]
@@ -155,7 +196,7 @@ fn probing_chooses_weights_but_does_not_change_training() {
     let (probed, probed_eps, probed_w, _) = run("20");
     assert_eq!(plain_eps, probed_eps, "probes must not touch training");
     assert_eq!(plain_w, probed_w, "the last weights are the same");
-    assert!(plain.best.is_none() && probed.best.is_some());
+    assert!(plain.best.is_none() && probed.best.is_some() && probed.chosen.is_some());
     assert_eq!(
         policy_weights(&plain_out),
         plain_out.join("weights.safetensors")

@@ -181,15 +181,19 @@ pub fn msf_line(name: &str, r: &MsfResult) -> String {
     )
 }
 
-/// Which weights stand for a run: the best probe's (with the probes' share of the training
-/// time), or the last step's.
+/// Which weights stand for a run: the confirmed candidate's, the best probe's (with the
+/// probes' share of the training time), or the last step's.
 pub fn policy_line(s: &RunState) -> String {
-    match s.best {
-        Some(b) => format!(
+    match (s.chosen, s.best) {
+        (Some(c), _) => format!(
+            "confirmed: step {} of the best {} ({:.1} m; probe {:.1} m; probes {:.0} s)",
+            c.step, c.of, c.confirm_m, c.probe_m, s.probe_s
+        ),
+        (None, Some(b)) => format!(
             "best probe: step {} ({:.1} m; probes {:.0} s)",
             b.step, b.msf_m, s.probe_s
         ),
-        None => "last step".into(),
+        (None, None) => "last step".into(),
     }
 }
 

@@ -88,6 +88,7 @@ pub fn add_training_starts(env: &mut SimEnv, cfg: &Config, names: &[&str]) -> Re
 
 const TRAIN_SALT: u64 = 0x7124_1A57_0000_0000;
 const PROBE_SALT: u64 = 0x960B_E000_0000_0000;
+const CONFIRM_SALT: u64 = 0xC0F1_3000_0000_0000;
 
 /// `n` safe poses in the current world, drawn with a seed of their own (`salt`), none of them
 /// one of the world's `eval.starts` MSF starts.
@@ -109,6 +110,13 @@ pub fn probe_starts_in(env: &mut SimEnv, cfg: &Config, name: &str) -> Result<Vec
     let n = cfg.finetune.probe_starts;
     poses_beside_msf(env, cfg, name, n, PROBE_SALT)
         .with_context(|| format!("finetune.probe_starts = {n} in {name}"))
+}
+
+/// The second validation set, which the best probes fly again from (`finetune.confirm_starts`).
+pub fn confirm_starts_in(env: &mut SimEnv, cfg: &Config, name: &str) -> Result<Vec<DronePose>> {
+    let n = cfg.finetune.confirm_starts;
+    poses_beside_msf(env, cfg, name, n, CONFIRM_SALT)
+        .with_context(|| format!("finetune.confirm_starts = {n} in {name}"))
 }
 
 fn name_hash(name: &str) -> u64 {

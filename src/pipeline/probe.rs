@@ -7,14 +7,15 @@ use std::time::Instant;
 
 use anyhow::{bail, Result};
 
-use super::msf::{fly_from, probe_starts_in, Policy};
-use super::run_dir::{ProbeMark, RunDir, RunState};
+use super::msf::{confirm_starts_in, fly_from, probe_starts_in, Policy};
+use super::run_dir::{Confirmed, ProbeMark, RunDir, RunState};
 use crate::config::Config;
 use crate::env::{SimEnv, SimEnvBuilder};
 use crate::model::{self, AlexNetDuel, CheckpointHeader};
 use crate::sim::{DronePose, Library};
 
 pub struct Probe {
+    name: String,
     env: SimEnv,
     starts: Vec<DronePose>,
     max_m: f32,
@@ -34,6 +35,7 @@ impl Probe {
             .build()?;
         let starts = probe_starts_in(&mut env, cfg, name)?;
         Ok(Probe {
+            name: name.to_string(),
             env,
             starts,
             max_m: cfg.finetune.probe_max_m,
@@ -51,19 +53,33 @@ impl Probe {
     /// Mean distance `model` flies from the validation poses (each flight capped), with the
     /// same action noise every time, so two weights are compared on the same draws.
     pub fn score(&mut self, cfg: &Config, model: &AlexNetDuel) -> Result<f32> {
-        self.env.reseed_drones(self.seed);
-        let r = fly_from(
+        fly(
             &mut self.env,
             cfg,
             &self.starts,
-            &Policy::Greedy(model),
+            model,
+            self.seed,
             self.max_m,
-        )?;
-        Ok(r.mean)
+        )
+    }
+
+    /// The mean flight of `model` from the confirmation poses (as `confirm` flies them).
+    pub fn confirm_score(&self, cfg: &Config, lib: &Library, model: &AlexNetDuel) -> Result<f32> {
+        let (mut env, starts) = self.confirm_poses(cfg, lib)?;
+        fly(&mut env, cfg, &starts, model, self.seed, self.max_m)
+    }
+
+    fn confirm_poses(&self, cfg: &Config, lib: &Library) -> Result<(SimEnv, Vec<DronePose>)> {
+        let mut env = SimEnvBuilder::new(cfg, lib, &[&self.name])?
+            .agents(cfg.finetune.confirm_starts)
+            .build()?;
+        let starts = confirm_starts_in(&mut env, cfg, &self.name)?;
+        Ok((env, starts))
     }
 
     /// Probes the weights at `header.step`; when they beat the best so far they are written to
     /// the run's best weights, and the mark (with the state) at once, so the two always agree.
+    /// With `finetune.confirm_top`, the best few probes' weights are kept as candidates too.
     pub fn check(
         &mut self,
         cfg: &Config,
@@ -80,11 +96,111 @@ impl Probe {
         self.last = Some(header.step);
         dir.log_probe(&mark)?;
         state.probe_s += t.elapsed().as_secs_f64();
-        if state.best.is_none_or(|b| mark.msf_m > b.msf_m) {
+        let best = state.best.is_none_or(|b| mark.msf_m > b.msf_m);
+        if best {
             model::save(model, header, &dir.best_weights())?;
             state.best = Some(mark);
+        }
+        let candidate = keep_candidate(cfg, dir, model, header, mark, state)?;
+        if best || candidate {
             dir.save_state(state)?;
         }
         Ok(mark)
     }
+
+    /// Flies the candidates again from `finetune.confirm_starts` other validation poses and
+    /// makes the best of them the run's policy; the maximum of many noisy probes overrates
+    /// the weights it picks, a second flight of a few does not. No candidates: nothing to do.
+    pub fn confirm(
+        &mut self,
+        cfg: &Config,
+        lib: &Library,
+        dir: &RunDir,
+        state: &mut RunState,
+    ) -> Result<()> {
+        if state.candidates.len() < 2 || state.chosen.is_some() {
+            return Ok(());
+        }
+        let t = Instant::now();
+        let (mut env, starts) = self.confirm_poses(cfg, lib)?;
+        let mut chosen: Option<(Confirmed, AlexNetDuel, CheckpointHeader)> = None;
+        for c in &state.candidates {
+            let (m, h) = super::training::load_model(cfg, &dir.candidate_weights(c.step))?;
+            let confirm_m = fly(&mut env, cfg, &starts, &m, self.seed, self.max_m)?;
+            let mark = Confirmed {
+                step: c.step,
+                probe_m: c.msf_m,
+                confirm_m,
+                of: state.candidates.len(),
+            };
+            dir.log_confirm(&mark)?;
+            tracing::info!(
+                "candidate at step {}: probe {:.1} m, confirmation {:.1} m",
+                c.step,
+                c.msf_m,
+                confirm_m
+            );
+            if chosen
+                .as_ref()
+                .is_none_or(|(b, _, _)| mark.confirm_m > b.confirm_m)
+            {
+                chosen = Some((mark, m, h));
+            }
+        }
+        let Some((mark, m, h)) = chosen else {
+            return Ok(());
+        };
+        model::save(&m, &h, &dir.policy())?;
+        state.chosen = Some(mark);
+        state.probe_s += t.elapsed().as_secs_f64();
+        dir.save_state(state)?;
+        dir.remove_candidates()
+    }
+}
+
+/// The mean of `model`'s greedy flights from `starts`, each capped at `max_m`, with the action
+/// noise of `seed`, the same every time.
+fn fly(
+    env: &mut SimEnv,
+    cfg: &Config,
+    starts: &[DronePose],
+    model: &AlexNetDuel,
+    seed: u64,
+    max_m: f32,
+) -> Result<f32> {
+    env.reseed_drones(seed);
+    Ok(fly_from(env, cfg, starts, &Policy::Greedy(model), max_m)?.mean)
+}
+
+/// Keeps `mark` among the run's `finetune.confirm_top` best probes (best first, the earlier
+/// step first on a tie), with its weights; drops the one it pushes out. Whether it was kept.
+fn keep_candidate(
+    cfg: &Config,
+    dir: &RunDir,
+    model: &AlexNetDuel,
+    header: &CheckpointHeader,
+    mark: ProbeMark,
+    state: &mut RunState,
+) -> Result<bool> {
+    let keep = cfg.finetune.confirm_top;
+    if keep < 2 {
+        return Ok(false);
+    }
+    // A resumed run probes its last checkpoint's step again: the new score replaces the old.
+    state.candidates.retain(|c| c.step != mark.step);
+    let at = state
+        .candidates
+        .iter()
+        .position(|c| mark.msf_m > c.msf_m)
+        .unwrap_or(state.candidates.len());
+    if at >= keep {
+        return Ok(false);
+    }
+    model::save(model, header, &dir.candidate_weights(mark.step))?;
+    state.candidates.insert(at, mark);
+    let cut = keep.min(state.candidates.len());
+    for dropped in state.candidates.split_off(cut) {
+        let _ = std::fs::remove_file(dir.candidate_weights(dropped.step));
+    }
+    Ok(true)
 }

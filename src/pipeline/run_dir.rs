@@ -15,7 +15,11 @@ use crate::rl::EpisodeRecord;
 pub const WEIGHTS: &str = "weights.safetensors";
 /// The weights of the best probe (`finetune.probe_every`), the run's policy when present.
 pub const BEST: &str = "best.safetensors";
+/// The weights the confirmation flight chose among the best probes (`finetune.confirm_top`).
+pub const POLICY: &str = "policy.safetensors";
 const PROBES: &str = "probes.jsonl";
+const CONFIRMS: &str = "confirm.jsonl";
+const CANDIDATE: &str = "candidate-";
 const STATE: &str = "state.json";
 const CONFIG: &str = "config.toml";
 const EPISODES: &str = "episodes.jsonl";
@@ -42,6 +46,13 @@ pub struct RunState {
     /// Seconds of `train_s` spent flying probes.
     #[serde(default)]
     pub probe_s: f64,
+    /// The best `finetune.confirm_top` probes, best first; their weights wait in
+    /// `candidate-<step>.safetensors` until the confirmation flight has chosen among them.
+    #[serde(default)]
+    pub candidates: Vec<ProbeMark>,
+    /// The candidate the confirmation flight chose, whose weights are in `policy.safetensors`.
+    #[serde(default)]
+    pub chosen: Option<Confirmed>,
 }
 
 impl RunState {
@@ -59,6 +70,8 @@ impl RunState {
             stop_reason: String::new(),
             best: None,
             probe_s: 0.0,
+            candidates: vec![],
+            chosen: None,
         }
     }
 }
@@ -70,14 +83,24 @@ pub struct ProbeMark {
     pub msf_m: f32,
 }
 
-/// The weights that stand for a run: the best probe's when it probed, else the last step's.
+/// One candidate flown again: `probe_m` on the probe's poses, `confirm_m` on the others.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Confirmed {
+    pub step: u64,
+    pub probe_m: f32,
+    pub confirm_m: f32,
+    /// How many candidates the flight compared.
+    pub of: usize,
+}
+
+/// The weights that stand for a run: the confirmed choice, else the best probe's when it
+/// probed, else the last step's.
 pub fn policy_weights(run: &Path) -> PathBuf {
-    let best = run.join(BEST);
-    if best.exists() {
-        best
-    } else {
-        run.join(WEIGHTS)
-    }
+    [POLICY, BEST]
+        .iter()
+        .map(|f| run.join(f))
+        .find(|p| p.exists())
+        .unwrap_or_else(|| run.join(WEIGHTS))
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -131,9 +154,10 @@ impl RunDir {
             None => {
                 std::fs::write(path.join(CONFIG), cfg.to_toml()?)
                     .context("writing the resolved config")?;
-                for f in [EPISODES, STEPS, PROBES, BEST] {
+                for f in [EPISODES, STEPS, PROBES, CONFIRMS, BEST, POLICY] {
                     let _ = std::fs::remove_file(path.join(f));
                 }
+                dir.remove_candidates()?;
             }
             // Metrics logged after the last checkpoint describe steps the resumed run redoes.
             Some(s) => dir.truncate_metrics(s.step)?,
@@ -147,6 +171,26 @@ impl RunDir {
 
     pub fn best_weights(&self) -> PathBuf {
         self.path.join(BEST)
+    }
+
+    pub fn policy(&self) -> PathBuf {
+        self.path.join(POLICY)
+    }
+
+    pub fn candidate_weights(&self, step: u64) -> PathBuf {
+        self.path.join(format!("{CANDIDATE}{step}.safetensors"))
+    }
+
+    /// Deletes every candidate's weights (a new run, or a confirmed one).
+    pub fn remove_candidates(&self) -> Result<()> {
+        for e in std::fs::read_dir(&self.path)? {
+            let e = e?;
+            if e.file_name().to_string_lossy().starts_with(CANDIDATE) {
+                std::fs::remove_file(e.path())
+                    .with_context(|| format!("removing {}", e.path().display()))?;
+            }
+        }
+        Ok(())
     }
 
     pub fn state(&self) -> Result<RunState> {
@@ -199,6 +243,14 @@ impl RunDir {
 
     pub fn log_probe(&self, p: &ProbeMark) -> Result<()> {
         self.append(PROBES, p)
+    }
+
+    pub fn log_confirm(&self, c: &Confirmed) -> Result<()> {
+        self.append(CONFIRMS, c)
+    }
+
+    pub fn confirms(&self) -> Result<Vec<Confirmed>> {
+        read_lines(&self.path.join(CONFIRMS))
     }
 
     pub fn probes(&self) -> Result<Vec<ProbeMark>> {

@@ -256,6 +256,9 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     let done = state.stop_reason != "interrupted";
     if done {
         probe_at(&trainer, &mut state, true)?;
+        if let Some(p) = &mut probe {
+            p.confirm(cfg, &lib, &dir, &mut state)?;
+        }
     }
     saver.save(&trainer, &mut state, &returns, done)?;
     tracing::info!(
