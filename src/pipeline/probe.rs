@@ -101,8 +101,8 @@ impl Probe {
             model::save(model, header, &dir.best_weights())?;
             state.best = Some(mark);
         }
-        let candidate = keep_candidate(cfg, dir, model, header, mark, state)?;
-        if best || candidate {
+        let kept = keep_candidate(cfg, dir, model, header, mark, state)?;
+        if best || kept {
             dir.save_state(state)?;
         }
         Ok(mark)
@@ -112,7 +112,7 @@ impl Probe {
     /// makes the best of them the run's policy; the maximum of many noisy probes overrates
     /// the weights it picks, a second flight of a few does not. No candidates: nothing to do.
     pub fn confirm(
-        &mut self,
+        &self,
         cfg: &Config,
         lib: &Library,
         dir: &RunDir,
@@ -173,7 +173,7 @@ fn fly(
 }
 
 /// Keeps `mark` among the run's `finetune.confirm_top` best probes (best first, the earlier
-/// step first on a tie), with its weights; drops the one it pushes out. Whether it was kept.
+/// step first on a tie), with its weights; drops the one it pushes out. Whether the list changed.
 fn keep_candidate(
     cfg: &Config,
     dir: &RunDir,
@@ -187,6 +187,7 @@ fn keep_candidate(
         return Ok(false);
     }
     // A resumed run probes its last checkpoint's step again: the new score replaces the old.
+    let before = state.candidates.len();
     state.candidates.retain(|c| c.step != mark.step);
     let at = state
         .candidates
@@ -194,7 +195,7 @@ fn keep_candidate(
         .position(|c| mark.msf_m > c.msf_m)
         .unwrap_or(state.candidates.len());
     if at >= keep {
-        return Ok(false);
+        return Ok(state.candidates.len() != before);
     }
     model::save(model, header, &dir.candidate_weights(mark.step))?;
     state.candidates.insert(at, mark);

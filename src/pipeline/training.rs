@@ -256,7 +256,7 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     let done = state.stop_reason != "interrupted";
     if done {
         probe_at(&trainer, &mut state, true)?;
-        if let Some(p) = &mut probe {
+        if let Some(p) = &probe {
             p.confirm(cfg, &lib, &dir, &mut state)?;
         }
     }
