@@ -493,19 +493,31 @@ mod tests {
         assert!(format!("{err:#}").contains("widht"), "{err:#}");
     }
 
+    /// `bad` fails with an error naming `needle`, and `good` (the fix) loads.
+    fn assert_clear_error(bad: &[&str], needle: &str, good: &[&str]) {
+        let o = |k: &[&str]| k.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let err = Config::load("tiny", &o(bad)).unwrap_err();
+        assert!(format!("{err:#}").contains(needle), "{err:#}");
+        assert!(Config::load("tiny", &o(good)).is_ok());
+    }
+
     #[test]
     fn a_probe_threshold_without_probes_is_a_clear_error() {
-        let o = |s: &str| vec![s.to_string(), "finetune.threshold_probe=true".into()];
-        let err = Config::load("tiny", &o("finetune.probe_every=0")).unwrap_err();
-        assert!(format!("{err:#}").contains("probe_every"), "{err:#}");
-        assert!(Config::load("tiny", &o("finetune.probe_every=10")).is_ok());
+        let t = "finetune.threshold_probe=true";
+        assert_clear_error(
+            &["finetune.probe_every=0", t],
+            "probe_every",
+            &["finetune.probe_every=10", t],
+        );
     }
 
     #[test]
     fn confirming_without_poses_is_a_clear_error() {
-        let o = |s: &str| vec![s.to_string(), "finetune.confirm_top=3".into()];
-        let err = Config::load("tiny", &o("finetune.confirm_starts=0")).unwrap_err();
-        assert!(format!("{err:#}").contains("confirm_starts"), "{err:#}");
-        assert!(Config::load("tiny", &o("finetune.confirm_starts=4")).is_ok());
+        let k = "finetune.confirm_top=3";
+        assert_clear_error(
+            &["finetune.confirm_starts=0", k],
+            "confirm_starts",
+            &["finetune.confirm_starts=4", k],
+        );
     }
 }

@@ -187,7 +187,11 @@ pub fn policy_line(s: &RunState) -> String {
     match (s.chosen, s.best) {
         (Some(c), _) => format!(
             "confirmed: step {} of the best {} ({:.1} m; probe {:.1} m; probes {:.0} s)",
-            c.step, c.of, c.confirm_m, c.probe_m, s.probe_s
+            c.step,
+            s.candidates.len(),
+            c.confirm_m,
+            c.probe_m,
+            s.probe_s
         ),
         (None, Some(b)) => format!(
             "best probe: step {} ({:.1} m; probes {:.0} s)",

@@ -5,7 +5,7 @@
 
 use std::time::Instant;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 
 use super::msf::{confirm_starts_in, fly_from, probe_starts_in, Policy};
 use super::run_dir::{Confirmed, ProbeMark, RunDir, RunState};
@@ -123,15 +123,14 @@ impl Probe {
         }
         let t = Instant::now();
         let (mut env, starts) = self.confirm_poses(cfg, lib)?;
-        let mut chosen: Option<(Confirmed, AlexNetDuel, CheckpointHeader)> = None;
+        let mut chosen: Option<Confirmed> = None;
         for c in &state.candidates {
-            let (m, h) = super::training::load_model(cfg, &dir.candidate_weights(c.step))?;
+            let (m, _) = super::training::load_model(cfg, &dir.candidate_weights(c.step))?;
             let confirm_m = fly(&mut env, cfg, &starts, &m, self.seed, self.max_m)?;
             let mark = Confirmed {
                 step: c.step,
                 probe_m: c.msf_m,
                 confirm_m,
-                of: state.candidates.len(),
             };
             dir.log_confirm(&mark)?;
             tracing::info!(
@@ -140,17 +139,16 @@ impl Probe {
                 c.msf_m,
                 confirm_m
             );
-            if chosen
-                .as_ref()
-                .is_none_or(|(b, _, _)| mark.confirm_m > b.confirm_m)
-            {
-                chosen = Some((mark, m, h));
+            if chosen.is_none_or(|b| mark.confirm_m > b.confirm_m) {
+                chosen = Some(mark);
             }
         }
-        let Some((mark, m, h)) = chosen else {
+        let Some(mark) = chosen else {
             return Ok(());
         };
-        model::save(&m, &h, &dir.policy())?;
+        // The candidate's file already holds the weights: a rename is atomic and writes nothing.
+        std::fs::rename(dir.candidate_weights(mark.step), dir.policy())
+            .context("making the chosen candidate the run's policy")?;
         state.chosen = Some(mark);
         state.probe_s += t.elapsed().as_secs_f64();
         dir.save_state(state)?;

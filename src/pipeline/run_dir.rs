@@ -89,8 +89,6 @@ pub struct Confirmed {
     pub step: u64,
     pub probe_m: f32,
     pub confirm_m: f32,
-    /// How many candidates the flight compared.
-    pub of: usize,
 }
 
 /// The weights that stand for a run: the confirmed choice, else the best probe's when it
