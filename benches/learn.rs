@@ -68,6 +68,7 @@ fn bench_replay(c: &mut Criterion) {
             capacity: cap,
             frame_bytes: fb,
             feature_dim: 0,
+            aux_dim: 0,
             streams: 1,
             alpha: 0.6,
             eps: 0.01,
@@ -75,7 +76,7 @@ fn bench_replay(c: &mut Criterion) {
         let frame = vec![7u8; fb];
         // One step of a flight: the new frame, and the transition into it.
         let step = |r: &mut Replay, prev: FrameId| {
-            let next = r.add_frame(&frame, None);
+            let next = r.add_frame(&frame, None, None);
             r.push(Transition {
                 state: prev,
                 action: 1,
@@ -84,7 +85,7 @@ fn bench_replay(c: &mut Criterion) {
             });
             next
         };
-        let mut prev = r.add_frame(&frame, None);
+        let mut prev = r.add_frame(&frame, None, None);
         for _ in 0..cap {
             prev = step(&mut r, prev);
         }

@@ -102,6 +102,10 @@ pub struct MetaConfig {
     pub drones: usize,
     /// Write a checkpoint every this many steps (and at the end and on Ctrl-C).
     pub checkpoint_every: u64,
+    /// Weight of the auxiliary depth loss: a linear head on the flattened convolutions
+    /// predicts the depth map over the action grid beside the Q-loss (0: off, the paper).
+    #[serde(default)]
+    pub aux_depth: f32,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -442,6 +446,9 @@ impl Config {
         }
         if self.drone.radius_m <= 0.0 {
             bail!("drone.radius_m must be positive");
+        }
+        if !(self.meta.aux_depth >= 0.0 && self.meta.aux_depth.is_finite()) {
+            bail!("meta.aux_depth must be 0 (off) or a positive weight");
         }
         Ok(())
     }

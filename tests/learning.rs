@@ -320,3 +320,53 @@ fn ddqn_with_per_learns_the_optimal_policy_of_an_image_chain() {
     let at = solved_at.expect("DDQN+PER did not learn the chain within 2500 steps");
     eprintln!("chain solved after {at} steps");
 }
+
+#[test]
+fn the_auxiliary_depth_loss_trains_the_convolutions_and_stays_out_of_the_network() {
+    let cfg = tiny(&[]);
+    let spec = NetSpec::from_config(&cfg).unwrap();
+    let dev = device();
+    let learner = |tt| {
+        Learner::new(
+            AlexNetDuel::init(&spec, 6, &dev),
+            spec.clone(),
+            tt,
+            &cfg.rl,
+            &dev,
+        )
+        .unwrap()
+    };
+    let mut aux = learner(TrainType::E2e).with_aux_depth(3, 1.0, 7).unwrap();
+    assert_eq!(aux.aux_grid(), Some(3));
+    let batch = aux.synthetic_batch(8, 3).unwrap();
+    assert_eq!(batch.aux.len(), 8 * 9, "a 3x3 depth map per state");
+    let first = aux.train_step(&batch).unwrap().aux_loss.unwrap();
+    let mut last = first;
+    for _ in 0..40 {
+        last = aux.train_step(&batch).unwrap().aux_loss.unwrap();
+    }
+    assert!(
+        last < 0.5 * first,
+        "the depth head fits its targets: {first} -> {last}"
+    );
+
+    // The same Q-steps without the depth loss train the convolutions differently.
+    let mut plain = learner(TrainType::E2e);
+    let mut no_aux = batch.clone();
+    no_aux.aux.clear();
+    for _ in 0..41 {
+        assert_eq!(plain.train_step(&no_aux).unwrap().aux_loss, None);
+    }
+    let (p, a) = (params(plain.model()), params(aux.model()));
+    assert_ne!(p[0], a[0], "the depth loss reaches conv1");
+    assert_eq!(
+        p.len(),
+        a.len(),
+        "the depth head is not part of the network"
+    );
+
+    match learner(TrainType::Last(2)).with_aux_depth(3, 1.0, 7) {
+        Ok(_) => panic!("a lastK learner must refuse the depth loss"),
+        Err(e) => assert!(e.to_string().contains("frozen"), "{e}"),
+    }
+}

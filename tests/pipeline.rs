@@ -395,3 +395,31 @@ fn experiment_writes_the_msf_table_in_the_papers_layout() {
         md
     );
 }
+
+#[test]
+fn meta_with_the_depth_loss_logs_it_and_its_weights_fine_tune_as_any() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tiny(&["meta.steps=200", "meta.aux_depth=2.0"]);
+    let meta = tmp.path().join("meta");
+    commands::train_meta(&cfg, &meta, false).unwrap();
+    let steps = std::fs::read_to_string(meta.join("steps.jsonl")).unwrap();
+    let line: serde_json::Value = serde_json::from_str(steps.lines().last().unwrap()).unwrap();
+    let aux = line["aux_loss"].as_f64().unwrap();
+    assert!(
+        aux > 0.0 && aux < 1.0,
+        "a mean squared error of normalised depths: {aux}"
+    );
+    let out = tmp.path().join("last2");
+    let args = FinetuneArgs {
+        meta: &meta,
+        env: "condo",
+        train_type: TrainType::Last(2),
+        out: &out,
+        resume: false,
+        threshold_from: None,
+    };
+    let s = commands::finetune(&cfg, &args).unwrap();
+    assert!(s.finished, "{s:?}");
+    let ft = std::fs::read_to_string(out.join("steps.jsonl")).unwrap_or_default();
+    assert!(!ft.contains("aux_loss"), "fine-tunes train no depth head");
+}

@@ -2,12 +2,14 @@
 //! resets, and K drones stepped together and rendered in one batch.
 
 mod actions;
+mod depth_grid;
 mod reward;
 mod sim_env;
 
 use anyhow::Result;
 
 pub use actions::{ActionSpace, Motion};
+pub use depth_grid::depth_grid;
 pub use reward::{centre_depth, depth_reward};
 pub use sim_env::{SimEnv, SimEnvBuilder};
 
@@ -44,4 +46,9 @@ pub trait Environment {
     fn observation(&self, i: usize) -> &[u8];
     /// Steps every drone with its action; a drone whose episode ends is reset at once.
     fn step(&mut self, actions: &[usize]) -> Result<Vec<Step>>;
+    /// Drone `i`'s current view as a `grid` x `grid` map of normalised depth (see
+    /// [`depth_grid`]), for the auxiliary depth loss; None where no depth is known (a real drone).
+    fn depth_grid(&self, _i: usize, _grid: usize) -> Option<Vec<f32>> {
+        None
+    }
 }

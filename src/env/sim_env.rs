@@ -10,6 +10,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 use super::actions::ActionSpace;
+use super::depth_grid::depth_grid;
 use super::reward::{centre_depth, depth_reward};
 use super::{Crash, Environment, Step};
 use crate::config::{Config, RewardConfig};
@@ -335,6 +336,17 @@ impl Environment for SimEnv {
 
     fn observation(&self, i: usize) -> &[u8] {
         &self.frames[i].rgb
+    }
+
+    fn depth_grid(&self, i: usize, grid: usize) -> Option<Vec<f32>> {
+        let f = &self.frames[i];
+        Some(depth_grid(
+            &f.depth,
+            f.width as usize,
+            f.height as usize,
+            grid,
+            self.reward.max_depth_m,
+        ))
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<Vec<Step>> {

@@ -12,6 +12,6 @@ mod train_type;
 pub use checkpoint::{load, load_conv_weights, read_header, save, CheckpointHeader};
 pub use device::device_for;
 pub use input::{frames_to_tensor, standardize_into};
-pub use net::AlexNetDuel;
+pub use net::{seeded_linear, AlexNetDuel};
 pub use spec::{ConvSpec, LayerRow, NetSpec, FC_LEVELS};
 pub use train_type::TrainType;

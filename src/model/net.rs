@@ -37,6 +37,16 @@ fn uniform(rng: &mut StdRng, shape: &[usize], fan_in: usize, device: &Device) ->
     Tensor::from_data(TensorData::new(v, [n]), device)
 }
 
+/// A fully connected layer `inputs` -> `outputs`, initialised like every navrl layer.
+pub fn seeded_linear(rng: &mut StdRng, inputs: usize, outputs: usize, device: &Device) -> Linear {
+    let w = uniform(rng, &[inputs, outputs], inputs, device).reshape([inputs, outputs]);
+    let b = uniform(rng, &[outputs], inputs, device);
+    Linear {
+        weight: Param::from_tensor(w),
+        bias: Some(Param::from_tensor(b)),
+    }
+}
+
 impl AlexNetDuel {
     pub fn init(spec: &NetSpec, seed: u64, device: &Device) -> Self {
         let mut rng = StdRng::seed_from_u64(seed);
@@ -62,12 +72,7 @@ impl AlexNetDuel {
             (0..FC_LEVELS)
                 .map(|l| {
                     let (i, o) = spec.fc_dims(l, value);
-                    let w = uniform(rng, &[i, o], i, device).reshape([i, o]);
-                    let b = uniform(rng, &[o], i, device);
-                    Linear {
-                        weight: Param::from_tensor(w),
-                        bias: Some(Param::from_tensor(b)),
-                    }
+                    seeded_linear(rng, i, o, device)
                 })
                 .collect()
         };

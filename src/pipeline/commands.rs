@@ -51,6 +51,7 @@ pub fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
         resume,
         schedule: None,
         probe_every: 0,
+        aux_depth: cfg.meta.aux_depth,
     }
 }
 
@@ -148,6 +149,7 @@ fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
             },
         }),
         probe_every: cfg.finetune.probe_every,
+        aux_depth: 0.0,
     };
     Ok(phase)
 }

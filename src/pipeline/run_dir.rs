@@ -116,6 +116,9 @@ pub struct EpisodeLine {
 pub struct StepLine {
     pub step: u64,
     pub loss: Option<f32>,
+    /// The auxiliary depth loss, in runs that train one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aux_loss: Option<f32>,
     pub greedy: f32,
     pub steps_per_s: f32,
     pub return_ma: Option<f32>,
@@ -345,6 +348,7 @@ mod tests {
         let line = |step| StepLine {
             step,
             loss: None,
+            aux_loss: None,
             greedy: 0.5,
             steps_per_s: 1.0,
             return_ma: None,

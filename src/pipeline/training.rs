@@ -46,6 +46,8 @@ pub struct Phase {
     pub schedule: Option<Schedule>,
     /// Probe the weights every this many steps and keep the best (0: never; see `probe`).
     pub probe_every: u64,
+    /// Weight of the auxiliary depth loss (0: none; see `rl::AuxDepth`).
+    pub aux_depth: f32,
 }
 
 /// lastK's bar, set by the e2e run of the same environment and action space.
@@ -145,7 +147,13 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
         Some(_) => model::load(&dir.weights(), &spec, &device)?.0,
         None => initial_model(cfg, &spec, &phase.init, &device)?,
     };
-    let learner = Learner::new(model, spec.clone(), phase.train_type, &cfg.rl, &device)?;
+    let mut learner = Learner::new(model, spec.clone(), phase.train_type, &cfg.rl, &device)?;
+    if phase.aux_depth > 0.0 {
+        learner = learner.with_aux_depth(cfg.actions.grid as usize, phase.aux_depth, cfg.seed)?;
+        if prior.is_some() {
+            tracing::warn!("the auxiliary depth head is not checkpointed: it restarts from a fresh initialisation");
+        }
+    }
     let mut trainer = Trainer::new(learner, &cfg.rl, &env, cfg.seed)?;
     let mut state = prior
         .clone()
@@ -201,7 +209,7 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
         probe_at(&trainer, &mut state, false)?;
     }
     let (mut window_start, mut window_step) = (Instant::now(), trainer.step);
-    let mut last_loss = None;
+    let (mut last_loss, mut last_aux) = (None, None);
     state.stop_reason = "budget".into();
     while trainer.step < phase.steps {
         if interrupt::requested() {
@@ -215,6 +223,7 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
         }
         let report = trainer.step(&mut env)?;
         last_loss = report.loss.or(last_loss);
+        last_aux = report.aux_loss.or(last_aux);
         for e in &report.episodes {
             dir.log_episode(e, &phase.envs[e.context])?;
             returns.push(e.ret);
@@ -236,6 +245,7 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
             dir.log_step(&StepLine {
                 step: trainer.step,
                 loss: last_loss,
+                aux_loss: last_aux,
                 greedy: report.greedy,
                 steps_per_s: sps,
                 return_ma: ma,

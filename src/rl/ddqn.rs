@@ -10,6 +10,7 @@ use anyhow::{anyhow, Result};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 
+use super::aux_depth::AuxDepth;
 use super::replay::Batch;
 use crate::config::{Reduction, RlConfig};
 use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
@@ -27,6 +28,8 @@ pub struct Learner {
     ad: Device,
     dev: Device,
     cfg: RlConfig,
+    /// The auxiliary depth loss, when this learner trains with one (see `aux_depth`).
+    aux: Option<AuxDepth>,
     pub updates: u64,
 }
 
@@ -34,6 +37,8 @@ pub struct Learner {
 #[derive(Debug, Clone)]
 pub struct TrainStats {
     pub loss: f32,
+    /// The auxiliary depth loss (unweighted), when trained with one.
+    pub aux_loss: Option<f32>,
     /// |TD error| per sample, for the priorities.
     pub td_abs: Vec<f32>,
 }
@@ -86,8 +91,36 @@ impl Learner {
             ad,
             dev,
             cfg: cfg.clone(),
+            aux: None,
             updates: 0,
         })
+    }
+
+    /// Adds the auxiliary depth loss (`weight` times the mean squared error of a `grid` x
+    /// `grid` depth map predicted from the flattened convolutions). Only where the
+    /// convolutions train: e2e.
+    pub fn with_aux_depth(mut self, grid: usize, weight: f32, seed: u64) -> Result<Self> {
+        if self.train_type != TrainType::E2e {
+            anyhow::bail!(
+                "the auxiliary depth loss shapes the convolutions, which {} keeps frozen",
+                self.train_type
+            );
+        }
+        let betas = (self.cfg.adam_beta1, self.cfg.adam_beta2);
+        self.aux = Some(AuxDepth::new(
+            self.spec.flat(),
+            grid,
+            weight,
+            seed,
+            betas,
+            &self.ad,
+        ));
+        Ok(self)
+    }
+
+    /// Cells per side of the auxiliary depth map each stored frame needs (None: no aux loss).
+    pub fn aux_grid(&self) -> Option<usize> {
+        self.aux.as_ref().map(|a| a.grid)
     }
 
     pub fn train_type(&self) -> TrainType {
@@ -162,18 +195,20 @@ impl Learner {
                     cut,
                 )
             }
-            None => {
-                let [h, w] = self.spec.input;
-                let fb = 3 * h * w;
-                let src = if next {
-                    &batch.next_states
-                } else {
-                    &batch.states
-                };
-                let frames: Vec<&[u8]> = src.chunks_exact(fb).collect();
-                model.forward(frames_to_tensor(&frames, w, h, device))
-            }
+            None => model.forward(self.frames(batch, next, device)),
         }
+    }
+
+    /// A batch's state frames (s' when `next`) as network input on `device`.
+    fn frames(&self, batch: &Batch, next: bool, device: &Device) -> Tensor<4> {
+        let [h, w] = self.spec.input;
+        let src = if next {
+            &batch.next_states
+        } else {
+            &batch.states
+        };
+        let frames: Vec<&[u8]> = src.chunks_exact(3 * h * w).collect();
+        frames_to_tensor(&frames, w, h, device)
     }
 
     /// Double-DQN targets: r + gamma * Q_target(s', argmax_a' Q_online(s', a')), r at a crash.
@@ -195,7 +230,17 @@ impl Learner {
     pub fn train_step(&mut self, batch: &Batch) -> Result<TrainStats> {
         let n = batch.len();
         let y = self.targets(batch)?;
-        let q = self.forward_states(&self.online, batch, false, &self.ad);
+        let (q, aux_loss) = match &self.aux {
+            Some(aux) => {
+                let flat = self.online.trunk(self.frames(batch, false, &self.ad), 0);
+                let aux_loss = aux.loss(flat.clone(), &batch.aux, &self.ad);
+                (self.online.head(flat, 0), Some(aux_loss))
+            }
+            None => (
+                self.forward_states(&self.online, batch, false, &self.ad),
+                None,
+            ),
+        };
         let actions: Vec<i64> = batch.actions.iter().map(|&a| a as i64).collect();
         let idx = Tensor::<2, Int>::from_data(TensorData::new(actions, [n, 1]), &self.ad);
         let q_a: Tensor<1> = q.gather(1, idx).reshape([n]);
@@ -217,13 +262,25 @@ impl Learner {
             Reduction::Mean => weighted.mean(),
         };
         let loss_value = to_vec(loss.clone())?[0];
-        let grads = GradientsParams::from_grads(loss.backward(), &self.online);
+        let (loss, aux_value) = match (aux_loss, &self.aux) {
+            (Some(l), Some(aux)) => {
+                let v = to_vec(l.clone())?[0];
+                (loss + l.mul_scalar(aux.weight), Some(v))
+            }
+            _ => (loss, None),
+        };
+        let mut grads = loss.backward();
+        if let Some(aux) = &mut self.aux {
+            aux.step(self.cfg.lr, &mut grads);
+        }
+        let grads = GradientsParams::from_grads(grads, &self.online);
         let online = std::mem::replace(&mut self.online, self.inference.clone());
         self.online = self.optim.step(self.cfg.lr, online, grads);
         self.inference = self.online.valid();
         self.updates += 1;
         Ok(TrainStats {
             loss: loss_value,
+            aux_loss: aux_value,
             td_abs,
         })
     }
@@ -245,6 +302,9 @@ impl Learner {
         b.next_features = self
             .evaluate(&b.next_states.chunks(fb).collect::<Vec<_>>())?
             .features;
+        if let Some(g) = self.aux_grid() {
+            b.aux = (0..n * g * g).map(|_| rng.random()).collect();
+        }
         b.slots = (0..n).collect();
         b.weights = vec![1.0; n];
         b.actions = (0..n).map(|i| (i % self.spec.actions) as u16).collect();

@@ -1,6 +1,7 @@
 //! Reinforcement learning: prioritized replay over a frame store, the Double-DQN learner,
 //! exploration schedules and the training loop over the `env::Environment` trait.
 
+mod aux_depth;
 mod ddqn;
 mod replay;
 mod schedule;

@@ -2,7 +2,8 @@
 //!
 //! Frames are stored once, as u8, in a ring; a transition refers to its state's frame and to
 //! the next frame of the same episode (none for a crash). Each frame may carry the frozen
-//! trunk's output (f32), so a lastK learner never recomputes it. Sampling is stratified over
+//! trunk's output (f32), so a lastK learner never recomputes it, and the meta phase's
+//! auxiliary depth target. Sampling is stratified over
 //! `batch` equal segments of the total priority and fills a reusable [`Batch`].
 
 use rand::Rng;
@@ -33,6 +34,8 @@ pub struct Batch {
     pub next_states: Vec<u8>,
     pub features: Vec<f32>,
     pub next_features: Vec<f32>,
+    /// The states' auxiliary depth targets (`aux_dim` each).
+    pub aux: Vec<f32>,
 }
 
 impl Batch {
@@ -50,21 +53,61 @@ pub struct ReplayConfig {
     pub frame_bytes: usize,
     /// Width of cached features per frame (0 = none).
     pub feature_dim: usize,
+    /// Width of the auxiliary depth target per frame (0 = none).
+    pub aux_dim: usize,
     /// Frames that may be alive beyond the transitions (one current frame per drone).
     pub streams: usize,
     pub alpha: f32,
     pub eps: f32,
 }
 
+/// f32 values kept beside each frame: a ring slot per frame slot, and the copies that pinned
+/// frames keep.
+#[derive(Debug, Clone)]
+struct FrameFloats {
+    dim: usize,
+    ring: Vec<f32>,
+    pinned: Vec<f32>,
+}
+
+impl FrameFloats {
+    fn new(dim: usize, slots: usize) -> Self {
+        FrameFloats {
+            dim,
+            ring: vec![0.0; slots * dim],
+            pinned: vec![],
+        }
+    }
+
+    fn put(&mut self, slot: usize, v: Option<&[f32]>, what: &str) {
+        if let Some(v) = v {
+            let d = self.dim;
+            assert_eq!(v.len(), d, "{what} size");
+            self.ring[slot * d..(slot + 1) * d].copy_from_slice(v);
+        }
+    }
+
+    fn get(&self, (pinned, i): (bool, usize)) -> &[f32] {
+        let store = if pinned { &self.pinned } else { &self.ring };
+        &store[i * self.dim..(i + 1) * self.dim]
+    }
+
+    fn pin(&mut self, slot: usize) {
+        let d = self.dim;
+        self.pinned
+            .extend_from_slice(&self.ring[slot * d..(slot + 1) * d]);
+    }
+}
+
 pub struct Replay {
     cfg: ReplayConfig,
     frames: Vec<u8>,
-    features: Vec<f32>,
+    features: FrameFloats,
+    aux: FrameFloats,
     frame_slots: usize,
     next_frame: u64,
     /// Frames of pinned transitions, copied out of the ring so they outlive it.
     pinned_frames: Vec<u8>,
-    pinned_features: Vec<f32>,
     transitions: Vec<Transition>,
     /// Transitions an operator supplied: never overwritten (SPEC section 8).
     pinned: usize,
@@ -81,11 +124,11 @@ impl Replay {
         let frame_slots = cfg.capacity + 2 * cfg.streams + 2;
         Replay {
             frames: vec![0; frame_slots * cfg.frame_bytes],
-            features: vec![0.0; frame_slots * cfg.feature_dim],
+            features: FrameFloats::new(cfg.feature_dim, frame_slots),
+            aux: FrameFloats::new(cfg.aux_dim, frame_slots),
             frame_slots,
             next_frame: 0,
             pinned_frames: vec![],
-            pinned_features: vec![],
             transitions: Vec::with_capacity(cfg.capacity),
             pinned: 0,
             next_slot: 0,
@@ -113,23 +156,29 @@ impl Replay {
         self.cfg.capacity
     }
 
-    /// Bytes the replay holds per transition: its frame, its features and the record.
+    /// Bytes the replay holds per transition: its frame, features, depth target and record.
     pub fn bytes_per_transition(&self) -> usize {
-        self.cfg.frame_bytes + 4 * self.cfg.feature_dim + std::mem::size_of::<Transition>() + 2 * 8
+        self.cfg.frame_bytes
+            + 4 * (self.cfg.feature_dim + self.cfg.aux_dim)
+            + std::mem::size_of::<Transition>()
+            + 2 * 8
     }
 
-    /// Stores a frame (and its trunk features, when cached) and returns its id.
-    pub fn add_frame(&mut self, frame: &[u8], features: Option<&[f32]>) -> FrameId {
+    /// Stores a frame (with its trunk features when cached, and its auxiliary depth target
+    /// when learnt) and returns its id.
+    pub fn add_frame(
+        &mut self,
+        frame: &[u8],
+        features: Option<&[f32]>,
+        aux: Option<&[f32]>,
+    ) -> FrameId {
         assert_eq!(frame.len(), self.cfg.frame_bytes, "frame size");
         let slot = (self.next_frame % self.frame_slots as u64) as usize;
         self.next_frame += 1;
         let fb = self.cfg.frame_bytes;
         self.frames[slot * fb..(slot + 1) * fb].copy_from_slice(frame);
-        if let Some(f) = features {
-            let d = self.cfg.feature_dim;
-            assert_eq!(f.len(), d, "feature size");
-            self.features[slot * d..(slot + 1) * d].copy_from_slice(f);
-        }
+        self.features.put(slot, features, "feature");
+        self.aux.put(slot, aux, "depth target");
         slot as FrameId
     }
 
@@ -153,14 +202,11 @@ impl Replay {
     }
 
     pub fn features(&self, id: FrameId) -> &[f32] {
-        let d = self.cfg.feature_dim;
-        let (pinned, i) = self.locate(id);
-        let store = if pinned {
-            &self.pinned_features
-        } else {
-            &self.features
-        };
-        &store[i * d..(i + 1) * d]
+        self.features.get(self.locate(id))
+    }
+
+    pub fn aux(&self, id: FrameId) -> &[f32] {
+        self.aux.get(self.locate(id))
     }
 
     fn copy_to_pinned(&mut self, id: FrameId) -> FrameId {
@@ -169,9 +215,9 @@ impl Replay {
         }
         let k = self.pinned_frames.len() / self.cfg.frame_bytes.max(1);
         let frame = self.frame(id).to_vec();
-        let feats = self.features(id).to_vec();
         self.pinned_frames.extend_from_slice(&frame);
-        self.pinned_features.extend_from_slice(&feats);
+        self.features.pin(id as usize);
+        self.aux.pin(id as usize);
         (self.frame_slots + k) as FrameId
     }
 
@@ -254,7 +300,7 @@ impl Replay {
         let p_min = self.tree.min() / total;
         let len = self.len as f64;
         let max_w = (len * p_min).powf(-beta as f64);
-        let (fb, d) = (self.cfg.frame_bytes, self.cfg.feature_dim);
+        let (fb, d, ad) = (self.cfg.frame_bytes, self.cfg.feature_dim, self.cfg.aux_dim);
         out.slots.clear();
         out.weights.clear();
         out.actions.clear();
@@ -264,6 +310,7 @@ impl Replay {
         out.next_states.resize(n * fb, 0);
         out.features.resize(n * d, 0.0);
         out.next_features.resize(n * d, 0.0);
+        out.aux.resize(n * ad, 0.0);
         for k in 0..n {
             let u = (seg * k as f64 + rng.random::<f64>() * seg).min(total * (1.0 - 1e-12));
             let slot = self.tree.find(u).min(self.len - 1);
@@ -278,6 +325,9 @@ impl Replay {
             out.states[k * fb..(k + 1) * fb].copy_from_slice(self.frame(t.state));
             if d > 0 {
                 out.features[k * d..(k + 1) * d].copy_from_slice(self.features(t.state));
+            }
+            if ad > 0 {
+                out.aux[k * ad..(k + 1) * ad].copy_from_slice(self.aux(t.state));
             }
             match t.next {
                 Some(nx) => {
@@ -305,6 +355,7 @@ mod tests {
             capacity,
             frame_bytes: 2,
             feature_dim: 1,
+            aux_dim: 2,
             streams: 1,
             alpha: 0.6,
             eps: 0.01,
@@ -312,9 +363,10 @@ mod tests {
     }
 
     fn fill(r: &mut Replay, n: usize) {
-        let mut prev = r.add_frame(&[0, 0], Some(&[0.0]));
+        let mut prev = r.add_frame(&[0, 0], Some(&[0.0]), Some(&[0.0, 0.0]));
         for i in 0..n {
-            let next = r.add_frame(&[(i + 1) as u8, 7], Some(&[(i + 1) as f32]));
+            let x = (i + 1) as f32;
+            let next = r.add_frame(&[(i + 1) as u8, 7], Some(&[x]), Some(&[x, -x]));
             r.push(Transition {
                 state: prev,
                 action: i as u16,
@@ -366,6 +418,11 @@ mod tests {
             assert_eq!(b.states[2 * k], a as u8, "state frame of transition {a}");
             assert_eq!(b.next_states[2 * k], (a + 1) as u8);
             assert_eq!(b.next_features[k], (a + 1) as f32);
+            assert_eq!(
+                &b.aux[2 * k..2 * k + 2],
+                &[a as f32, -(a as f32)],
+                "depth target"
+            );
         }
     }
 
@@ -374,7 +431,7 @@ mod tests {
         let mut r = replay(4);
         fill(&mut r, 2);
         r.update_priorities(&[0], &[5.0]);
-        let f = r.add_frame(&[9, 9], Some(&[9.0]));
+        let f = r.add_frame(&[9, 9], Some(&[9.0]), Some(&[9.0, 8.0]));
         let s = r.push_pinned(Transition {
             state: f,
             action: 99,
@@ -390,6 +447,11 @@ mod tests {
             "an expert transition is never overwritten"
         );
         assert_eq!(r.frame(r.transition(0).state), &[9, 9], "nor is its frame");
+        assert_eq!(
+            r.aux(r.transition(0).state),
+            &[9.0, 8.0],
+            "nor its depth target"
+        );
         assert_eq!(r.len(), 4);
     }
 }

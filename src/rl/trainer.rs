@@ -3,11 +3,11 @@
 //! `target_every` steps. The same loop serves the simulator, a vectorised simulator and a
 //! real drone; the caller owns the environment and may switch its world between calls.
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::ddqn::{argmax, Learner};
+use super::ddqn::{argmax, Learner, TrainStats};
 use super::replay::{Batch, FrameId, Replay, ReplayConfig, Transition};
 use super::schedule::{greedy_probability, per_beta};
 use crate::config::RlConfig;
@@ -36,6 +36,8 @@ pub struct StepReport {
     pub actions: Vec<usize>,
     pub episodes: Vec<EpisodeRecord>,
     pub loss: Option<f32>,
+    /// The auxiliary depth loss of that training step, when the learner has one.
+    pub aux_loss: Option<f32>,
     pub greedy: f32,
 }
 
@@ -81,6 +83,7 @@ impl Trainer {
             capacity: cfg.buffer,
             frame_bytes: (3 * w * h) as usize,
             feature_dim: learner.feature_dim(),
+            aux_dim: learner.aux_grid().map_or(0, |g| g * g),
             streams: env.num_envs(),
             alpha: cfg.per_alpha,
             eps: cfg.per_eps,
@@ -120,10 +123,14 @@ impl Trainer {
         let frames: Vec<&[u8]> = (0..k).map(|i| env.observation(i)).collect();
         let ev = self.learner.evaluate(&frames)?;
         let d = self.learner.feature_dim();
+        let depth = self.depth_targets(env)?;
         self.current = (0..k)
             .map(|i| {
-                self.replay
-                    .add_frame(frames[i], (d > 0).then(|| &ev.features[i * d..(i + 1) * d]))
+                self.replay.add_frame(
+                    frames[i],
+                    (d > 0).then(|| &ev.features[i * d..(i + 1) * d]),
+                    depth.as_ref().map(|t| t[i].as_slice()),
+                )
             })
             .collect();
         self.current_q = ev.q;
@@ -131,6 +138,21 @@ impl Trainer {
             self.running.push(vec![Running::default(); k]);
         }
         Ok(())
+    }
+
+    /// The drones' current depth maps, when the learner trains an auxiliary depth loss.
+    fn depth_targets(&self, env: &dyn Environment) -> Result<Option<Vec<Vec<f32>>>> {
+        let Some(grid) = self.learner.aux_grid() else {
+            return Ok(None);
+        };
+        (0..env.num_envs())
+            .map(|i| {
+                env.depth_grid(i, grid).with_context(|| {
+                    "the auxiliary depth loss needs depth images, which this environment has not"
+                })
+            })
+            .collect::<Result<Vec<_>>>()
+            .map(Some)
     }
 
     pub fn greedy_probability(&self) -> f32 {
@@ -184,15 +206,18 @@ impl Trainer {
         let frames: Vec<&[u8]> = (0..k).map(|i| env.observation(i)).collect();
         let ev = self.learner.evaluate(&frames)?;
         let d = self.learner.feature_dim();
+        let depth = self.depth_targets(env)?;
         let mut report = StepReport {
             actions: actions.clone(),
             greedy,
             ..Default::default()
         };
         for i in 0..k {
-            let next = self
-                .replay
-                .add_frame(frames[i], (d > 0).then(|| &ev.features[i * d..(i + 1) * d]));
+            let next = self.replay.add_frame(
+                frames[i],
+                (d > 0).then(|| &ev.features[i * d..(i + 1) * d]),
+                depth.as_ref().map(|t| t[i].as_slice()),
+            );
             let s = steps[i];
             if self.learn {
                 let t = Transition {
@@ -232,7 +257,9 @@ impl Trainer {
             && self.replay.len() >= self.cfg.batch
         {
             if self.step % self.cfg.train_every == 0 {
-                report.loss = Some(self.train_once()?);
+                let stats = self.train_once()?;
+                report.loss = Some(stats.loss);
+                report.aux_loss = stats.aux_loss;
             }
             if self.step % self.cfg.target_every == 0 {
                 self.learner.sync_target();
@@ -241,14 +268,14 @@ impl Trainer {
         Ok(report)
     }
 
-    /// One PER mini-batch update; returns the loss.
-    pub fn train_once(&mut self) -> Result<f32> {
+    /// One PER mini-batch update.
+    pub fn train_once(&mut self) -> Result<TrainStats> {
         let beta = per_beta(self.step, self.cfg.per_beta0, self.cfg.per_beta_steps);
         self.replay
             .sample(self.cfg.batch, beta, &mut self.rng, &mut self.batch);
         let stats = self.learner.train_step(&self.batch)?;
         self.replay
             .update_priorities(&self.batch.slots, &stats.td_abs);
-        Ok(stats.loss)
+        Ok(stats)
     }
 }
