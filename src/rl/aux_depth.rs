@@ -32,7 +32,7 @@ impl AuxDepth {
         betas: (f32, f32),
         ad: &Device,
     ) -> Self {
-        let mut rng = StdRng::seed_from_u64(seed ^ 0xDE9_7A);
+        let mut rng = StdRng::seed_from_u64(seed ^ 0xDE97A);
         AuxDepth {
             head: seeded_linear(&mut rng, features, grid * grid, ad),
             optim: AdamConfig::new()
