@@ -527,4 +527,13 @@ mod tests {
             &["finetune.confirm_starts=4", k],
         );
     }
+
+    #[test]
+    fn a_negative_depth_weight_is_a_clear_error() {
+        assert_clear_error(
+            &["meta.aux_depth=-1.0"],
+            "meta.aux_depth",
+            &["meta.aux_depth=2.5"],
+        );
+    }
 }

@@ -90,7 +90,7 @@ impl Trainer {
         });
         let per = replay.bytes_per_transition();
         tracing::info!(
-            "replay: {} transitions x {per} bytes (frame, cached features, record) = {:.0} MB",
+            "replay: {} transitions x {per} bytes (frame, cached features, depth target, record) = {:.0} MB",
             cfg.buffer,
             (per * cfg.buffer) as f64 / 1e6
         );
