@@ -28,6 +28,18 @@ fn tiny(extra: &[&str]) -> Config {
     Config::load("tiny", &o).unwrap()
 }
 
+/// A fresh fine-tune in Condo, normal actions.
+fn condo_args<'a>(meta: &'a Path, out: &'a Path, train_type: TrainType) -> FinetuneArgs<'a> {
+    FinetuneArgs {
+        meta,
+        env: "condo",
+        train_type,
+        out,
+        resume: false,
+        threshold_from: None,
+    }
+}
+
 fn load(cfg: &Config, dir: &Path) -> AlexNetDuel {
     model::load(
         &dir.join("weights.safetensors"),
@@ -49,14 +61,7 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
     for tt in ["e2e", "last4", "last3", "last2"] {
         let tt: TrainType = tt.parse().unwrap();
         let out = tmp.path().join(tt.to_string());
-        let args = FinetuneArgs {
-            meta: &meta,
-            env: "condo",
-            train_type: tt,
-            out: &out,
-            resume: false,
-            threshold_from: None,
-        };
+        let args = condo_args(&meta, &out, tt);
         let s = commands::finetune(&cfg, &args).unwrap();
         assert!(s.finished, "{tt}: {s:?}");
         let budget = if tt == TrainType::E2e { 60 } else { 80 };
@@ -180,14 +185,7 @@ fn probing_chooses_weights_but_does_not_change_training() {
             "finetune.threshold_probe=false",
         ]);
         let out = tmp.path().join(format!("probe-{every}"));
-        let args = FinetuneArgs {
-            meta: &meta,
-            env: "condo",
-            train_type: TrainType::Last(3),
-            out: &out,
-            resume: false,
-            threshold_from: None,
-        };
+        let args = condo_args(&meta, &out, TrainType::Last(3));
         let s = commands::finetune(&cfg, &args).unwrap();
         let episodes = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
         (s, episodes, weights(&load(&cfg, &out)), out)
@@ -231,14 +229,7 @@ fn bad_or_mismatched_meta_weights_are_rejected_with_a_clear_error() {
     let cfg = tiny(&[]);
     let out = tmp.path().join("ft");
     let missing = tmp.path().join("nothing");
-    let args = FinetuneArgs {
-        meta: &missing,
-        env: "condo",
-        train_type: TrainType::Last(2),
-        out: &out,
-        resume: false,
-        threshold_from: None,
-    };
+    let args = condo_args(&missing, &out, TrainType::Last(2));
     let e = format!("{:#}", commands::finetune(&cfg, &args).unwrap_err());
     assert!(e.contains("no meta weights"), "{e}");
 
@@ -410,14 +401,7 @@ fn meta_with_the_depth_loss_logs_it_and_its_weights_fine_tune_as_any() {
         "a mean squared error of normalised depths: {aux}"
     );
     let out = tmp.path().join("last2");
-    let args = FinetuneArgs {
-        meta: &meta,
-        env: "condo",
-        train_type: TrainType::Last(2),
-        out: &out,
-        resume: false,
-        threshold_from: None,
-    };
+    let args = condo_args(&meta, &out, TrainType::Last(2));
     let s = commands::finetune(&cfg, &args).unwrap();
     assert!(s.finished, "{s:?}");
     let ft = std::fs::read_to_string(out.join("steps.jsonl")).unwrap_or_default();

@@ -234,7 +234,7 @@ impl Learner {
             Some(aux) => {
                 let flat = self.online.trunk(self.frames(batch, false, &self.ad), 0);
                 let aux_loss = aux.loss(flat.clone(), &batch.aux, &self.ad);
-                (self.online.head(flat, 0), Some(aux_loss))
+                (self.online.head(flat, 0), Some((aux_loss, aux.weight)))
             }
             None => (
                 self.forward_states(&self.online, batch, false, &self.ad),
@@ -262,12 +262,12 @@ impl Learner {
             Reduction::Mean => weighted.mean(),
         };
         let loss_value = to_vec(loss.clone())?[0];
-        let (loss, aux_value) = match (aux_loss, &self.aux) {
-            (Some(l), Some(aux)) => {
+        let (loss, aux_value) = match aux_loss {
+            Some((l, weight)) => {
                 let v = to_vec(l.clone())?[0];
-                (loss + l.mul_scalar(aux.weight), Some(v))
+                (loss + l.mul_scalar(weight), Some(v))
             }
-            _ => (loss, None),
+            None => (loss, None),
         };
         let mut grads = loss.backward();
         if let Some(aux) = &mut self.aux {
