@@ -64,8 +64,16 @@ pub struct FlyConfig {
     pub reward_turn: f32,
     /// After a crash the drone turns this far (degrees, clockwise) and flies on.
     pub turn_after_crash_deg: i32,
+    /// After a crash that stopped the motors: take off again (or end the flight, drone down).
+    /// Defaulted so that run directories written before the key existed still load.
+    #[serde(default = "default_retakeoff")]
+    pub retakeoff: bool,
     /// While fine-tuning: write the weights every this many steps (and at the end).
     pub checkpoint_every: u64,
+}
+
+fn default_retakeoff() -> bool {
+    true
 }
 
 impl Default for FlyConfig {
@@ -84,6 +92,7 @@ impl Default for FlyConfig {
             reward_forward: 1.0,
             reward_turn: 0.0,
             turn_after_crash_deg: 180,
+            retakeoff: true,
             checkpoint_every: 25,
         }
     }

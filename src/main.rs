@@ -179,13 +179,26 @@ enum Command {
         video_size: String,
         #[arg(long, default_value_t = 30.0)]
         fps: f32,
-        /// Faults: fraction of replies dropped, reply latency, silence after N commands.
+        /// Faults: fraction of replies dropped (the command still executes), reply latency,
+        /// silence (nothing heard or sent) after N commands.
         #[arg(long, default_value_t = 0.0)]
         drop: f64,
         #[arg(long, default_value_t = 0)]
         latency_ms: u64,
         #[arg(long)]
         silent_after: Option<usize>,
+        /// Fraction of commands lost on their way (never executed).
+        #[arg(long, default_value_t = 0.0)]
+        drop_commands: f64,
+        /// A one-way fade after N commands: commands still execute, nothing comes back.
+        #[arg(long)]
+        fade_after: Option<usize>,
+        /// The answer to a move that hits something: error, silent or ok.
+        #[arg(long, default_value = "error")]
+        collision: navrl::tello::fake::CollisionReply,
+        /// A hit stops the motors: the drone drops to the floor (h = 0).
+        #[arg(long)]
+        hit_stops_motors: bool,
         /// Battery at start (percent) and drain per minute of flight.
         #[arg(long, default_value_t = 87.0)]
         battery: f32,
@@ -468,6 +481,10 @@ fn run(cli: Cli) -> Result<()> {
             drop,
             latency_ms,
             silent_after,
+            drop_commands,
+            fade_after,
+            collision,
+            hit_stops_motors,
             battery,
             drain_per_min,
             instant,
@@ -488,6 +505,10 @@ fn run(cli: Cli) -> Result<()> {
                 drop_replies: drop,
                 latency: std::time::Duration::from_millis(latency_ms),
                 silent_after,
+                drop_commands,
+                fade_after,
+                collision_reply: collision,
+                hit_stops_motors,
                 battery,
                 drain_per_min,
                 realtime: !instant,

@@ -1,7 +1,8 @@
 //! `navrl fly --tello` against the emulated Tello on loopback: a full flight through a
-//! simulator environment, Ctrl-C, a drone that goes silent, low battery, maximum time, a panic
-//! in the loop (each must end in `land`), lost replies, and last2 fine-tuning in flight with an
-//! operator taking over.
+//! simulator environment, Ctrl-C, a drone that goes silent, a one-way link fade, low battery,
+//! maximum time, a panic in the loop (each must end in `land`), collisions answered the ways a
+//! real drone answers them (each a crash, the flight going on or ending with the drone down),
+//! lost replies, and last2 fine-tuning in flight with an operator taking over.
 
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
@@ -9,12 +10,20 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use navrl::config::Config;
-use navrl::fly::{self, FlyArgs, SimWorld, StopReason};
+use navrl::fly::{self, FlightSummary, FlyArgs, SimWorld, StopReason};
 use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
-use navrl::tello::fake::{FakeOptions, FakeTello};
+use navrl::tello::fake::{CollisionReply, FakeLog, FakeOptions, FakeTello};
 
 mod common;
-use common::{free_port, weights};
+use common::{free_port, weights, WallAhead};
+
+/// The real drone's timeouts (the test preset's are shorter): no fault may wait them out.
+const REAL_TIMEOUTS: [&str; 4] = [
+    "--set",
+    "fly.move_timeout_ms=8000",
+    "--set",
+    "fly.reply_timeout_ms=1500",
+];
 
 const BIN: &str = env!("CARGO_BIN_EXE_navrl");
 
@@ -240,7 +249,7 @@ fn a_drone_that_goes_silent_mid_flight_is_given_up_on_in_bounded_time() {
             ..Default::default()
         },
     );
-    let child = fly_cmd(tmp.path(), drone.addr, &ports, &[])
+    let child = fly_cmd(tmp.path(), drone.addr, &ports, &REAL_TIMEOUTS)
         .spawn()
         .unwrap();
     let (out, took) = wait_bounded(child, Duration::from_secs(30));
@@ -248,7 +257,151 @@ fn a_drone_that_goes_silent_mid_flight_is_given_up_on_in_bounded_time() {
     assert!(!out.status.success(), "a lost drone is a failure: {log}");
     assert!(log.contains("link lost"), "{log}");
     assert!(log.contains("landing NOT confirmed"), "{log}");
-    assert!(took < Duration::from_secs(20), "gave up after {took:?}");
+    // Start-up, 12 commands, then the 1 s link timeout bounds every wait: not 8 s a try.
+    assert!(took < Duration::from_secs(12), "gave up after {took:?}");
+}
+
+#[test]
+fn a_one_way_fade_ends_the_flight_without_flying_a_move_twice() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let drone = fake(
+        &ports,
+        FakeOptions {
+            fade_after: Some(12),
+            ..Default::default()
+        },
+    );
+    let child = fly_cmd(tmp.path(), drone.addr, &ports, &REAL_TIMEOUTS)
+        .spawn()
+        .unwrap();
+    let (out, took) = wait_bounded(child, Duration::from_secs(30));
+    let log = text(&out);
+    assert!(!out.status.success() && log.contains("link lost"), "{log}");
+    assert!(took < Duration::from_secs(12), "gave up after {took:?}");
+    let cmds = std::fs::read_to_string(tmp.path().join("fly/commands.log")).unwrap();
+    let sent = ["> forward", "> cw", "> ccw"]
+        .iter()
+        .map(|m| cmds.matches(m).count())
+        .sum::<usize>();
+    let l = drone.log();
+    let flown = l
+        .executed
+        .iter()
+        .filter(|c| *c != "takeoff" && *c != "land")
+        .count();
+    assert_eq!(flown, sent, "every move sent once, flown once: {cmds}");
+    assert_eq!(l.executed.last().map(String::as_str), Some("land"), "{l:?}");
+    assert!(!l.flying, "the fade still carried the landing to the drone");
+}
+
+/// Flies into [`WallAhead`] under the operator's forward key until `episodes` crashes.
+fn fly_into_the_wall(opts: FakeOptions, extra: &[&str]) -> (FlightSummary, FakeLog) {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let mut o = ports.overrides();
+    o.extend(["fly.move_timeout_ms=8000".to_string()]);
+    o.extend(extra.iter().map(|e| e.to_string()));
+    let mut cfg = tello_cfg(&o);
+    let drone = FakeTello::start_in(
+        ports.state_to(),
+        FakeOptions {
+            video_to: Some(ports.video_to()),
+            video_size: (160, 120),
+            video_fps: 15.0,
+            realtime: true,
+            ..opts
+        },
+        Box::new(WallAhead),
+    )
+    .unwrap();
+    cfg.fly.drone = drone.addr.to_string();
+    let ck = checkpoint(tmp.path(), &cfg);
+    let s = fly::fly(
+        &cfg,
+        &FlyArgs {
+            checkpoint: &ck,
+            train_type: None,
+            out: &tmp.path().join("fly"),
+            max_steps: Some(20),
+            episodes: Some(2),
+            keys: Some("0:t,1:w,2:w,3:w,4:w,5:w,6:w"),
+            inject_panic_at: None,
+        },
+    )
+    .unwrap();
+    (s, drone.log())
+}
+
+fn count(l: &FakeLog, cmd: &str) -> usize {
+    l.executed.iter().filter(|c| *c == cmd).count()
+}
+
+#[test]
+fn a_collision_that_stops_the_motors_is_a_crash_and_the_drone_takes_off_again() {
+    let (s, l) = fly_into_the_wall(
+        FakeOptions {
+            collision_reply: CollisionReply::Error,
+            hit_stops_motors: true,
+            ..Default::default()
+        },
+        &[],
+    );
+    assert_eq!(s.stop, StopReason::Episodes, "{s:?}");
+    assert_eq!((s.crashes, s.flights_m.len()), (2, 2), "{s:?}");
+    assert!(s.landed, "{s:?}");
+    assert_eq!(l.collisions, 2);
+    assert_eq!(
+        count(&l, "takeoff"),
+        3,
+        "again after each crash: {:?}",
+        l.executed
+    );
+    assert_eq!(count(&l, "forward 50"), 2, "{:?}", l.executed);
+    assert_eq!(l.executed.last().map(String::as_str), Some("land"));
+    assert!(!l.flying);
+}
+
+#[test]
+fn a_collision_answered_by_nothing_while_hovering_is_a_crash() {
+    let (s, l) = fly_into_the_wall(
+        FakeOptions {
+            collision_reply: CollisionReply::Silent,
+            ..Default::default()
+        },
+        &[],
+    );
+    assert_eq!(
+        (s.stop.clone(), s.crashes),
+        (StopReason::Episodes, 2),
+        "{s:?}"
+    );
+    assert!(s.landed);
+    assert_eq!(count(&l, "takeoff"), 1, "{:?}", l.executed);
+    assert_eq!(
+        count(&l, "cw 180"),
+        2,
+        "turned away after each: {:?}",
+        l.executed
+    );
+    assert_eq!(count(&l, "forward 50"), 2, "never resent: {:?}", l.executed);
+}
+
+#[test]
+fn without_retakeoff_a_motors_off_crash_ends_the_flight_with_the_drone_down() {
+    let (s, l) = fly_into_the_wall(
+        FakeOptions {
+            collision_reply: CollisionReply::Error,
+            hit_stops_motors: true,
+            ..Default::default()
+        },
+        &["fly.retakeoff=false"],
+    );
+    assert_eq!(s.stop, StopReason::Grounded, "{s:?}");
+    assert!(s.landed, "the state shows it down: {s:?}");
+    assert_eq!((s.crashes, s.flights_m.len()), (1, 1));
+    assert_eq!(count(&l, "takeoff"), 1, "{:?}", l.executed);
+    assert!(!l.flying);
 }
 
 #[test]

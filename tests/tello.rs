@@ -1,11 +1,15 @@
-//! The Tello client against the emulator on loopback: a flight, lost replies that must not
-//! make a move happen twice, and a drone that goes silent.
+//! The Tello client against the emulator on loopback: a flight, lost replies and lost
+//! commands that must not make a move happen twice (and must not hover the drone for a whole
+//! move timeout), a drone that goes silent, a one-way fade, and collisions answered the ways a
+//! real drone can answer them.
 
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
-use navrl::tello::fake::{FakeOptions, FakeTello};
-use navrl::tello::{Command, Query, Reply, Tello, TelloConfig};
+use navrl::tello::fake::{CollisionReply, FakeOptions, FakeTello, FakeWorld, FlatWorld};
+use navrl::tello::{Answer, Command, LinkLost, Query, Reply, Tello, TelloConfig};
+
+mod common;
 
 /// A free loopback port for the client's state socket.
 fn free_port() -> std::net::SocketAddr {
@@ -16,20 +20,44 @@ fn free_port() -> std::net::SocketAddr {
 }
 
 fn connect(opts: FakeOptions) -> (FakeTello, Tello) {
+    connect_in(opts, Box::new(FlatWorld), Duration::from_millis(1200))
+}
+
+/// The emulator in `world`, and a client with the given move timeout.
+fn connect_in(
+    opts: FakeOptions,
+    world: Box<dyn FakeWorld>,
+    move_timeout: Duration,
+) -> (FakeTello, Tello) {
     let state = free_port();
-    let fake = FakeTello::start(state, opts).unwrap();
+    let fake = FakeTello::start_in(state, opts, world).unwrap();
     let cfg = TelloConfig {
         drone: fake.addr,
         local: "127.0.0.1:0".parse().unwrap(),
         state,
         reply_timeout: Duration::from_millis(300),
-        move_timeout: Duration::from_millis(1200),
+        move_timeout,
         retries: 4,
         keepalive: Duration::from_secs(5),
         link_timeout: Duration::from_millis(800),
     };
     let tello = Tello::connect(cfg).unwrap();
+    let t0 = Instant::now();
+    while tello.state().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(3), "no state stream");
+        std::thread::sleep(Duration::from_millis(20));
+    }
     (fake, tello)
+}
+
+/// The real drone's 8-second move timeout: no test below may wait it out.
+const REAL_MOVE_TIMEOUT: Duration = Duration::from_secs(8);
+
+fn moves(executed: &[String]) -> Vec<&String> {
+    executed
+        .iter()
+        .filter(|c| *c != "takeoff" && *c != "land")
+        .collect()
 }
 
 #[test]
@@ -213,4 +241,156 @@ fn a_stream_joined_midway_is_decoded_from_the_next_keyframe() {
         .wait_until(Duration::from_secs(10), |_| true)
         .expect("decoding starts at the next keyframe");
     assert_eq!((f.width, f.height), (160, 120));
+}
+
+#[test]
+fn a_drone_that_goes_silent_mid_move_is_given_up_on_within_the_link_timeout() {
+    let (fake, tello) = connect_in(
+        FakeOptions {
+            silent_after: Some(2),
+            realtime: true,
+            ..Default::default()
+        },
+        Box::new(FlatWorld),
+        REAL_MOVE_TIMEOUT,
+    );
+    tello.send(Command::Takeoff).unwrap();
+    let t0 = Instant::now();
+    let err = tello.fly_move(Command::Forward(50)).unwrap_err();
+    let took = t0.elapsed();
+    assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
+    // The link timeout (0.8 s) and a state period, not the 8 s move timeout times 4 tries.
+    assert!(took < Duration::from_millis(2000), "gave up after {took:?}");
+    let t0 = Instant::now();
+    assert!(tello.fly_move(Command::Land).is_err());
+    assert!(tello.send(Command::StreamOff).is_err());
+    assert!(
+        t0.elapsed() < Duration::from_millis(200),
+        "{:?}",
+        t0.elapsed()
+    );
+    let sent = fake.log().received;
+    assert_eq!(
+        sent,
+        ["command", "takeoff"],
+        "the silent drone heard nothing"
+    );
+}
+
+#[test]
+fn a_one_way_fade_never_flies_a_move_twice_and_still_lands() {
+    // Commands 4 and later still reach the drone and execute, but nothing comes back.
+    let (fake, tello) = connect_in(
+        FakeOptions {
+            fade_after: Some(3),
+            realtime: true,
+            ..Default::default()
+        },
+        Box::new(FlatWorld),
+        REAL_MOVE_TIMEOUT,
+    );
+    tello.send(Command::Takeoff).unwrap();
+    tello.send(Command::Forward(20)).unwrap();
+    let t0 = Instant::now();
+    let err = tello.fly_move(Command::Ccw(45)).unwrap_err();
+    assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
+    assert!(
+        t0.elapsed() < Duration::from_millis(2000),
+        "{:?}",
+        t0.elapsed()
+    );
+    assert!(
+        tello.fly_move(Command::Land).is_err(),
+        "unconfirmed on a dead link"
+    );
+    std::thread::sleep(Duration::from_millis(600));
+    let log = fake.log();
+    assert_eq!(
+        log.executed,
+        ["takeoff", "forward 20", "ccw 45", "land"],
+        "the turn flown once, the landing heard"
+    );
+    assert!(!log.flying);
+}
+
+#[test]
+fn lost_replies_and_lost_commands_end_with_the_state_not_the_move_timeout() {
+    let (fake, tello) = connect_in(
+        FakeOptions {
+            drop_replies: 0.4,
+            drop_commands: 0.2,
+            realtime: true,
+            seed: 11,
+            ..Default::default()
+        },
+        Box::new(FlatWorld),
+        REAL_MOVE_TIMEOUT,
+    );
+    tello.send(Command::Takeoff).unwrap();
+    let (mut lost, mut resent) = (0, 0);
+    for i in 0..10 {
+        let cmd = if i % 2 == 0 {
+            Command::Ccw(45)
+        } else {
+            Command::Forward(50)
+        };
+        let t0 = Instant::now();
+        let o = tello.fly_move(cmd).unwrap();
+        let took = t0.elapsed();
+        if o.crash().is_some() {
+            panic!("{o:?}\n{}", tello.take_log().0.join("\n"));
+        }
+        if o.answer == Answer::Lost {
+            lost += 1;
+        }
+        resent += o.sends - 1;
+        // A move lasts 0.25 s here; a lost reply costs the 0.3 s the state needs to show it
+        // settled, a lost command the 0.3 s reply timeout and the move again: never 8 s.
+        let bound = Duration::from_millis(1000 + 800 * (o.sends as u64 - 1));
+        assert!(took < bound, "{cmd} took {took:?} ({o:?})");
+    }
+    assert!(
+        lost >= 2 && resent >= 1,
+        "{lost} lost replies, {resent} resends"
+    );
+    let log = fake.log();
+    assert_eq!(moves(&log.executed).len(), 10, "{:?}", log.executed);
+}
+
+#[test]
+fn collisions_are_crashes_whatever_the_drone_answers() {
+    for (reply, motors_off) in [
+        (CollisionReply::Error, false),
+        (CollisionReply::Silent, false),
+        (CollisionReply::Ok, false),
+        (CollisionReply::Error, true),
+        (CollisionReply::Silent, true),
+    ] {
+        let what = format!("{reply:?}, motors off: {motors_off}");
+        let (fake, tello) = connect_in(
+            FakeOptions {
+                collision_reply: reply,
+                hit_stops_motors: motors_off,
+                realtime: true,
+                ..Default::default()
+            },
+            Box::new(common::WallAhead),
+            REAL_MOVE_TIMEOUT,
+        );
+        tello.send(Command::Takeoff).unwrap();
+        let free = tello.fly_move(Command::Cw(45)).unwrap();
+        assert_eq!(free.crash(), None, "{what}: a turn is no crash: {free:?}");
+        let t0 = Instant::now();
+        let hit = tello.fly_move(Command::Forward(50)).unwrap();
+        assert!(hit.crash().is_some(), "{what}: {hit:?}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(3),
+            "{what}: {:?}",
+            t0.elapsed()
+        );
+        assert_eq!(hit.sends, 1, "{what}: a hit move is never resent");
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(tello.on_ground(), Some(motors_off), "{what}");
+        assert_eq!(fake.log().collisions, 1, "{what}");
+    }
 }

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use crate::config::FlyConfig;
 use crate::pipeline::interrupt;
-use crate::tello::{Command, Query, Reply, Tello};
+use crate::tello::{Command, LinkLost, Query, Reply, Tello};
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum StopReason {
@@ -17,6 +17,8 @@ pub enum StopReason {
     LinkLost(Duration),
     StepBudget,
     Episodes,
+    /// A crash stopped the motors and `fly.retakeoff` is off.
+    Grounded,
     /// The policy or the learner failed (an error or a panic); the message says which.
     Failure(String),
     Emergency,
@@ -34,10 +36,19 @@ impl std::fmt::Display for StopReason {
             }
             StopReason::StepBudget => write!(f, "step budget reached"),
             StopReason::Episodes => write!(f, "episode budget reached"),
+            StopReason::Grounded => {
+                write!(f, "a crash that stopped the motors (fly.retakeoff = false)")
+            }
             StopReason::Failure(m) => write!(f, "failure: {m}"),
             StopReason::Emergency => write!(f, "emergency stop"),
         }
     }
+}
+
+/// Whether an error from the flight loop is the link's: the client's own verdict, or a
+/// failure while the state stream is quiet.
+pub fn is_link_lost(e: &anyhow::Error, tello: &Tello) -> bool {
+    e.downcast_ref::<LinkLost>().is_some() || tello.link_lost()
 }
 
 /// The checks made before every step.
@@ -85,22 +96,26 @@ impl<'a> Airborne<'a> {
         Ok(guard)
     }
 
-    /// Lands; Ok(false) when the drone did not confirm (it lands by itself 15 s after the
-    /// last command it heard).
+    /// Lands; true once the state stream shows the drone on the ground (whatever the reply:
+    /// a drone already down after a crash may answer an error). False when nothing confirms
+    /// it (the Tello lands by itself 15 s after the last command it heard).
     pub fn land(&mut self) -> bool {
         if !self.flying {
             return true;
         }
         self.flying = false;
-        match self.tello.send(Command::Land) {
-            Ok(_) => true,
-            Err(e) => {
-                tracing::error!(
-                    "land was not confirmed: {e:#}; the Tello lands by itself 15 s after the last command it received"
-                );
-                false
-            }
-        }
+        let why = match self.tello.fly_move(Command::Land) {
+            Ok(o) if o.evidence.on_ground || self.tello.wait_on_ground() => return true,
+            Ok(o) => format!(
+                "it answered {:?} and the state does not show it on the ground",
+                o.answer
+            ),
+            Err(e) => format!("{e:#}"),
+        };
+        tracing::error!(
+            "land was not confirmed: {why}; the Tello lands by itself 15 s after the last command it received"
+        );
+        false
     }
 
     pub fn emergency(&mut self) {

@@ -42,6 +42,8 @@ pub struct FlightSummary {
     /// Whether the drone confirmed the landing.
     pub landed: bool,
     pub expert_steps: usize,
+    /// Crashes the drone's replies and state showed (the operator's marks aside).
+    pub crashes: usize,
     pub checkpoint: Option<PathBuf>,
 }
 
@@ -198,6 +200,9 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
                 tracing::info!("crash after {:.1} m ({} steps)", e.distance_m, e.steps);
                 flights_m.push(e.distance_m);
             }
+            if env.grounded() {
+                return Ok(Some(StopReason::Grounded));
+            }
             if trainer.learn && trainer.step % cfg.fly.checkpoint_every.max(1) == 0 {
                 let h = training::header(cfg, &spec, tt, trainer.step);
                 model::save(trainer.learner.model(), &h, &weights)?;
@@ -207,7 +212,7 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
         match step {
             Ok(Ok(None)) => {}
             Ok(Ok(Some(r))) => break r,
-            Ok(Err(e)) if tello.link_lost() => {
+            Ok(Err(e)) if safety::is_link_lost(&e, &tello) => {
                 tracing::error!("{e:#}");
                 break StopReason::LinkLost(tello.link_age().unwrap_or_default());
             }
@@ -256,6 +261,7 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
         stop,
         landed,
         expert_steps: trainer.replay.pinned(),
+        crashes: env.crashes,
         checkpoint,
     };
     write_flights(args.out, &summary)?;

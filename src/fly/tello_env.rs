@@ -1,8 +1,10 @@
 //! The drone as an [`Environment`] for the same training loop as the simulator: action 0 flies
 //! forward, 1 turns clockwise, 2 counter-clockwise (as `ActionSpace::Tello`); the observation
 //! is the newest video frame after the move, resized to the network's input. The Tello has no
-//! depth camera, so the reward is per move kind, and a crash is either a collision the drone
-//! reports or one the operator marks.
+//! depth camera, so the reward is per move kind, and a crash is either one the reply and the
+//! state stream show together ([`MoveOutcome::crash`]: a hit, or an error or no reply to a
+//! move that ended short) or one the operator marks. A crash that stopped the motors is
+//! followed by a new takeoff (`fly.retakeoff`), or ends the flight with the drone down.
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -13,7 +15,7 @@ use image::RgbImage;
 
 use crate::config::Config;
 use crate::env::{Environment, Step};
-use crate::tello::{Command, ProtocolError, Tello, VideoFrame, VideoReceiver};
+use crate::tello::{Answer, Command, MoveOutcome, Tello, VideoFrame, VideoReceiver};
 
 pub struct TelloEnv<'a> {
     tello: &'a Tello,
@@ -25,9 +27,14 @@ pub struct TelloEnv<'a> {
     reward_forward: f32,
     reward_turn: f32,
     turn_after_crash: i32,
+    retakeoff: bool,
     frame_timeout: Duration,
     episode_m: f32,
     crash_marked: bool,
+    /// A crash stopped the motors and `fly.retakeoff` is off: the flight is over.
+    grounded: bool,
+    /// Crashes the drone showed (not the operator's marks).
+    pub crashes: usize,
     /// The full-size frame behind the current observation (for the display).
     pub frame: Arc<VideoFrame>,
     /// Distance flown in this flight, all episodes.
@@ -66,9 +73,12 @@ impl<'a> TelloEnv<'a> {
             reward_forward: cfg.fly.reward_forward,
             reward_turn: cfg.fly.reward_turn,
             turn_after_crash: cfg.fly.turn_after_crash_deg,
+            retakeoff: cfg.fly.retakeoff,
             frame_timeout,
             episode_m: 0.0,
             crash_marked: false,
+            grounded: false,
+            crashes: 0,
             frame: frame.clone(),
             flown_m: 0.0,
         };
@@ -79,6 +89,11 @@ impl<'a> TelloEnv<'a> {
     /// The operator saw a crash coming: the next step ends the episode in the current state.
     pub fn mark_crash(&mut self) {
         self.crash_marked = true;
+    }
+
+    /// A crash left the drone on the floor and it is not to take off again.
+    pub fn grounded(&self) -> bool {
+        self.grounded
     }
 
     /// Safe flight of the episode so far.
@@ -107,19 +122,54 @@ impl<'a> TelloEnv<'a> {
     fn crash(&mut self) -> Result<Step> {
         let episode_m = self.episode_m;
         self.episode_m = 0.0;
+        let step = Step {
+            reward: -1.0,
+            done: true,
+            crash: None,
+            distance_m: 0.0,
+            episode_m,
+        };
+        if self.tello.on_ground() == Some(true) {
+            if !self.retakeoff {
+                self.grounded = true;
+                return Ok(step);
+            }
+            tracing::warn!("the crash stopped the motors: taking off again");
+            let o = self
+                .tello
+                .fly_move(Command::Takeoff)
+                .context("taking off again after a crash")?;
+            if o.evidence.on_ground || matches!(o.answer, Answer::Error(_)) {
+                bail!(
+                    "the drone did not take off again after a crash (answered {:?})",
+                    o.answer
+                );
+            }
+        }
         if self.turn_after_crash != 0 {
             self.tello
                 .send(Command::Cw(self.turn_after_crash))
                 .context("turning away after a crash")?;
         }
         self.refresh(Instant::now())?;
-        Ok(Step {
-            reward: -1.0,
-            done: true,
-            crash: None,
-            distance_m: 0.0,
-            episode_m,
-        })
+        Ok(step)
+    }
+
+    /// Whether a move's outcome ends the episode; logs why.
+    fn crashed(&mut self, o: &MoveOutcome) -> bool {
+        match o.crash() {
+            Some(why) => {
+                tracing::warn!("crash on {}: {why}", o.cmd);
+                self.crashes += 1;
+                true
+            }
+            None => {
+                if let Answer::Error(t) = &o.answer {
+                    tracing::warn!("{} answered {t:?}, but the state shows it flown", o.cmd);
+                }
+                false
+            }
+        }
     }
 }
 
@@ -154,13 +204,12 @@ impl Environment for TelloEnv<'_> {
             Some(2) => (Command::Ccw(self.turn_deg), self.reward_turn, 0.0),
             other => bail!("the Tello has actions 0..3, not {other:?}"),
         };
-        match self.tello.send(cmd) {
-            Ok(_) => {}
-            Err(e) if matches!(e.downcast_ref::<ProtocolError>(), Some(ProtocolError::Drone(t)) if t.contains("collision")) =>
-            {
-                return Ok(vec![self.crash()?]);
-            }
-            Err(e) => return Err(e).with_context(|| format!("flying {cmd:?}")),
+        let o = self
+            .tello
+            .fly_move(cmd)
+            .with_context(|| format!("flying {cmd}"))?;
+        if self.crashed(&o) {
+            return Ok(vec![self.crash()?]);
         }
         self.refresh(Instant::now())?;
         self.episode_m += metres;

@@ -1,8 +1,14 @@
-//! A UDP client for the Tello SDK that never hangs and never flies a move twice: every reply
-//! wait has a timeout; a move whose reply is lost is resent only if the state stream shows it
-//! did not happen; `rc` is never waited on; `emergency` never blocks; a keepalive query keeps
-//! the drone from its 15-second auto-land while the caller thinks.
+//! A UDP client for the Tello SDK that never hangs and never flies a move twice. Every wait
+//! is bounded by its timeout and, once the state stream has been heard, by the link timeout:
+//! a drone whose state goes quiet is given up on, not waited for. A move is decided from the
+//! reply and the state stream together ([`super::motion`]): it is done as soon as the stream
+//! shows it settled, even with its reply lost; it is resent only when fresh samples show it
+//! never started; with no fresh samples there is no resend (a one-way fade still executes
+//! what it hears). `rc` is never waited on; `emergency` never blocks; `land` is sent even on a
+//! lost link; a keepalive query keeps the drone from its 15-second auto-land while the caller
+//! thinks.
 
+use std::collections::VecDeque;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -10,6 +16,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 
+use super::motion::{evidence, Answer, Evidence, Expect, MoveOutcome};
 use super::protocol::{parse_reply, Command, ProtocolError, Query, Reply};
 use super::state::{parse_state, TelloState};
 
@@ -21,14 +28,15 @@ pub struct TelloConfig {
     pub local: SocketAddr,
     /// Local address where the drone's state stream arrives (8890 on a real drone).
     pub state: SocketAddr,
-    /// How long to wait for a reply to a query or mode command.
+    /// How long to wait for a reply to a query or mode command; also how long fresh state
+    /// samples must show no motion before a move counts as never received.
     pub reply_timeout: Duration,
     /// How long a move may take before its reply counts as lost.
     pub move_timeout: Duration,
     pub retries: u32,
     /// Send a query when no command went out for this long (the drone lands after 15 s).
     pub keepalive: Duration,
-    /// No state sample for this long means the link is lost.
+    /// No state sample for this long means the link is lost; it bounds every wait.
     pub link_timeout: Duration,
 }
 
@@ -47,6 +55,19 @@ impl Default for TelloConfig {
     }
 }
 
+/// The state stream went quiet: no sample for this long. Callers tell it from other errors
+/// with `downcast_ref`; nothing is resent once it is seen.
+#[derive(Debug, thiserror::Error)]
+#[error("link lost: no state from the drone for {:.1} s", .0.as_secs_f64())]
+pub struct LinkLost(pub Duration);
+
+/// Recent state samples kept for the move decisions: 30 s at 10 Hz.
+const SAMPLE_HISTORY: usize = 300;
+/// How often a wait looks at the state stream.
+const WATCH_SLICE: Duration = Duration::from_millis(20);
+/// The longest wait for the stream to settle after an error reply.
+const SETTLE_LIMIT: Duration = Duration::from_secs(2);
+
 struct Shared {
     socket: UdpSocket,
     /// Log lines are stamped with seconds since this instant.
@@ -54,12 +75,32 @@ struct Shared {
     /// Raw state samples, stamped, until taken for the flight log.
     state_lines: Mutex<Vec<String>>,
     last_sent: Mutex<Instant>,
-    state: Mutex<Option<TelloState>>,
-    /// When a state sample last showed motion (speed, or a change of height or heading).
-    last_motion: Mutex<Option<Instant>>,
+    /// Parsed samples, oldest first, the newest at the back.
+    samples: Mutex<VecDeque<TelloState>>,
+    link_timeout: Duration,
     stop: AtomicBool,
     /// One exchange (send + its reply) at a time: the keepalive never steals a reply.
     exchange: Mutex<()>,
+}
+
+impl Shared {
+    fn newest(&self) -> Option<TelloState> {
+        self.samples.lock().ok().and_then(|q| q.back().cloned())
+    }
+
+    /// Samples received after `t`, oldest first.
+    fn since(&self, t: Instant) -> Vec<TelloState> {
+        self.samples
+            .lock()
+            .map(|q| q.iter().filter(|s| s.received > t).cloned().collect())
+            .unwrap_or_default()
+    }
+
+    /// How long the stream has been quiet, once it has been heard and is quiet too long.
+    fn stale(&self) -> Option<Duration> {
+        let age = self.newest()?.received.elapsed();
+        (age > self.link_timeout).then_some(age)
+    }
 }
 
 pub struct Tello {
@@ -68,6 +109,21 @@ pub struct Tello {
     threads: Vec<std::thread::JoinHandle<()>>,
     /// Every command sent and reply got, for the flight log.
     pub log: Arc<Mutex<Vec<String>>>,
+}
+
+/// What a wait for a reply ended with.
+enum Waited<T> {
+    Reply(Result<Reply, ProtocolError>),
+    /// The watch over the state stream decided first.
+    Watch(T),
+    TimedOut,
+}
+
+/// What the state stream decided during a move's wait.
+enum Watch {
+    Done,
+    NotStarted,
+    LinkLost(Duration),
 }
 
 impl Tello {
@@ -83,8 +139,8 @@ impl Tello {
             epoch: Instant::now(),
             state_lines: Mutex::default(),
             last_sent: Mutex::new(Instant::now()),
-            state: Mutex::new(None),
-            last_motion: Mutex::new(None),
+            samples: Mutex::default(),
+            link_timeout: cfg.link_timeout,
             stop: AtomicBool::new(false),
             exchange: Mutex::new(()),
         });
@@ -103,13 +159,11 @@ impl Tello {
                         }
                     }
                     if let Some(st) = parse_state(&buf[..n]) {
-                        if let Ok(mut g) = s.state.lock() {
-                            if moving(g.as_ref(), &st) {
-                                if let Ok(mut m) = s.last_motion.lock() {
-                                    *m = Some(st.received);
-                                }
+                        if let Ok(mut q) = s.samples.lock() {
+                            if q.len() >= SAMPLE_HISTORY {
+                                q.pop_front();
                             }
-                            *g = Some(st);
+                            q.push_back(st);
                         }
                     }
                 }
@@ -123,17 +177,13 @@ impl Tello {
         };
         let (s, cfg2, log2) = (tello.shared.clone(), tello.cfg.clone(), tello.log.clone());
         tello.threads.push(std::thread::spawn(move || {
+            let wire = Command::Read(Query::Battery).to_wire().unwrap_or_default();
             while !s.stop.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(100));
                 let idle = s.last_sent.lock().map(|t| t.elapsed()).unwrap_or_default();
-                if idle >= cfg2.keepalive {
-                    let _ = exchange(
-                        &s,
-                        &cfg2,
-                        &log2,
-                        &Command::Read(Query::Battery),
-                        cfg2.reply_timeout,
-                    );
+                // On a lost link a keepalive would only hold the exchange lock from `land`.
+                if idle >= cfg2.keepalive && s.stale().is_none() {
+                    let _ = exchange(&s, &cfg2, &log2, &wire, cfg2.reply_timeout, || s.stale());
                 }
             }
         }));
@@ -152,7 +202,7 @@ impl Tello {
 
     /// The newest state sample.
     pub fn state(&self) -> Option<TelloState> {
-        self.shared.state.lock().ok().and_then(|g| g.clone())
+        self.shared.newest()
     }
 
     /// Time since the last state sample (None before the first).
@@ -160,40 +210,61 @@ impl Tello {
         self.state().map(|s| s.received.elapsed())
     }
 
+    /// No state sample yet, or none for the link timeout.
     pub fn link_lost(&self) -> bool {
         self.link_age().is_none_or(|a| a > self.cfg.link_timeout)
     }
 
-    /// Sends a command and waits for its reply, with the safe retry rules.
+    /// Whether the newest fresh state sample shows the drone on the ground (None: no fresh
+    /// state to tell).
+    pub fn on_ground(&self) -> Option<bool> {
+        self.state().filter(|_| !self.link_lost()).map(|s| s.h <= 0)
+    }
+
+    /// Waits (at most the move timeout, less on a lost link) for the state stream to show the
+    /// drone on the ground.
+    pub fn wait_on_ground(&self) -> bool {
+        let t0 = Instant::now();
+        while t0.elapsed() < self.cfg.move_timeout && self.shared.stale().is_none() {
+            if self.on_ground() == Some(true) {
+                return true;
+            }
+            std::thread::sleep(WATCH_SLICE);
+        }
+        false
+    }
+
+    /// Sends a command and waits for its reply, with the safe retry rules. A move whose reply
+    /// was lost but which the state stream shows done answers `Ok`.
     pub fn send(&self, cmd: Command) -> Result<Reply> {
         let wire = cmd.to_wire()?;
         if !cmd.expects_reply() || cmd == Command::Emergency {
-            self.shared
-                .socket
-                .send_to(wire.as_bytes(), self.cfg.drone)
-                .context("sending")?;
-            self.note(format!("> {wire}"));
+            self.send_blind(&wire)?;
             return Ok(Reply::Ok);
         }
-        let timeout = if cmd.is_motion() {
-            self.cfg.move_timeout
-        } else {
-            self.cfg.reply_timeout
-        };
+        if cmd.is_motion() {
+            let o = self.fly_move(cmd)?;
+            return match o.answer {
+                Answer::Ok | Answer::Lost => Ok(Reply::Ok),
+                Answer::Error(t) => Err(ProtocolError::Drone(t).into()),
+            };
+        }
         for attempt in 0..=self.cfg.retries {
-            let sent = Instant::now();
-            match exchange(&self.shared, &self.cfg, &self.log, &cmd, timeout) {
-                Ok(r) => return Ok(r),
-                Err(e) if e.downcast_ref::<ProtocolError>().is_some() => return Err(e),
-                Err(_) if cmd.is_motion() && self.moved_after(sent) => {
-                    // The reply was lost but the state shows the move: do not fly it twice.
-                    self.note(format!(
-                        "! reply to {wire} lost; the state stream shows it was done"
-                    ));
-                    return Ok(Reply::Ok);
+            match exchange(
+                &self.shared,
+                &self.cfg,
+                &self.log,
+                &wire,
+                self.cfg.reply_timeout,
+                || self.shared.stale(),
+            )? {
+                Waited::Reply(r) => return Ok(r?),
+                Waited::Watch(age) => {
+                    return Err(LinkLost(age))
+                        .with_context(|| format!("the drone did not answer {wire:?}"))
                 }
-                Err(e) => {
-                    tracing::warn!("no reply to {wire} (attempt {}): {e:#}", attempt + 1);
+                Waited::TimedOut => {
+                    tracing::warn!("no reply to {wire} (attempt {})", attempt + 1);
                 }
             }
         }
@@ -203,19 +274,121 @@ impl Tello {
         )
     }
 
-    /// Motors off now; does not wait for anything.
-    pub fn emergency(&self) {
-        let _ = self.shared.socket.send_to(b"emergency", self.cfg.drone);
-        self.note("> emergency".into());
+    /// Flies a move (or takes off, or lands) and says how it went: the answer, what the state
+    /// stream showed, how often it was sent. Errors: a lost link ([`LinkLost`]), a bad reply,
+    /// a move that fresh state shows was never executed after every try.
+    pub fn fly_move(&self, cmd: Command) -> Result<MoveOutcome> {
+        let expect = Expect::of(&cmd).with_context(|| format!("{cmd} is not a move"))?;
+        let wire = cmd.to_wire()?;
+        if let Some(age) = self.shared.stale() {
+            if cmd == Command::Land {
+                // Landing is always safe to ask for: a one-way fade still hears it.
+                self.send_blind(&wire)?;
+            }
+            return Err(LinkLost(age)).with_context(|| format!("flying {wire:?}"));
+        }
+        let before = self.state();
+        for sends in 1..=self.cfg.retries + 1 {
+            let sent = Instant::now();
+            let watched = exchange(
+                &self.shared,
+                &self.cfg,
+                &self.log,
+                &wire,
+                self.cfg.move_timeout,
+                || self.watch(expect, before.as_ref(), sent),
+            )?;
+            let answer = match watched {
+                Waited::Reply(Ok(_)) => Answer::Ok,
+                Waited::Reply(Err(ProtocolError::Drone(t))) => Answer::Error(t),
+                Waited::Reply(Err(e)) => return Err(e.into()),
+                Waited::Watch(Watch::LinkLost(age)) => {
+                    return Err(LinkLost(age)).with_context(|| format!("flying {wire:?}"))
+                }
+                Waited::Watch(Watch::Done) => {
+                    self.note(format!(
+                        "! reply to {wire} lost; the state stream shows it done"
+                    ));
+                    Answer::Lost
+                }
+                Waited::Watch(Watch::NotStarted) => {
+                    self.note(format!("! {wire} not executed: the state shows no motion"));
+                    tracing::warn!("{wire} was not executed (send {sends}); sending it again");
+                    continue;
+                }
+                Waited::TimedOut => {
+                    let e = evidence(before.as_ref(), &self.shared.since(sent));
+                    if e.samples == 0 {
+                        bail!("no reply to {wire:?} and no state since it was sent");
+                    }
+                    if e.not_started(expect) {
+                        tracing::warn!("{wire} was not executed (send {sends}); sending it again");
+                        continue;
+                    }
+                    Answer::Lost
+                }
+            };
+            let evidence = match answer {
+                // A crash is told from what follows the error: wait for the stream to settle.
+                Answer::Error(_) => self.settle(before.as_ref(), sent),
+                _ => evidence(before.as_ref(), &self.shared.since(sent)),
+            };
+            return Ok(MoveOutcome {
+                cmd,
+                answer,
+                evidence,
+                sends,
+            });
+        }
+        bail!(
+            "the drone did not execute {wire:?}: {} sends, and fresh state samples showed no motion after each",
+            self.cfg.retries + 1
+        )
     }
 
-    fn moved_after(&self, t: Instant) -> bool {
+    /// Motors off now; does not wait for anything.
+    pub fn emergency(&self) {
+        let _ = self.send_blind("emergency");
+    }
+
+    fn send_blind(&self, wire: &str) -> Result<()> {
         self.shared
-            .last_motion
-            .lock()
-            .ok()
-            .and_then(|m| *m)
-            .is_some_and(|m| m > t)
+            .socket
+            .send_to(wire.as_bytes(), self.cfg.drone)
+            .context("sending")?;
+        self.note(format!("> {wire}"));
+        Ok(())
+    }
+
+    /// The state stream's verdict on a move sent at `sent`, if it has one yet.
+    fn watch(&self, expect: Expect, before: Option<&TelloState>, sent: Instant) -> Option<Watch> {
+        if let Some(age) = self.shared.stale() {
+            return Some(Watch::LinkLost(age));
+        }
+        let samples = self.shared.since(sent);
+        let e = evidence(before, &samples);
+        if e.done(expect) {
+            return Some(Watch::Done);
+        }
+        // Fresh samples over a whole reply timeout and no motion: the command was lost on
+        // its way (a real drone starts a move within a few hundred ms; its motors take
+        // longer to lift it off the ground).
+        let spin_up = if expect == Expect::TakeOff { 3 } else { 1 };
+        let window = sent + self.cfg.reply_timeout * spin_up;
+        let spans = samples.last().is_some_and(|s| s.received > window);
+        (e.not_started(expect) && spans).then_some(Watch::NotStarted)
+    }
+
+    /// Waits (bounded) until the stream is quiet after a move sent at `sent`.
+    fn settle(&self, before: Option<&TelloState>, sent: Instant) -> Evidence {
+        let t0 = Instant::now();
+        loop {
+            let e = evidence(before, &self.shared.since(sent));
+            if e.quiet || t0.elapsed() > SETTLE_LIMIT || self.shared.stale().is_some() {
+                return e;
+            }
+            std::thread::sleep(WATCH_SLICE);
+        }
     }
 
     fn note(&self, line: String) {
@@ -239,24 +412,20 @@ fn stamp(epoch: Instant, line: &str) -> String {
     format!("{:10.3} {line}", epoch.elapsed().as_secs_f64())
 }
 
-/// Does a sample show motion: speed, or a change of height or heading since the last one?
-fn moving(prev: Option<&TelloState>, s: &TelloState) -> bool {
-    s.vgx != 0 || s.vgy != 0 || s.vgz != 0 || prev.is_some_and(|p| p.h != s.h || p.yaw != s.yaw)
-}
-
-/// One send and the wait for its reply; stale replies of earlier commands are drained first.
-fn exchange(
+/// One send and the wait for its reply (stale replies of earlier commands are drained first),
+/// looking at `watch` every few milliseconds: its verdict ends the wait.
+fn exchange<T>(
     s: &Shared,
     cfg: &TelloConfig,
     log: &Mutex<Vec<String>>,
-    cmd: &Command,
+    wire: &str,
     timeout: Duration,
-) -> Result<Reply> {
+    mut watch: impl FnMut() -> Option<T>,
+) -> Result<Waited<T>> {
     let _guard = s
         .exchange
         .lock()
         .map_err(|_| anyhow::anyhow!("command lock poisoned"))?;
-    let wire = cmd.to_wire()?;
     let mut buf = [0u8; 2048];
     s.socket.set_nonblocking(true)?;
     while s.socket.recv_from(&mut buf).is_ok() {}
@@ -274,16 +443,16 @@ fn exchange(
     loop {
         let left = deadline.saturating_duration_since(Instant::now());
         if left.is_zero() {
-            bail!("timed out after {timeout:?}");
+            return Ok(Waited::TimedOut);
         }
-        s.socket.set_read_timeout(Some(left))?;
+        s.socket.set_read_timeout(Some(left.min(WATCH_SLICE)))?;
         match s.socket.recv_from(&mut buf) {
             Ok((n, from)) if from == cfg.drone => {
                 if let Ok(mut l) = log.lock() {
                     let reply = String::from_utf8_lossy(&buf[..n]);
                     l.push(stamp(s.epoch, &format!("< {}", reply.trim())));
                 }
-                return Ok(parse_reply(&buf[..n])?);
+                return Ok(Waited::Reply(parse_reply(&buf[..n])));
             }
             Ok(_) => continue,
             Err(e)
@@ -292,7 +461,9 @@ fn exchange(
                     std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                 ) =>
             {
-                bail!("timed out after {timeout:?}")
+                if let Some(v) = watch() {
+                    return Ok(Waited::Watch(v));
+                }
             }
             Err(e) => return Err(e).context("receiving"),
         }

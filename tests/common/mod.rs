@@ -25,3 +25,35 @@ pub fn free_port() -> u16 {
         .unwrap()
         .port()
 }
+
+/// An emulator world where every forward move hits a wall 10 cm ahead; turns and the other
+/// moves fly freely over the flat floor (whose picture it shows).
+pub struct WallAhead;
+
+impl navrl::tello::fake::FakeWorld for WallAhead {
+    fn start(&mut self) -> navrl::tello::fake::BodyPose {
+        navrl::tello::fake::BodyPose::default()
+    }
+
+    fn fly(
+        &mut self,
+        from: navrl::tello::fake::BodyPose,
+        forward_m: f32,
+        left_m: f32,
+        up_m: f32,
+    ) -> (navrl::tello::fake::BodyPose, bool) {
+        if forward_m > 0.0 {
+            return (from.moved(forward_m.min(0.1), 0.0, 0.0), true);
+        }
+        navrl::tello::fake::FlatWorld.fly(from, forward_m, left_m, up_m)
+    }
+
+    fn render(
+        &mut self,
+        pose: navrl::tello::fake::BodyPose,
+        width: u32,
+        height: u32,
+    ) -> anyhow::Result<Vec<u8>> {
+        navrl::tello::fake::FlatWorld.render(pose, width, height)
+    }
+}

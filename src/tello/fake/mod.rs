@@ -1,9 +1,14 @@
 //! A Tello emulator on loopback that speaks the SDK: it answers commands, streams state at
-//! 10 Hz, keeps the 15-second auto-land, flies through a [`FakeWorld`] (reporting a crash as
-//! "error collision" when a move hits something), streams its camera as H.264 after
-//! "streamon", and can misbehave (drop replies, add latency, go silent after N commands).
-//! It sends only to the addresses it is given.
+//! 10 Hz (showing each move in progress: speeds, a turning yaw, a changing height), keeps the
+//! 15-second auto-land, flies through a [`FakeWorld`], streams its camera as H.264 after
+//! "streamon", and misbehaves the ways real drones do: replies lost while the command still
+//! executes, commands lost on their way, latency, a drone that goes silent, a one-way fade
+//! (commands still arrive and execute, nothing comes back), and collisions answered by a plain
+//! `error`, by nothing or by `ok`, with the drone hovering on or its motors stopped on the
+//! floor (what a Tello answers to a hit is undocumented; SPEC section 8). It sends only to the
+//! addresses it is given.
 
+mod body;
 mod stream;
 mod world;
 
@@ -13,11 +18,37 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
+use body::Body;
 pub use world::{BodyPose, FakeWorld, FlatWorld};
+
+/// What the emulated drone answers to a move that hits something.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CollisionReply {
+    /// A plain `error`, as users report from moves that went wrong.
+    #[default]
+    Error,
+    /// Nothing at all.
+    Silent,
+    /// `ok`, as after a move that simply ended early.
+    Ok,
+}
+
+impl std::str::FromStr for CollisionReply {
+    type Err = anyhow::Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        Ok(match s {
+            "error" => CollisionReply::Error,
+            "silent" | "none" => CollisionReply::Silent,
+            "ok" => CollisionReply::Ok,
+            _ => bail!("a collision reply is error, silent or ok, not {s:?}"),
+        })
+    }
+}
 
 #[derive(Debug, Clone)]
 pub struct FakeOptions {
@@ -27,13 +58,24 @@ pub struct FakeOptions {
     pub video_to: Option<SocketAddr>,
     pub video_size: (u32, u32),
     pub video_fps: f32,
-    /// Fraction of replies never sent.
+    /// Fraction of replies never sent (the command still executes).
     pub drop_replies: f64,
+    /// Fraction of commands lost on their way (never executed, never answered).
+    pub drop_commands: f64,
     pub latency: Duration,
-    /// Stop answering (and streaming) after this many commands.
+    /// Stop hearing, answering and streaming after this many commands.
     pub silent_after: Option<usize>,
+    /// A one-way fade after this many commands: later commands still arrive and execute,
+    /// but no reply, state or video comes back.
+    pub fade_after: Option<usize>,
+    /// The answer to a move that hits something.
+    pub collision_reply: CollisionReply,
+    /// A hit stops the motors: the drone drops to the floor (h = 0) and must take off again.
+    pub hit_stops_motors: bool,
     /// Metres per second of simulated moves (while moving, the state shows speed).
     pub speed_mps: f32,
+    /// Degrees per second of simulated turns.
+    pub turn_dps: f32,
     /// Reply to a move once it has been flown at `speed_mps`, as the real drone does
     /// (otherwise at once: fast tests).
     pub realtime: bool,
@@ -51,9 +93,14 @@ impl Default for FakeOptions {
             video_size: (960, 720),
             video_fps: 30.0,
             drop_replies: 0.0,
+            drop_commands: 0.0,
             latency: Duration::ZERO,
             silent_after: None,
+            fade_after: None,
+            collision_reply: CollisionReply::Error,
+            hit_stops_motors: false,
             speed_mps: 2.0,
+            turn_dps: 180.0,
             realtime: false,
             battery: 87.0,
             drain_per_min: 0.0,
@@ -78,23 +125,13 @@ pub struct FakeLog {
     pub pose: BodyPose,
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Body {
-    pose: BodyPose,
-    /// Height reached by takeoff.
-    hover_m: f32,
-    battery: f32,
-    moving_until: Option<Instant>,
-    last_command: Option<Instant>,
-    took_off: Option<Instant>,
-}
-
 struct Shared {
     log: Mutex<FakeLog>,
     body: Mutex<Body>,
     world: Mutex<Box<dyn FakeWorld>>,
     stop: AtomicBool,
-    silent: AtomicBool,
+    /// Nothing goes out: silent (nothing comes in either) or faded (commands still do).
+    mute: AtomicBool,
 }
 
 pub struct FakeTello {
@@ -120,14 +157,8 @@ impl FakeTello {
         sock.set_read_timeout(Some(Duration::from_millis(50)))?;
         let addr = sock.local_addr()?;
         let start = world.start();
-        let body = Body {
-            pose: BodyPose { z_m: 0.0, ..start },
-            hover_m: if start.z_m > 0.2 { start.z_m } else { 0.8 },
-            battery: opts.battery,
-            moving_until: None,
-            last_command: None,
-            took_off: None,
-        };
+        let hover_m = if start.z_m > 0.2 { start.z_m } else { 0.8 };
+        let body = Body::new(BodyPose { z_m: 0.0, ..start }, hover_m, opts.battery);
         let shared = Arc::new(Shared {
             log: Mutex::new(FakeLog {
                 pose: body.pose,
@@ -136,7 +167,7 @@ impl FakeTello {
             body: Mutex::new(body),
             world: Mutex::new(world),
             stop: AtomicBool::new(false),
-            silent: AtomicBool::new(false),
+            mute: AtomicBool::new(false),
         });
         let state_out = UdpSocket::bind("127.0.0.1:0").context("binding the state sender")?;
         let mut threads = vec![];
@@ -175,10 +206,17 @@ fn command_loop(sock: &UdpSocket, s: &Shared, opts: &FakeOptions) {
             continue;
         };
         let text = String::from_utf8_lossy(&buf[..n]).trim().to_string();
+        if opts.drop_commands > 0.0 && rng.random::<f64>() < opts.drop_commands {
+            continue;
+        }
         count += 1;
         if opts.silent_after.is_some_and(|k| count > k) {
-            s.silent.store(true, Ordering::Relaxed);
+            s.mute.store(true, Ordering::Relaxed);
             continue;
+        }
+        let faded = opts.fade_after.is_some_and(|k| count > k);
+        if faded {
+            s.mute.store(true, Ordering::Relaxed);
         }
         let reply = {
             let (Ok(mut l), Ok(mut b), Ok(mut w)) = (s.log.lock(), s.body.lock(), s.world.lock())
@@ -187,15 +225,15 @@ fn command_loop(sock: &UdpSocket, s: &Shared, opts: &FakeOptions) {
             };
             l.received.push(text.clone());
             b.last_command = Some(Instant::now());
-            let r = apply(&text, &mut b, &mut l, w.as_mut(), opts.speed_mps);
+            let r = apply(&text, &mut b, &mut l, w.as_mut(), opts);
             l.pose = b.pose;
-            (r, b.moving_until.filter(|_| opts.realtime))
+            (r, b.busy_until().filter(|_| opts.realtime))
         };
         let (reply, busy_until) = reply;
         if let Some(t) = busy_until {
             std::thread::sleep(t.saturating_duration_since(Instant::now()));
         }
-        if let Some(r) = reply {
+        if let Some(r) = reply.filter(|_| !faded) {
             if rng.random::<f64>() >= opts.drop_replies {
                 std::thread::sleep(opts.latency);
                 let _ = sock.send_to(r.as_bytes(), from);
@@ -208,7 +246,7 @@ fn state_loop(out: &UdpSocket, to: SocketAddr, s: &Shared, drain_per_min: f32) {
     let mut last = Instant::now();
     while !s.stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(100));
-        if s.silent.load(Ordering::Relaxed) {
+        if s.mute.load(Ordering::Relaxed) {
             continue;
         }
         let line = {
@@ -224,36 +262,14 @@ fn state_loop(out: &UdpSocket, to: SocketAddr, s: &Shared, drain_per_min: f32) {
                 {
                     l.flying = false;
                     l.auto_landed = true;
-                    b.pose.z_m = 0.0;
+                    let down = BodyPose { z_m: 0.0, ..b.pose };
+                    b.drop_to(down);
                 }
             }
-            state_line(&b, l.flying)
+            b.state_line(l.flying, Instant::now())
         };
         let _ = out.send_to(line.as_bytes(), to);
     }
-}
-
-/// One SDK 2.0 state line; x, y are the emulator's position in cm (no mission pad).
-fn state_line(b: &Body, flying: bool) -> String {
-    let v = if b.moving_until.is_some_and(|t| Instant::now() < t) {
-        5
-    } else {
-        0
-    };
-    let h = (b.pose.z_m * 100.0).round() as i32;
-    let yaw = (-b.pose.yaw_deg).rem_euclid(360.0).round() as i32;
-    let yaw = if yaw > 180 { yaw - 360 } else { yaw };
-    let time = b
-        .took_off
-        .filter(|_| flying)
-        .map_or(0, |t| t.elapsed().as_secs());
-    format!(
-        "mid:-1;x:{:.0};y:{:.0};z:-100;mpry:0,0,0;pitch:0;roll:0;yaw:{yaw};vgx:{v};vgy:0;vgz:0;templ:62;temph:65;tof:{};h:{h};bat:{:.0};baro:190.37;time:{time};agx:0.00;agy:0.00;agz:-1000.00;\r\n",
-        b.pose.x_m * 100.0,
-        b.pose.y_m * 100.0,
-        h + 10,
-        b.battery.floor(),
-    )
 }
 
 fn video_loop(to: SocketAddr, s: &Shared, opts: &FakeOptions) {
@@ -272,7 +288,7 @@ fn video_loop(to: SocketAddr, s: &Shared, opts: &FakeOptions) {
             next = Instant::now() + period;
         }
         let streaming = s.log.lock().map(|l| l.streaming).unwrap_or(false);
-        if !streaming || s.silent.load(Ordering::Relaxed) {
+        if !streaming || s.mute.load(Ordering::Relaxed) {
             continue;
         }
         if sender.is_none() {
@@ -284,7 +300,11 @@ fn video_loop(to: SocketAddr, s: &Shared, opts: &FakeOptions) {
                 }
             }
         }
-        let pose = s.body.lock().map(|b| b.pose).unwrap_or_default();
+        let pose = s
+            .body
+            .lock()
+            .map(|b| b.shown(Instant::now()))
+            .unwrap_or_default();
         let rgb = match s.world.lock().map(|mut wd| wd.render(pose, w, h)) {
             Ok(Ok(rgb)) => rgb,
             Ok(Err(e)) => {
@@ -311,21 +331,23 @@ fn video_loop(to: SocketAddr, s: &Shared, opts: &FakeOptions) {
     }
 }
 
-/// Applies one command to the emulated drone; returns the reply (None for `rc`).
+/// Applies one command to the emulated drone; returns the reply (None for `rc`, and for a
+/// collision with `CollisionReply::Silent`).
 fn apply(
     text: &str,
     b: &mut Body,
     l: &mut FakeLog,
     world: &mut dyn FakeWorld,
-    speed: f32,
+    opts: &FakeOptions,
 ) -> Option<String> {
     let mut parts = text.split_whitespace();
     let word = parts.next().unwrap_or("");
     let arg: Option<i32> = parts.next().and_then(|v| v.parse().ok());
-    let busy = |b: &mut Body, m: f32| {
-        b.moving_until = Some(Instant::now() + Duration::from_secs_f32((m / speed).max(0.2)))
-    };
+    let speed = opts.speed_mps.max(0.01);
     let ok = Some("ok".to_string());
+    let moves = [
+        "forward", "back", "left", "right", "up", "down", "cw", "ccw",
+    ];
     match (word, arg) {
         ("command", _) => ok,
         ("streamon", _) | ("streamoff", _) => {
@@ -336,20 +358,31 @@ fn apply(
             if !l.flying {
                 l.flying = true;
                 b.took_off = Some(Instant::now());
-                b.pose.z_m = b.hover_m;
+                let up = BodyPose {
+                    z_m: b.hover_m,
+                    ..b.pose
+                };
+                b.fly_to(up, 0.0, b.hover_m / speed, false);
             }
             l.executed.push(text.into());
-            busy(b, b.hover_m);
             ok
         }
-        ("land", _) | ("emergency", _) => {
+        ("land", _) => {
             l.flying = false;
-            b.pose.z_m = 0.0;
+            let down = BodyPose { z_m: 0.0, ..b.pose };
+            b.fly_to(down, 0.0, b.pose.z_m / speed, false);
             l.executed.push(text.into());
             ok
         }
+        ("emergency", _) => {
+            l.flying = false;
+            b.drop_to(BodyPose { z_m: 0.0, ..b.pose });
+            l.executed.push(text.into());
+            ok
+        }
+        (w, _) if moves.contains(&w) && !l.flying => Some("error Motor stop".into()),
         ("forward" | "back" | "left" | "right" | "up" | "down", Some(cm))
-            if (20..=500).contains(&cm) && l.flying =>
+            if (20..=500).contains(&cm) =>
         {
             let m = cm as f32 / 100.0;
             let (f, s, u) = match word {
@@ -360,22 +393,38 @@ fn apply(
                 "up" => (0.0, 0.0, m),
                 _ => (0.0, 0.0, -m),
             };
-            let (to, hit) = world.fly(b.pose, f, s, u);
-            b.pose = to;
+            let from = b.pose;
+            let (mut to, hit) = world.fly(from, f, s, u);
+            let [df, dl, du] = from.body_offset(to);
+            let secs = (df * df + dl * dl + du * du).sqrt() / speed;
             l.executed.push(text.into());
-            busy(b, m);
-            if hit {
-                l.collisions += 1;
-                Some("error collision".into())
-            } else {
-                ok
+            if !hit {
+                b.fly_to(to, 0.0, secs.max(0.2), false);
+                return ok;
+            }
+            l.collisions += 1;
+            if opts.hit_stops_motors {
+                l.flying = false;
+                to.z_m = 0.0;
+            }
+            b.fly_to(to, 0.0, secs.max(0.1), true);
+            match opts.collision_reply {
+                CollisionReply::Error => Some("error".into()),
+                CollisionReply::Silent => None,
+                CollisionReply::Ok => ok,
             }
         }
-        ("cw" | "ccw", Some(d)) if (1..=360).contains(&d) && l.flying => {
-            b.pose.yaw_deg += if word == "cw" { -d } else { d } as f32;
-            b.pose.yaw_deg = (b.pose.yaw_deg + 540.0).rem_euclid(360.0) - 180.0;
+        ("cw" | "ccw", Some(d)) if (1..=360).contains(&d) => {
+            let turn = if word == "cw" { -d } else { d } as f32;
+            let yaw_deg = (b.pose.yaw_deg + turn + 540.0).rem_euclid(360.0) - 180.0;
+            let to = BodyPose { yaw_deg, ..b.pose };
+            b.fly_to(
+                to,
+                turn,
+                (turn.abs() / opts.turn_dps.max(1.0)).max(0.2),
+                false,
+            );
             l.executed.push(text.into());
-            busy(b, 0.3);
             ok
         }
         ("rc", _) => None,
@@ -389,7 +438,8 @@ fn apply(
                 .map_or(0, |t| t.elapsed().as_secs())
         )),
         ("temp?", _) => Some("85~88C".into()),
-        _ => Some("error Not joystick".into()),
+        (w, _) if moves.contains(&w) => Some("out of range".into()),
+        _ => Some(format!("unknown command: {text}")),
     }
 }
 

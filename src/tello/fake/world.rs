@@ -27,6 +27,15 @@ impl BodyPose {
     }
 }
 
+impl BodyPose {
+    /// `to` relative to this pose, in its body frame: (forward, left, up), metres.
+    pub fn body_offset(self, to: BodyPose) -> [f32; 3] {
+        let (s, c) = self.yaw_deg.to_radians().sin_cos();
+        let (dx, dy) = (to.x_m - self.x_m, to.y_m - self.y_m);
+        [dx * c + dy * s, -dx * s + dy * c, to.z_m - self.z_m]
+    }
+}
+
 /// The emulator's world; owned by the emulator's threads, hence `Send`.
 pub trait FakeWorld: Send {
     /// Where the drone stands before takeoff.
@@ -105,6 +114,8 @@ mod tests {
             (q.x_m + 1.0).abs() < 1e-5 && (q.y_m - 2.0).abs() < 1e-5,
             "{q:?}"
         );
+        let [f, l, u] = p.body_offset(q);
+        assert!((f - 2.0).abs() < 1e-5 && (l - 1.0).abs() < 1e-5 && u.abs() < 1e-6);
         let (r, hit) = FlatWorld.fly(p, 0.0, 0.0, -2.0);
         assert!(hit && r.z_m > 0.0);
         let img = FlatWorld.render(p, 32, 24).unwrap();
