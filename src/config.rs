@@ -13,6 +13,7 @@ pub const BUILTIN_PRESETS: &[(&str, &str)] = &[
     ("paper", include_str!("../configs/paper.toml")),
     ("cpu", include_str!("../configs/cpu.toml")),
     ("tiny", include_str!("../configs/tiny.toml")),
+    ("tello", include_str!("../configs/tello.toml")),
 ];
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -35,6 +36,9 @@ pub struct Config {
     pub library: LibraryConfig,
     #[serde(default)]
     pub fly: FlyConfig,
+    /// What a real camera adds to the simulator's frames (off: the paper's clean frames).
+    #[serde(default)]
+    pub sensor: crate::env::SensorConfig,
 }
 
 /// Flying a policy on a DJI Tello (`navrl fly --tello`). The moves are `actions.tello_*`.
@@ -365,6 +369,39 @@ pub struct LibraryConfig {
     /// Extra folders of environment files; a file there replaces a built-in one of the same name.
     #[serde(default)]
     pub env_dirs: Vec<PathBuf>,
+    /// Replaces every test environment's `unseen_fraction` (1.0: walls only from the texture
+    /// families meta training never saw); absent: as each file says.
+    #[serde(default)]
+    pub unseen_fraction: Option<f32>,
+}
+
+/// A preset with `base = "NAME"` is that built-in preset with its own keys laid over it, so a
+/// variant names only what differs.
+fn with_base(mut table: toml::Table, depth: usize) -> Result<toml::Table> {
+    let Some(base) = table.remove("base") else {
+        return Ok(table);
+    };
+    let name = base
+        .as_str()
+        .with_context(|| format!("base = {base} is not a preset name"))?;
+    if depth > 4 {
+        bail!("base presets nest too deep (at {name:?})");
+    }
+    let text = BUILTIN_PRESETS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, t)| *t)
+        .with_context(|| format!("base = {name:?} is not a built-in preset"))?;
+    let mut merged = with_base(toml::from_str(text)?, depth + 1)?;
+    for (k, v) in table {
+        match (merged.get_mut(&k), v) {
+            (Some(toml::Value::Table(into)), toml::Value::Table(over)) => into.extend(over),
+            (_, v) => {
+                merged.insert(k, v);
+            }
+        }
+    }
+    Ok(merged)
 }
 
 impl Config {
@@ -389,7 +426,7 @@ impl Config {
     }
 
     pub fn from_toml(text: &str, overrides: &[String]) -> Result<Self> {
-        let mut value: toml::Table = toml::from_str(text)?;
+        let mut value = with_base(toml::from_str(text)?, 0)?;
         for o in overrides {
             apply_override(&mut value, o)?;
         }
@@ -403,6 +440,12 @@ impl Config {
     }
 
     fn validate(&self) -> Result<()> {
+        self.sensor.validate()?;
+        if let Some(f) = self.library.unseen_fraction {
+            if !(0.0..=1.0).contains(&f) {
+                bail!("library.unseen_fraction = {f} must lie in 0..=1");
+            }
+        }
         let c = &self.camera;
         if c.width < 8 || c.height < 8 {
             bail!("camera.width and camera.height must be at least 8");
@@ -497,6 +540,29 @@ mod tests {
             let cfg = Config::load(name, &[]).unwrap();
             assert_eq!(&cfg.preset, name);
         }
+    }
+
+    #[test]
+    fn a_preset_with_a_base_is_its_base_with_its_own_keys_over_it() {
+        let (cpu, tello) = (
+            Config::load("cpu", &[]).unwrap(),
+            Config::load("tello", &[]).unwrap(),
+        );
+        assert_eq!(tello.actions.kind, ActionKind::Tello);
+        assert!(tello.sensor.active() && !cpu.sensor.active());
+        assert_eq!(
+            (tello.camera.fov_h_deg, tello.camera.width),
+            (55.0, cpu.camera.width)
+        );
+        assert_eq!(
+            (&tello.rl, &tello.meta),
+            (&cpu.rl, &cpu.meta),
+            "the rest is cpu's"
+        );
+        let err = Config::from_toml("base = \"nope\"", &[]).unwrap_err();
+        assert!(format!("{err:#}").contains("nope"), "{err:#}");
+        let err = Config::from_toml("base = \"cpu\"\n[camera]\nwidht = 3", &[]).unwrap_err();
+        assert!(format!("{err:#}").contains("widht"), "{err:#}");
     }
 
     #[test]

@@ -167,7 +167,33 @@ fn same_seed_same_poses_and_frames() {
 
 #[test]
 fn vectorised_step_equals_k_single_steps() {
-    let cfg = cfg_cpu();
+    vectorised_equals_singles(&cfg_cpu());
+}
+
+/// The sensor of every drone draws from its own stream: with every effect on, drone k of a
+/// K-drone env still sees exactly what a 1-drone env with `agent_base = k` sees.
+#[test]
+fn vectorised_step_equals_k_single_steps_through_the_sensor() {
+    let cfg = Config::load(
+        "tiny",
+        &[
+            "camera.renderer=cpu".into(),
+            "sensor.light=0.3".into(),
+            "sensor.tint=0.1".into(),
+            "sensor.exposure=0.3".into(),
+            "sensor.blur=0.3".into(),
+            "sensor.noise=4".into(),
+            "sensor.h264_kbps=3000".into(),
+            "sensor.stream_width=96".into(),
+            "sensor.stream_height=72".into(),
+        ],
+    )
+    .unwrap();
+    vectorised_equals_singles(&cfg);
+}
+
+fn vectorised_equals_singles(cfg: &Config) {
+    let cfg = cfg.clone();
     let lib = Library::load(&[] as &[&str]).unwrap();
     let k = 3;
     let mut vec_env = SimEnvBuilder::new(&cfg, &lib, &["gt"])
@@ -347,4 +373,78 @@ fn training_episodes_reset_to_seeded_free_poses_that_are_never_msf_starts() {
     assert!(resets.len() > 10, "only {} episodes ended", resets.len());
     assert!(resets.iter().all(|p| env.starts().contains(p)));
     assert!(resets.iter().any(|p| pool.contains(p)));
+}
+
+/// The sensor changes what the drones see, never what happens: the same steps with and
+/// without it. With a stream size the renderer draws the stream's 4:3 frame (the observation
+/// keeps the network's input size) and the reward reads its depth on the input's grid: the
+/// same moves and crashes, rewards within a few hundredths (sub-pixel sampling).
+#[test]
+fn the_sensor_changes_frames_not_flights() {
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let clean = cfg_cpu();
+    let mut sensed = clean.clone();
+    sensed.sensor.light = 0.4;
+    sensed.sensor.noise = 6.0;
+    let mut streamed = sensed.clone();
+    streamed.sensor.h264_kbps = 2000;
+    streamed.sensor.stream_width = 96;
+    streamed.sensor.stream_height = 72;
+    let build = |c: &Config| {
+        SimEnvBuilder::new(c, &lib, &["condo"])
+            .unwrap()
+            .agents(2)
+            .build()
+            .unwrap()
+    };
+    let (mut a, mut b, mut c) = (build(&clean), build(&sensed), build(&streamed));
+    assert_eq!(c.frame(0).width, 96, "rendered at the stream's size");
+    assert_eq!(a.frame_size(), c.frame_size());
+    let (w, h) = c.frame_size();
+    assert_eq!(c.observation(0).len(), (w * h * 3) as usize);
+    let (mut differ, mut max_dr) = (0, 0.0f32);
+    for t in 0..30 {
+        let actions = [t % 25, (t * 7 + 3) % 25];
+        let (sa, sb, sc) = (
+            a.step(&actions).unwrap(),
+            b.step(&actions).unwrap(),
+            c.step(&actions).unwrap(),
+        );
+        assert_eq!(sa, sb, "step {t}");
+        for (x, y) in sa.iter().zip(&sc) {
+            assert_eq!(
+                (x.distance_m, x.done, x.crash),
+                (y.distance_m, y.done, y.crash)
+            );
+            max_dr = max_dr.max((x.reward - y.reward).abs());
+        }
+        differ += (mismatch(a.observation(0), b.observation(0), 8) > 0.05) as usize;
+    }
+    assert!(max_dr < 0.05, "rewards differ by up to {max_dr}");
+    assert!(
+        differ >= 25,
+        "the sensor showed in only {differ} of 30 frames"
+    );
+}
+
+/// `library.unseen_fraction` re-textures the test environments only.
+#[test]
+fn unseen_textures_can_be_forced_on_the_test_environments() {
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let mut unseen = cfg_cpu();
+    unseen.library.unseen_fraction = Some(1.0);
+    let first = |c: &Config, env: &str| {
+        SimEnvBuilder::new(c, &lib, &[env])
+            .unwrap()
+            .build()
+            .unwrap()
+            .observation(0)
+            .to_vec()
+    };
+    assert!(mismatch(&first(&cfg_cpu(), "condo"), &first(&unseen, "condo"), 8) > 0.1);
+    assert_eq!(
+        first(&cfg_cpu(), "gt"),
+        first(&unseen, "gt"),
+        "gt is a meta environment"
+    );
 }

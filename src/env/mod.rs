@@ -4,6 +4,7 @@
 mod actions;
 mod depth_grid;
 mod reward;
+pub mod sensor;
 mod sim_env;
 
 use anyhow::Result;
@@ -11,6 +12,7 @@ use anyhow::Result;
 pub use actions::{ActionSpace, Motion};
 pub use depth_grid::depth_grid;
 pub use reward::{centre_depth, depth_reward};
+pub use sensor::{resize_rgb, Sensor, SensorConfig};
 pub use sim_env::{SimEnv, SimEnvBuilder};
 
 /// Why an episode ended.

@@ -2,6 +2,8 @@
 //!
 //! Every world keeps its own drones, so switching worlds (Algorithm 1: every m steps) saves the
 //! current drones where they are and resumes the next world's drones where they were left.
+//! With `[sensor]` on, the drones see their frames through [`Sensor`] (rendered at the
+//! stream's size when it has one); the reward still reads the renderer's depth.
 
 use std::sync::Arc;
 
@@ -12,9 +14,11 @@ use rand::{Rng, SeedableRng};
 use super::actions::ActionSpace;
 use super::depth_grid::depth_grid;
 use super::reward::{centre_depth, depth_reward};
+use super::sensor::{resample_nearest, Sensor};
 use super::{Crash, Environment, Step};
 use crate::config::{Config, RewardConfig};
 use crate::render::{make_renderer, Frame, Renderer, SceneId};
+use crate::sim::Role;
 use crate::sim::{Drone, DronePose, EnvSpec, Library, TextureSet, Vec3, World};
 
 #[derive(Debug, Clone)]
@@ -44,6 +48,13 @@ pub struct SimEnv {
     reward: RewardConfig,
     drone: Drone,
     scratch: Vec<f32>,
+    /// The network's input size (the renderer's, unless the sensor resizes).
+    input: (u32, u32),
+    sensor: Option<Sensor>,
+    /// What each drone sees through the sensor.
+    seen: Vec<Vec<u8>>,
+    /// A stream-size depth image on the input grid, for the reward.
+    depth_in: Vec<f32>,
 }
 
 /// Drone `k`'s own noise stream under a seed: drones never share draws.
@@ -102,14 +113,45 @@ impl<'a> SimEnvBuilder<'a> {
             Some(t) => t,
             None => Arc::new(TextureSet::builtin()?),
         };
+        let cfg = self.cfg;
+        let input = (cfg.camera.width, cfg.camera.height);
         let mut renderer = match self.renderer {
             Some(r) => r,
-            None => make_renderer(&self.cfg.camera, textures.clone())?,
+            None => {
+                let (width, height) = cfg.sensor.render_size(input);
+                let camera = crate::config::CameraConfig {
+                    width,
+                    height,
+                    ..cfg.camera.clone()
+                };
+                make_renderer(&camera, textures.clone())?
+            }
         };
-        let cfg = self.cfg;
+        let rendered = (renderer.camera().width, renderer.camera().height);
+        let sensor = if cfg.sensor.active() || rendered != input {
+            let s = Sensor::new(
+                &cfg.sensor,
+                cfg.seed,
+                self.agent_base,
+                self.agents,
+                rendered,
+                input,
+            )?;
+            Some(s)
+        } else {
+            None
+        };
         let mut places = Vec::with_capacity(self.envs.len());
         for (w, spec) in self.envs.iter().enumerate() {
-            let world = Arc::new(World::build(spec, &textures));
+            let world = match cfg.library.unseen_fraction {
+                // Test environments only: meta environments never see the unseen textures.
+                Some(f) if spec.role == Role::Test => {
+                    let mut spec = (*spec).clone();
+                    spec.unseen_fraction = f;
+                    Arc::new(World::build(&spec, &textures))
+                }
+                _ => Arc::new(World::build(spec, &textures)),
+            };
             let scene = renderer.add_scene(world.clone())?;
             let starts: Vec<DronePose> = spec
                 .starts
@@ -155,6 +197,10 @@ impl<'a> SimEnvBuilder<'a> {
                 stuck_m: cfg.drone.stuck_m,
             },
             scratch: vec![],
+            input,
+            sensor,
+            seen: vec![vec![]; self.agents],
+            depth_in: vec![],
         };
         env.render_current()?;
         Ok(env)
@@ -169,7 +215,25 @@ impl SimEnv {
     fn render_current(&mut self) -> Result<()> {
         let p = &self.places[self.current];
         let poses: Vec<DronePose> = p.agents.iter().map(|a| a.pose).collect();
-        self.renderer.render(p.scene, &poses, &mut self.frames)
+        self.renderer.render(p.scene, &poses, &mut self.frames)?;
+        self.sense(0..poses.len())
+    }
+
+    /// Drones `which` see their new frames through the sensor.
+    fn sense(&mut self, which: impl IntoIterator<Item = usize>) -> Result<()> {
+        if let Some(s) = self.sensor.as_mut() {
+            for i in which {
+                s.observe(i, &self.frames[i].rgb, &mut self.seen[i])?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Drone `i` starts an episode: new sensor settings.
+    fn new_episode(&mut self, i: usize) {
+        if let Some(s) = self.sensor.as_mut() {
+            s.new_episode(i);
+        }
     }
 
     pub fn world_count(&self) -> usize {
@@ -225,6 +289,7 @@ impl SimEnv {
         let a = &mut self.places[self.current].agents[i];
         a.pose = pose;
         a.episode_m = 0.0;
+        self.new_episode(i);
         self.render_current()
     }
 
@@ -237,6 +302,9 @@ impl SimEnv {
         for (a, p) in agents.iter_mut().zip(poses) {
             a.pose = *p;
             a.episode_m = 0.0;
+        }
+        for i in 0..poses.len() {
+            self.new_episode(i);
         }
         self.render_current()
     }
@@ -263,7 +331,7 @@ impl SimEnv {
         if n == 0 {
             return Ok(poses);
         }
-        let (w, h) = self.frame_size();
+        let (w, h) = (self.renderer.camera().width, self.renderer.camera().height);
         let SimEnv {
             places,
             current,
@@ -317,6 +385,7 @@ impl SimEnv {
         let a = &mut p.agents[i];
         a.pose = p.starts[a.rng.random_range(0..p.starts.len())];
         a.episode_m = 0.0;
+        self.new_episode(i);
     }
 }
 
@@ -330,12 +399,14 @@ impl Environment for SimEnv {
     }
 
     fn frame_size(&self) -> (u32, u32) {
-        let c = self.renderer.camera();
-        (c.width, c.height)
+        self.input
     }
 
     fn observation(&self, i: usize) -> &[u8] {
-        &self.frames[i].rgb
+        match self.sensor {
+            Some(_) => &self.seen[i],
+            None => &self.frames[i].rgb,
+        }
     }
 
     fn depth_grid(&self, i: usize, grid: usize) -> Option<Vec<f32>> {
@@ -392,14 +463,27 @@ impl Environment for SimEnv {
             }
         }
         self.render_current()?;
-        let (w, h) = self.frame_size();
+        let rendered = (self.renderer.camera().width, self.renderer.camera().height);
+        let (w, h) = self.input;
         let mut ended = vec![];
         for (i, step) in steps.iter_mut().enumerate() {
             if collided[i] {
                 continue;
             }
+            // The reward reads the network's grid whatever size the sensor renders at.
+            let depth = if rendered == self.input {
+                &self.frames[i].depth
+            } else {
+                resample_nearest(
+                    &self.frames[i].depth,
+                    rendered,
+                    self.input,
+                    &mut self.depth_in,
+                );
+                &self.depth_in
+            };
             let c = centre_depth(
-                &self.frames[i].depth,
+                depth,
                 w as usize,
                 h as usize,
                 &self.reward,
@@ -423,6 +507,7 @@ impl Environment for SimEnv {
             for (j, &i) in ended.iter().enumerate() {
                 std::mem::swap(&mut self.frames[i], &mut self.spare[j]);
             }
+            self.sense(ended)?;
         }
         Ok(steps)
     }

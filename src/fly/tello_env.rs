@@ -10,11 +10,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use image::imageops::{self, FilterType};
-use image::RgbImage;
 
 use crate::config::Config;
-use crate::env::{Environment, Step};
+use crate::env::{resize_rgb, Environment, Step};
 use crate::tello::{Answer, Command, MoveOutcome, Tello, VideoFrame, VideoReceiver};
 
 pub struct TelloEnv<'a> {
@@ -102,10 +100,9 @@ impl<'a> TelloEnv<'a> {
     }
 
     fn set_frame(&mut self, frame: Arc<VideoFrame>) -> Result<()> {
-        let img = RgbImage::from_raw(frame.width, frame.height, frame.rgb.clone())
-            .context("a video frame of the wrong size")?;
-        let small = imageops::resize(&img, self.input.0, self.input.1, FilterType::Triangle);
-        self.obs = small.into_raw();
+        // The simulator's sensor resizes its stream-size frames the same way.
+        self.obs = resize_rgb(&frame.rgb, (frame.width, frame.height), self.input)
+            .context("resizing a video frame")?;
         self.frame = frame;
         Ok(())
     }
