@@ -69,11 +69,18 @@ enum Command {
     Finetune {
         #[command(flatten)]
         cfg: ConfigArgs,
-        /// The meta run (its best.safetensors when it probed, else weights.safetensors).
+        /// The meta run (its best.safetensors when it probed, else weights.safetensors); with
+        /// --from-flights, the run or weights file to start from.
         #[arg(long, default_value = "runs/meta")]
         meta: PathBuf,
-        #[arg(long)]
-        env: String,
+        #[arg(long, required_unless_present = "from_flights")]
+        env: Option<String>,
+        /// Fine-tune off the drone from recorded flights (run directories of `navrl fly`).
+        #[arg(long, num_args = 1.., conflicts_with_all = ["env", "resume", "threshold_from"])]
+        from_flights: Vec<PathBuf>,
+        /// With --from-flights: training iterations (mini-batches) over their transitions.
+        #[arg(long, default_value_t = 1000)]
+        iterations: u64,
         /// e2e, last4, last3, last2 (any lastK, K = 1..5).
         #[arg(long, default_value = "last2")]
         train_type: String,
@@ -93,10 +100,13 @@ enum Command {
     EvalMsf {
         #[command(flatten)]
         cfg: ConfigArgs,
-        #[arg(long)]
-        run: PathBuf,
-        #[arg(long)]
-        env: String,
+        #[arg(long, required_unless_present = "flights")]
+        run: Option<PathBuf>,
+        #[arg(long, required_unless_present = "flights")]
+        env: Option<String>,
+        /// Real-hallway MSF from recorded flights' flights.csv (run directories of `navrl fly`).
+        #[arg(long, num_args = 1.., conflicts_with_all = ["run", "env", "record"])]
+        flights: Vec<PathBuf>,
         #[arg(long)]
         starts: Option<usize>,
         /// Also record the flight from start 0 as a GIF (frame, Q heat map, trajectory).
@@ -283,12 +293,43 @@ fn run(cli: Cli) -> Result<()> {
             cfg,
             meta,
             env,
+            from_flights,
+            iterations,
             train_type,
             action_space,
             out,
             threshold_from,
             resume,
         } => {
+            let tt: TrainType = train_type.parse()?;
+            let Some(env) = env else {
+                let checkpoint = if meta.is_dir() {
+                    navrl::pipeline::run_dir::policy_weights(&meta)
+                } else {
+                    meta
+                };
+                let out = out.unwrap_or_else(|| PathBuf::from(format!("runs/from-flights-{tt}")));
+                let s = navrl::fly::from_flights::finetune_from_flights(
+                    &cfg.load()?,
+                    &navrl::fly::from_flights::FromFlightsArgs {
+                        checkpoint: &checkpoint,
+                        flights: &from_flights,
+                        train_type: tt,
+                        iterations,
+                        out: &out,
+                    },
+                )?;
+                println!(
+                    "{tt} from {} flights: {} transitions ({} the operator's), {iterations} iterations, loss {:?} -> {:?}; weights in {}",
+                    from_flights.len(),
+                    s.transitions,
+                    s.expert,
+                    s.first_loss,
+                    s.last_loss,
+                    s.weights.display()
+                );
+                return Ok(());
+            };
             let mut overrides = cfg.overrides.clone();
             overrides.push(format!("actions.variant={action_space}"));
             let config = ConfigArgs {
@@ -296,7 +337,6 @@ fn run(cli: Cli) -> Result<()> {
                 overrides,
             }
             .load()?;
-            let tt: TrainType = train_type.parse()?;
             let out =
                 out.unwrap_or_else(|| PathBuf::from(format!("runs/{env}-{action_space}-{tt}")));
             let sibling = out.with_file_name(format!("{env}-{action_space}-e2e"));
@@ -326,9 +366,18 @@ fn run(cli: Cli) -> Result<()> {
             cfg,
             run,
             env,
+            flights,
             starts,
             record,
         } => {
+            let (Some(run), Some(env)) = (run, env) else {
+                let (msf, std, crashes, open) = navrl::fly::from_flights::real_msf(&flights)?;
+                println!(
+                    "real-hallway MSF over {} flights: {msf:.2} m (std {std:.2} m, {crashes} crash-ended episodes; {open} cut short by a landing, not counted)",
+                    flights.len()
+                );
+                return Ok(());
+            };
             let config = cfg.load()?;
             let n = starts.unwrap_or(config.eval.starts);
             println!("{}", commands::MSF_HEADER);

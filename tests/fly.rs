@@ -574,4 +574,57 @@ fn last2_fine_tuning_in_flight_keeps_the_frozen_layers_and_the_operators_steps()
         l.collisions,
         l.executed
     );
+
+    // The flight is a dataset: replayed, it fills the replay exactly as the flight did.
+    let rec = fly::dataset::RecordedFlight::open(&out).unwrap();
+    assert_eq!(rec.steps.len() as u64, s.steps, "one record per step");
+    assert_eq!(rec.steps.iter().filter(|r| r.expert).count(), 3);
+    assert!(rec
+        .steps
+        .iter()
+        .any(|r| r.done && r.crash == Some(fly::dataset::CrashKind::Marked)));
+    assert!(
+        rec.steps.iter().all(|r| r.state.is_some()),
+        "state at every step"
+    );
+    let policy = fly::TelloPolicy::load(&cfg, &ck, TrainType::Last(2)).unwrap();
+    let replayed = fly::from_flights::replay_flights(policy, std::slice::from_ref(&out)).unwrap();
+    assert_eq!(s.transitions as u64, s.steps, "one transition per step");
+    assert_eq!(replayed.replay.len(), s.transitions);
+    assert_eq!(replayed.replay.pinned(), s.expert_steps);
+    assert_eq!(
+        replayed.replay.digest(),
+        s.replay_digest,
+        "the same transitions"
+    );
+
+    // Off the drone: last2 trains on them, and the frozen layers stay as they were.
+    let off = tmp.path().join("offline");
+    let f = fly::from_flights::finetune_from_flights(
+        &cfg,
+        &fly::from_flights::FromFlightsArgs {
+            checkpoint: &ck,
+            flights: std::slice::from_ref(&out),
+            train_type: TrainType::Last(2),
+            iterations: 30,
+            out: &off,
+        },
+    )
+    .unwrap();
+    assert_eq!(f.replay_digest, s.replay_digest);
+    let tuned = weights(&model::load(&f.weights, &spec, &device).unwrap().0);
+    for (i, (a, b)) in tuned.iter().zip(&before).enumerate() {
+        assert_eq!(a == b, i < frozen, "tensor {i}");
+    }
+    // The real-hallway MSF of the flight, from its flights.csv, through the CLI.
+    let o = Command::new(BIN)
+        .args(["eval-msf", "--flights"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success() && text(&o).contains("real-hallway MSF over 1 flights"),
+        "{}",
+        text(&o)
+    );
 }

@@ -4,7 +4,9 @@
 //! Every ending lands: the operator, Ctrl-C, low battery, maximum time, link loss, an error or
 //! a panic in the loop. Also the simulator-backed world of `navrl fake-tello`.
 
+pub mod dataset;
 pub mod emulator;
+pub mod from_flights;
 pub mod keys;
 pub mod safety;
 mod session;
@@ -18,7 +20,7 @@ use anyhow::{Context, Result};
 
 pub use keys::{Key, KeySource, ScriptedKeys, TerminalKeys};
 pub use safety::StopReason;
-pub use session::{fly, FlightSummary, FlyArgs};
+pub use session::{fly, read_flights, FlightLine, FlightSummary, FlyArgs, TelloPolicy};
 pub use sim_world::SimWorld;
 pub use tello_env::TelloEnv;
 

@@ -7,11 +7,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
+use super::dataset::{DatasetInfo, Recorder, StateRecord, StepRecord};
 use super::keys::{Key, KeySource, ScriptedKeys, TerminalKeys};
 use super::safety::{self, Airborne, StopReason};
 use super::tello_env::TelloEnv;
 use super::tui::{Display, Status};
 use crate::config::{ActionKind, Config};
+use crate::env::Environment;
 use crate::model::{self, NetSpec, TrainType};
 use crate::pipeline::{interrupt, training};
 use crate::rl::{Learner, Trainer};
@@ -44,6 +46,10 @@ pub struct FlightSummary {
     pub expert_steps: usize,
     /// Crashes the drone's replies and state showed (the operator's marks aside).
     pub crashes: usize,
+    /// Transitions in the replay at the end, and their [`crate::rl::Replay::digest`] (what a
+    /// replay of the recorded dataset must reproduce).
+    pub transitions: usize,
+    pub replay_digest: u64,
     pub checkpoint: Option<PathBuf>,
 }
 
@@ -95,31 +101,58 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
 }
 
 /// Flies `args.checkpoint` on the drone `cfg.fly` names; every way out of the loop lands.
+/// What flying (or fine-tuning from flights) a 3-action policy needs: the config with the
+/// Tello's moves, the network's spec, the online phase's RL settings, and the learner over
+/// `checkpoint`'s weights.
+pub struct TelloPolicy {
+    pub cfg: Config,
+    pub spec: NetSpec,
+    pub rl: crate::config::RlConfig,
+    pub learner: Learner,
+}
+
+impl TelloPolicy {
+    pub fn load(cfg: &Config, checkpoint: &Path, tt: TrainType) -> Result<TelloPolicy> {
+        // The drone has the Tello's three moves whatever the preset's simulator actions are.
+        let mut cfg = cfg.clone();
+        cfg.actions.kind = ActionKind::Tello;
+        let header = model::read_header(checkpoint)?;
+        if header.actions != 3 {
+            bail!(
+                "{} has {} actions; the Tello flies the 3-action network (train it with --set actions.kind=tello)",
+                checkpoint.display(),
+                header.actions
+            );
+        }
+        let spec = NetSpec::from_config(&cfg)?;
+        let device = model::device_for(&cfg.model.backend)?;
+        let (net, _) = model::load(checkpoint, &spec, &device)?;
+        let mut rl = cfg.rl.clone();
+        rl.wait_before_train = cfg.finetune.wait_before_train;
+        rl.epsilon_saturation = cfg.finetune.epsilon_saturation;
+        let learner = Learner::new(net, spec.clone(), tt, &rl, &device)?;
+        Ok(TelloPolicy {
+            cfg,
+            spec,
+            rl,
+            learner,
+        })
+    }
+}
+
 pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     interrupt::install_for_flight();
-    // The drone has the Tello's three moves whatever the preset's simulator actions are.
-    let mut cfg = cfg.clone();
-    cfg.actions.kind = ActionKind::Tello;
+    let tt = args.train_type.unwrap_or(TrainType::E2e);
+    let TelloPolicy {
+        cfg,
+        spec,
+        rl,
+        learner,
+    } = TelloPolicy::load(cfg, args.checkpoint, tt)?;
     let cfg = &cfg;
     std::fs::create_dir_all(args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     std::fs::write(args.out.join("config.toml"), cfg.to_toml()?)?;
-    let header = model::read_header(args.checkpoint)?;
-    if header.actions != 3 {
-        bail!(
-            "{} has {} actions; the Tello flies the 3-action network (train it with --set actions.kind=tello)",
-            args.checkpoint.display(),
-            header.actions
-        );
-    }
-    let spec = NetSpec::from_config(cfg)?;
-    let device = model::device_for(&cfg.model.backend)?;
-    let (net, _) = model::load(args.checkpoint, &spec, &device)?;
-    let mut rl = cfg.rl.clone();
-    rl.wait_before_train = cfg.finetune.wait_before_train;
-    rl.epsilon_saturation = cfg.finetune.epsilon_saturation;
-    let tt = args.train_type.unwrap_or(TrainType::E2e);
-    let learner = Learner::new(net, spec.clone(), tt, &rl, &device)?;
     let mut keys: Box<dyn KeySource> = match args.keys {
         Some(script) => Box::new(ScriptedKeys::parse(script)?),
         None => match TerminalKeys::open() {
@@ -156,6 +189,13 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     let mut env = TelloEnv::new(cfg, &tello, &video, (w as u32, h as u32))?;
     let mut trainer = Trainer::new(learner, &rl, &env, cfg.seed)?;
     trainer.learn = args.train_type.is_some();
+    let info = DatasetInfo {
+        format: 1,
+        width: w as u32,
+        height: h as u32,
+        actions: 3,
+    };
+    let mut dataset = Recorder::create(args.out, &info, env.observation(0))?;
     let mut air = Airborne::take_off(&tello)?;
     tracing::info!("airborne; battery {battery:?}");
     let mut display = Display::new(args.out.join("live.png"));
@@ -194,6 +234,21 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
                 panic!("injected panic at step {}", trainer.step);
             }
             let report = trainer.step_with(&mut env, &[expert])?;
+            if let (Some(&action), Some(step)) = (report.actions.first(), env.last_step()) {
+                let rec = StepRecord {
+                    step: trainer.step,
+                    action,
+                    expert: expert.is_some(),
+                    reward: step.reward,
+                    done: step.done,
+                    crash: env.last_crash,
+                    distance_m: step.distance_m,
+                    episode_m: step.episode_m,
+                    t_s: air.since.elapsed().as_secs_f64(),
+                    state: tello.state().as_ref().map(StateRecord::from),
+                };
+                dataset.step(&rec, env.observation(0))?;
+            }
             last_action = report.actions.first().copied();
             loss = report.loss.or(loss);
             for e in &report.episodes {
@@ -262,10 +317,45 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
         landed,
         expert_steps: trainer.replay.pinned(),
         crashes: env.crashes,
+        transitions: trainer.replay.len(),
+        replay_digest: trainer.replay.digest(),
         checkpoint,
     };
     write_flights(args.out, &summary)?;
     Ok(summary)
+}
+
+/// One line of `flights.csv`: an episode's safe flight and whether a crash ended it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightLine {
+    pub safe_flight_m: f32,
+    pub crashed: bool,
+}
+
+/// The episodes of `dir/flights.csv`, as [`fly`] writes them.
+pub fn read_flights(dir: &Path) -> Result<Vec<FlightLine>> {
+    let p = dir.join("flights.csv");
+    let text =
+        std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display()))?;
+    let mut out = vec![];
+    for (k, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let parsed = match f.as_slice() {
+            [_, d, by] => d.parse::<f32>().ok().map(|d| FlightLine {
+                safe_flight_m: d,
+                crashed: *by == "crash",
+            }),
+            _ => None,
+        };
+        out.push(parsed.with_context(|| {
+            format!(
+                "{}:{}: {line:?} is not episode,safe_flight_m,ended_by",
+                p.display(),
+                k + 1
+            )
+        })?);
+    }
+    Ok(out)
 }
 
 fn write_flights(out: &Path, s: &FlightSummary) -> Result<()> {

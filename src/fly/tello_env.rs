@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 
+use super::dataset::CrashKind;
 use crate::config::Config;
 use crate::env::{resize_rgb, Environment, Step};
 use crate::tello::{Answer, Command, MoveOutcome, Tello, VideoFrame, VideoReceiver};
@@ -33,6 +34,9 @@ pub struct TelloEnv<'a> {
     grounded: bool,
     /// Crashes the drone showed (not the operator's marks).
     pub crashes: usize,
+    /// How the last step's episode ended, if it did.
+    pub last_crash: Option<CrashKind>,
+    last: Option<Step>,
     /// The full-size frame behind the current observation (for the display).
     pub frame: Arc<VideoFrame>,
     /// Distance flown in this flight, all episodes.
@@ -77,6 +81,8 @@ impl<'a> TelloEnv<'a> {
             crash_marked: false,
             grounded: false,
             crashes: 0,
+            last_crash: None,
+            last: None,
             frame: frame.clone(),
             flown_m: 0.0,
         };
@@ -87,6 +93,11 @@ impl<'a> TelloEnv<'a> {
     /// The operator saw a crash coming: the next step ends the episode in the current state.
     pub fn mark_crash(&mut self) {
         self.crash_marked = true;
+    }
+
+    /// The outcome of the last step, when it completed.
+    pub fn last_step(&self) -> Option<Step> {
+        self.last
     }
 
     /// A crash left the drone on the floor and it is not to take off again.
@@ -188,8 +199,20 @@ impl Environment for TelloEnv<'_> {
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<Vec<Step>> {
+        self.last = None;
+        let step = self.fly_step(actions)?;
+        self.last = Some(step);
+        Ok(vec![step])
+    }
+}
+
+impl TelloEnv<'_> {
+    /// One move (or the operator's crash mark) and its outcome.
+    fn fly_step(&mut self, actions: &[usize]) -> Result<Step> {
+        self.last_crash = None;
         if std::mem::take(&mut self.crash_marked) {
-            return Ok(vec![self.crash()?]);
+            self.last_crash = Some(CrashKind::Marked);
+            return self.crash();
         }
         let (cmd, reward, metres) = match actions.first() {
             Some(0) => (
@@ -206,17 +229,18 @@ impl Environment for TelloEnv<'_> {
             .fly_move(cmd)
             .with_context(|| format!("flying {cmd}"))?;
         if self.crashed(&o) {
-            return Ok(vec![self.crash()?]);
+            self.last_crash = Some(CrashKind::Hit);
+            return self.crash();
         }
         self.refresh(Instant::now())?;
         self.episode_m += metres;
         self.flown_m += metres;
-        Ok(vec![Step {
+        Ok(Step {
             reward,
             done: false,
             crash: None,
             distance_m: metres,
             episode_m: self.episode_m,
-        }])
+        })
     }
 }

@@ -274,6 +274,29 @@ impl Replay {
         target
     }
 
+    /// A fingerprint of what is stored: every transition in slot order with its frames'
+    /// bytes, action, reward, end and pinning (not the priorities, which training moves).
+    /// Two replays filled by the same pushes have the same digest.
+    pub fn digest(&self) -> u64 {
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        let mut eat = |bytes: &[u8]| {
+            for &b in bytes {
+                h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+            }
+        };
+        for (slot, t) in self.transitions.iter().enumerate() {
+            eat(&[(slot < self.pinned) as u8]);
+            eat(self.frame(t.state));
+            eat(&t.action.to_le_bytes());
+            eat(&t.reward.to_bits().to_le_bytes());
+            match t.next {
+                Some(n) => eat(self.frame(n)),
+                None => eat(b"end"),
+            }
+        }
+        h
+    }
+
     pub fn transition(&self, slot: usize) -> Transition {
         self.transitions[slot]
     }

@@ -202,14 +202,55 @@ impl Trainer {
                 }
             })
             .collect();
-        let steps = env.step(&actions)?;
+        let pinned: Vec<bool> = (0..k)
+            .map(|i| expert.get(i).copied().flatten().is_some())
+            .collect();
+        let mut report = self.store_step(env, &actions, &pinned, self.learn)?;
+        report.greedy = greedy;
+        if self.learn
+            && self.step >= self.cfg.wait_before_train
+            && self.replay.len() >= self.cfg.batch
+        {
+            if self.step.is_multiple_of(self.cfg.train_every) {
+                let stats = self.train_once()?;
+                report.loss = Some(stats.loss);
+                report.aux_loss = stats.aux_loss;
+            }
+            if self.step.is_multiple_of(self.cfg.target_every) {
+                self.learner.sync_target();
+            }
+        }
+        Ok(report)
+    }
+
+    /// A step whose actions were already flown (a recorded flight replayed through its
+    /// environment): stored exactly as [`Trainer::step_with`] stores it (`pinned`: the
+    /// operator's), with no training.
+    pub fn step_recorded(
+        &mut self,
+        env: &mut dyn Environment,
+        actions: &[usize],
+        pinned: &[bool],
+    ) -> Result<StepReport> {
+        self.store_step(env, actions, pinned, true)
+    }
+
+    /// Steps `env` with `actions` and (when `store`) keeps the transitions.
+    fn store_step(
+        &mut self,
+        env: &mut dyn Environment,
+        actions: &[usize],
+        pinned: &[bool],
+        store: bool,
+    ) -> Result<StepReport> {
+        let k = env.num_envs();
+        let steps = env.step(actions)?;
         let frames: Vec<&[u8]> = (0..k).map(|i| env.observation(i)).collect();
         let ev = self.learner.evaluate(&frames)?;
         let d = self.learner.feature_dim();
         let depth = self.depth_targets(env)?;
         let mut report = StepReport {
-            actions: actions.clone(),
-            greedy,
+            actions: actions.to_vec(),
             ..Default::default()
         };
         for i in 0..k {
@@ -219,14 +260,14 @@ impl Trainer {
                 depth.as_ref().map(|t| t[i].as_slice()),
             );
             let s = steps[i];
-            if self.learn {
+            if store {
                 let t = Transition {
                     state: self.current[i],
                     action: actions[i] as u16,
                     reward: s.reward,
                     next: (!s.done).then_some(next),
                 };
-                if expert.get(i).copied().flatten().is_some() {
+                if pinned.get(i).copied().unwrap_or(false) {
                     self.replay.push_pinned(t);
                 } else {
                     self.replay.push(t);
@@ -252,19 +293,6 @@ impl Trainer {
         }
         self.current_q = ev.q;
         self.step += 1;
-        if self.learn
-            && self.step >= self.cfg.wait_before_train
-            && self.replay.len() >= self.cfg.batch
-        {
-            if self.step % self.cfg.train_every == 0 {
-                let stats = self.train_once()?;
-                report.loss = Some(stats.loss);
-                report.aux_loss = stats.aux_loss;
-            }
-            if self.step % self.cfg.target_every == 0 {
-                self.learner.sync_target();
-            }
-        }
         Ok(report)
     }
 
