@@ -373,6 +373,10 @@ pub struct LibraryConfig {
     /// families meta training never saw); absent: as each file says.
     #[serde(default)]
     pub unseen_fraction: Option<f32>,
+    /// Domain randomisation of textures: every meta world is also built with this many
+    /// re-drawn texture layouts (pool textures only), and each episode sees one of them.
+    #[serde(default)]
+    pub texture_variants: usize,
 }
 
 /// A preset with `base = "NAME"` is that built-in preset with its own keys laid over it, so a

@@ -170,8 +170,9 @@ fn vectorised_step_equals_k_single_steps() {
     vectorised_equals_singles(&cfg_cpu());
 }
 
-/// The sensor of every drone draws from its own stream: with every effect on, drone k of a
-/// K-drone env still sees exactly what a 1-drone env with `agent_base = k` sees.
+/// The sensor and the texture layouts of every drone draw from its own streams: with every
+/// effect on, drone k of a K-drone env still sees exactly what a 1-drone env with
+/// `agent_base = k` sees.
 #[test]
 fn vectorised_step_equals_k_single_steps_through_the_sensor() {
     let cfg = Config::load(
@@ -186,6 +187,7 @@ fn vectorised_step_equals_k_single_steps_through_the_sensor() {
             "sensor.h264_kbps=3000".into(),
             "sensor.stream_width=96".into(),
             "sensor.stream_height=72".into(),
+            "library.texture_variants=3".into(),
         ],
     )
     .unwrap();
@@ -447,4 +449,37 @@ fn unseen_textures_can_be_forced_on_the_test_environments() {
         first(&unseen, "gt"),
         "gt is a meta environment"
     );
+}
+
+/// Texture randomisation re-textures the meta worlds episode by episode without moving a drone.
+#[test]
+fn texture_variants_change_what_meta_drones_see_not_where_they_fly() {
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let plain = cfg_cpu();
+    let mut varied = plain.clone();
+    varied.library.texture_variants = 3;
+    let build = |c: &Config| {
+        SimEnvBuilder::new(c, &lib, &["gt"])
+            .unwrap()
+            .agents(2)
+            .build()
+            .unwrap()
+    };
+    let (mut a, mut b) = (build(&plain), build(&varied));
+    let mut differ = 0;
+    for t in 0..60 {
+        let actions = [(t * 3) % 25, (t * 11 + 5) % 25];
+        let (sa, sb) = (a.step(&actions).unwrap(), b.step(&actions).unwrap());
+        for (x, y) in sa.iter().zip(&sb) {
+            assert_eq!(
+                (x.distance_m, x.done, x.crash),
+                (y.distance_m, y.done, y.crash)
+            );
+        }
+        for i in 0..2 {
+            differ += (mismatch(a.observation(i), b.observation(i), 8) > 0.05) as usize;
+        }
+    }
+    assert!(differ > 0, "no drone ever saw another texture layout");
+    assert!(differ < 120, "some episodes keep the file's own textures");
 }

@@ -138,6 +138,8 @@ struct RoundTrip {
     encoder: Encoder,
     decoder: Decoder,
     bitstream: Vec<u8>,
+    /// The last picture decoded: what a receiver shows if a frame yields no picture.
+    shown: Vec<u8>,
 }
 
 impl RoundTrip {
@@ -147,6 +149,10 @@ impl RoundTrip {
             .rate_control_mode(RateControlMode::Bitrate)
             .bitrate(BitRate::from_bps(bps.max(8000.0) as u32))
             .max_frame_rate(FrameRate::from_hz(TELLO_FPS))
+            // Never skip: a skipped frame would leave the drone a whole move behind, while the
+            // real one decodes the newest of ~30 frames after a move. Without skipping
+            // openh264 warns once (on stderr, before its log level can be set) that it cannot
+            // guarantee the bitrate; it still steers its quantiser towards it.
             .skip_frames(false)
             // One thread: the same frames always encode to the same bits.
             .num_threads(1)
@@ -156,26 +162,38 @@ impl RoundTrip {
                 .context("cannot start the H.264 encoder")?,
             decoder: Decoder::new().context("cannot start the H.264 decoder")?,
             bitstream: Vec::with_capacity(1 << 16),
+            shown: vec![],
         })
     }
 
-    /// `rgb` encoded and decoded in place.
+    /// `rgb` encoded and decoded in place; a frame that yields no picture shows the last one
+    /// decoded (or, at a stream's start, passes as it is).
     fn pass(&mut self, rgb: &mut [u8], (w, h): (u32, u32)) -> Result<()> {
         let yuv = YUVBuffer::from_rgb8_source(RgbSliceU8::new(rgb, (w as usize, h as usize)));
         let encoded = self.encoder.encode(&yuv).context("encoding a frame")?;
         self.bitstream.clear();
         encoded.write_vec(&mut self.bitstream);
-        let decoded = self
-            .decoder
-            .decode(&self.bitstream)
-            .context("decoding a frame")?
-            .context("the decoder held a frame back")?;
-        ensure!(
-            decoded.dimensions() == (w as usize, h as usize),
-            "decoded {:?}, not {w}x{h}",
-            decoded.dimensions()
-        );
-        decoded.write_rgb8(rgb);
+        let decoded = if self.bitstream.is_empty() {
+            None
+        } else {
+            self.decoder
+                .decode(&self.bitstream)
+                .context("decoding a frame")?
+        };
+        match decoded {
+            Some(d) => {
+                ensure!(
+                    d.dimensions() == (w as usize, h as usize),
+                    "decoded {:?}, not {w}x{h}",
+                    d.dimensions()
+                );
+                d.write_rgb8(rgb);
+                self.shown.clear();
+                self.shown.extend_from_slice(rgb);
+            }
+            None if self.shown.len() == rgb.len() => rgb.copy_from_slice(&self.shown),
+            None => {}
+        }
         Ok(())
     }
 }
@@ -267,6 +285,7 @@ impl Sensor {
         l.previous.clear();
         if let Some(codec) = l.codec.as_mut() {
             codec.encoder.force_intra_frame();
+            codec.shown.clear();
         }
     }
 

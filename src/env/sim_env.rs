@@ -26,11 +26,17 @@ struct Agent {
     pose: DronePose,
     episode_m: f32,
     rng: StdRng,
+    /// Which of the world's texture layouts this episode sees, drawn from its own stream (so
+    /// texture randomisation never changes where a drone flies).
+    variant: usize,
+    texture_rng: StdRng,
 }
 
 struct Place {
     world: Arc<World>,
-    scene: SceneId,
+    /// The world as its file textures it, then `library.texture_variants` re-drawn layouts
+    /// (meta worlds only; the same geometry and colliders).
+    scenes: Vec<SceneId>,
     /// The poses an ended episode resets to: the listed starts, plus any added ones.
     starts: Vec<DronePose>,
     /// Centres of the plan's free cells at flight altitude (where extra start poses are drawn).
@@ -56,6 +62,9 @@ pub struct SimEnv {
     /// A stream-size depth image on the input grid, for the reward.
     depth_in: Vec<f32>,
 }
+
+/// Keeps the texture draws apart from the action noise of the same drone.
+const TEXTURE_STREAM: u64 = 0x7E57_0000_7E57_0000;
 
 /// Drone `k`'s own noise stream under a seed: drones never share draws.
 fn drone_rng(seed: u64, k: usize) -> StdRng {
@@ -152,7 +161,16 @@ impl<'a> SimEnvBuilder<'a> {
                 }
                 _ => Arc::new(World::build(spec, &textures)),
             };
-            let scene = renderer.add_scene(world.clone())?;
+            let mut scenes = vec![renderer.add_scene(world.clone())?];
+            if spec.role == Role::Meta {
+                for v in 1..=cfg.library.texture_variants {
+                    let mut variant = (*spec).clone();
+                    variant.texture_seed = spec.texture_seed
+                        ^ cfg.seed.rotate_left(17)
+                        ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+                    scenes.push(renderer.add_scene(Arc::new(World::build(&variant, &textures)))?);
+                }
+            }
             let starts: Vec<DronePose> = spec
                 .starts
                 .iter()
@@ -163,12 +181,17 @@ impl<'a> SimEnvBuilder<'a> {
                 .collect();
             let agents = (0..self.agents)
                 .map(|k| {
-                    let mut rng = drone_rng(cfg.seed ^ ((w as u64 + 1) << 40), self.agent_base + k);
+                    let world_seed = cfg.seed ^ ((w as u64 + 1) << 40);
+                    let mut rng = drone_rng(world_seed, self.agent_base + k);
                     let pose = starts[rng.random_range(0..starts.len())];
+                    let mut texture_rng =
+                        drone_rng(world_seed ^ TEXTURE_STREAM, self.agent_base + k);
                     Agent {
                         pose,
                         episode_m: 0.0,
                         rng,
+                        variant: texture_rng.random_range(0..scenes.len()),
+                        texture_rng,
                     }
                 })
                 .collect();
@@ -178,7 +201,7 @@ impl<'a> SimEnvBuilder<'a> {
                 .collect();
             places.push(Place {
                 world,
-                scene,
+                scenes,
                 starts,
                 free,
                 agents,
@@ -188,7 +211,14 @@ impl<'a> SimEnvBuilder<'a> {
             places,
             current: 0,
             renderer,
-            frames: vec![],
+            frames: (0..self.agents)
+                .map(|_| Frame {
+                    width: 0,
+                    height: 0,
+                    rgb: vec![],
+                    depth: vec![],
+                })
+                .collect(),
             spare: vec![],
             actions: ActionSpace::from_config(&cfg.actions, &cfg.camera),
             reward: cfg.reward.clone(),
@@ -213,10 +243,30 @@ impl SimEnv {
     }
 
     fn render_current(&mut self) -> Result<()> {
+        let all: Vec<usize> = (0..self.place().agents.len()).collect();
+        self.render_drones(&all)
+    }
+
+    /// Renders drones `which` of the current world into their frames, one batch per texture
+    /// layout they see, and passes them through the sensor.
+    fn render_drones(&mut self, which: &[usize]) -> Result<()> {
         let p = &self.places[self.current];
-        let poses: Vec<DronePose> = p.agents.iter().map(|a| a.pose).collect();
-        self.renderer.render(p.scene, &poses, &mut self.frames)?;
-        self.sense(0..poses.len())
+        let mut variants: Vec<usize> = which.iter().map(|&i| p.agents[i].variant).collect();
+        variants.sort_unstable();
+        variants.dedup();
+        for v in variants {
+            let group: Vec<usize> = which
+                .iter()
+                .copied()
+                .filter(|&i| p.agents[i].variant == v)
+                .collect();
+            let poses: Vec<DronePose> = group.iter().map(|&i| p.agents[i].pose).collect();
+            self.renderer.render(p.scenes[v], &poses, &mut self.spare)?;
+            for (j, &i) in group.iter().enumerate() {
+                std::mem::swap(&mut self.frames[i], &mut self.spare[j]);
+            }
+        }
+        self.sense(which.iter().copied())
     }
 
     /// Drones `which` see their new frames through the sensor.
@@ -229,11 +279,14 @@ impl SimEnv {
         Ok(())
     }
 
-    /// Drone `i` starts an episode: new sensor settings.
+    /// Drone `i` starts an episode: new sensor settings and texture layout.
     fn new_episode(&mut self, i: usize) {
         if let Some(s) = self.sensor.as_mut() {
             s.new_episode(i);
         }
+        let p = &mut self.places[self.current];
+        let a = &mut p.agents[i];
+        a.variant = a.texture_rng.random_range(0..p.scenes.len());
     }
 
     pub fn world_count(&self) -> usize {
@@ -361,7 +414,7 @@ impl SimEnv {
             {
                 continue;
             }
-            renderer.render(p.scene, &[pose], &mut frame)?;
+            renderer.render(p.scenes[0], &[pose], &mut frame)?;
             let c = centre_depth(&frame[0].depth, w as usize, h as usize, reward, scratch);
             if c >= 0.1 {
                 poses.push(pose);
@@ -501,13 +554,7 @@ impl Environment for SimEnv {
             for &i in &ended {
                 self.reset_agent(i);
             }
-            let p = &self.places[self.current];
-            let poses: Vec<DronePose> = ended.iter().map(|&i| p.agents[i].pose).collect();
-            self.renderer.render(p.scene, &poses, &mut self.spare)?;
-            for (j, &i) in ended.iter().enumerate() {
-                std::mem::swap(&mut self.frames[i], &mut self.spare[j]);
-            }
-            self.sense(ended)?;
+            self.render_drones(&ended)?;
         }
         Ok(steps)
     }

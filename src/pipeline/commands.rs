@@ -36,6 +36,26 @@ pub fn run_or_reuse(cfg: &Config, out: &Path, phase: Phase) -> Result<RunState> 
     run_phase(cfg, out, &phase)
 }
 
+/// A policy for the Tello's moves trained behind another camera flies the drone on pictures
+/// it never saw: say so (the `tello` preset has the drone's camera).
+fn warn_if_not_the_tello_camera(cfg: &Config) -> Result<()> {
+    if cfg.actions.kind != crate::config::ActionKind::Tello {
+        return Ok(());
+    }
+    let tello = Config::load("tello", &[])?.camera;
+    let c = &cfg.camera;
+    if (c.fov_h_deg, c.fov_v_deg) != (tello.fov_h_deg, tello.fov_v_deg) {
+        tracing::warn!(
+            "actions.kind = \"tello\" with a {} x {} degree camera; the Tello's is {} x {} (--config tello, or --set camera.fov_h_deg/fov_v_deg)",
+            c.fov_h_deg,
+            c.fov_v_deg,
+            tello.fov_h_deg,
+            tello.fov_v_deg
+        );
+    }
+    Ok(())
+}
+
 pub fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
     Phase {
         name: "meta".into(),
@@ -56,6 +76,7 @@ pub fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
 }
 
 pub fn train_meta(cfg: &Config, out: &Path, resume: bool) -> Result<RunState> {
+    warn_if_not_the_tello_camera(cfg)?;
     let lib = Library::load(&cfg.library.env_dirs)?;
     run_phase(cfg, out, &meta_phase(cfg, &lib, resume))
 }
