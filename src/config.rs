@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 
 /// Presets compiled into the binary, so `navrl` works from any directory.
@@ -38,7 +38,7 @@ pub struct Config {
     pub fly: FlyConfig,
     /// What a real camera adds to the simulator's frames (off: the paper's clean frames).
     #[serde(default)]
-    pub sensor: crate::env::SensorConfig,
+    pub sensor: SensorConfig,
 }
 
 /// Flying a policy on a DJI Tello (`navrl fly --tello`). The moves are `actions.tello_*`.
@@ -360,6 +360,92 @@ impl std::str::FromStr for ActionVariant {
             "rotated" => Ok(Self::Rotated),
             _ => bail!("unknown action variant {s:?} (expected normal, dilated or rotated)"),
         }
+    }
+}
+
+/// The `[sensor]` section: what a real camera adds to the simulator's frames (`env::Sensor`);
+/// everything off by default (the paper's clean frames).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorConfig {
+    /// Light level: each episode's frames are scaled by a gain in [1 - light, 1 + light].
+    pub light: f32,
+    /// Colour tint: each channel's gain is drawn in [1 - tint, 1 + tint] per episode.
+    pub tint: f32,
+    /// Exposure: a gamma drawn per episode in [1 / (1 + exposure), 1 + exposure].
+    pub exposure: f32,
+    /// Motion blur: each frame is blended with the drone's previous one, its weight drawn
+    /// per episode in [0, blur].
+    pub blur: f32,
+    /// Sensor noise: Gaussian, standard deviation in 8-bit levels, per pixel and frame.
+    pub noise: f32,
+    /// The Tello's H.264 stream bitrate in kbit/s at 960x720 and 30 frames/s (0: no round
+    /// trip); scaled to `stream_width` x `stream_height`.
+    pub h264_kbps: u32,
+    /// With the round trip, frames are rendered at this size (the stream's 4:3), encoded,
+    /// decoded and resized to the network's input as `navrl fly` resizes the drone's frames.
+    pub stream_width: u32,
+    pub stream_height: u32,
+}
+
+impl Default for SensorConfig {
+    fn default() -> Self {
+        SensorConfig {
+            light: 0.0,
+            tint: 0.0,
+            exposure: 0.0,
+            blur: 0.0,
+            noise: 0.0,
+            h264_kbps: 0,
+            stream_width: 320,
+            stream_height: 240,
+        }
+    }
+}
+
+impl SensorConfig {
+    /// Whether frames pass through the sensor at all.
+    pub fn active(&self) -> bool {
+        self.h264_kbps > 0
+            || [self.light, self.tint, self.exposure, self.blur, self.noise]
+                .iter()
+                .any(|&v| v > 0.0)
+    }
+
+    /// The size frames are rendered at: the stream's with the round trip, else the input's.
+    pub fn render_size(&self, input: (u32, u32)) -> (u32, u32) {
+        if self.h264_kbps > 0 {
+            (self.stream_width, self.stream_height)
+        } else {
+            input
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        for (k, v, hi) in [
+            ("light", self.light, 1.0),
+            ("tint", self.tint, 1.0),
+            ("exposure", self.exposure, 4.0),
+            ("blur", self.blur, 0.95),
+            ("noise", self.noise, 128.0),
+        ] {
+            ensure!(
+                (0.0..=hi).contains(&v),
+                "sensor.{k} = {v} is outside 0..={hi}"
+            );
+        }
+        if self.h264_kbps > 0 {
+            ensure!(
+                self.stream_width >= 16
+                    && self.stream_height >= 16
+                    && self.stream_width.is_multiple_of(2)
+                    && self.stream_height.is_multiple_of(2),
+                "sensor.stream_width x stream_height = {}x{} must be even and at least 16x16 for H.264",
+                self.stream_width,
+                self.stream_height
+            );
+        }
+        Ok(())
     }
 }
 
