@@ -119,6 +119,8 @@ struct Lens {
     rng: StdRng,
     gain: [f32; 3],
     gamma: f32,
+    /// This episode's light, tint and exposure per channel and 8-bit level.
+    tone: Vec<[f32; 3]>,
     blur: f32,
     previous: Vec<f32>,
     codec: Option<RoundTrip>,
@@ -155,6 +157,7 @@ impl Sensor {
                 rng: StdRng::seed_from_u64(s),
                 gain: [1.0; 3],
                 gamma: 1.0,
+                tone: vec![],
                 blur: 0.0,
                 previous: vec![],
                 codec,
@@ -193,6 +196,13 @@ impl Sensor {
         ];
         let e = around(c.exposure);
         l.gamma = if e < 1.0 { 1.0 / (2.0 - e) } else { e };
+        let (gain, gamma) = (l.gain, l.gamma);
+        l.tone = (0..256)
+            .map(|v| {
+                let x = (v as f32 / 255.0).powf(gamma);
+                gain.map(|g| (x * g).clamp(0.0, 1.0) * 255.0)
+            })
+            .collect();
         l.blur = if c.blur > 0.0 {
             l.rng.random_range(0.0..=c.blur)
         } else {
@@ -215,14 +225,28 @@ impl Sensor {
             render.0,
             render.1
         );
-        let noise = self.cfg.noise;
+        let c = &self.cfg;
+        let noise = c.noise;
         let l = &mut self.lenses[i];
+        if [c.light, c.tint, c.exposure, c.blur, c.noise]
+            .iter()
+            .all(|&v| v == 0.0)
+        {
+            // The round trip alone: no pass over the pixels in floats.
+            let mut bytes = rgb.to_vec();
+            if let Some(codec) = l.codec.as_mut() {
+                codec.pass(&mut bytes, render)?;
+            }
+            *out = resize_rgb(&bytes, render, input)?;
+            return Ok(());
+        }
         let f = &mut self.scratch;
         f.clear();
-        f.extend(rgb.iter().enumerate().map(|(k, &v)| {
-            let x = (v as f32 / 255.0).powf(l.gamma) * l.gain[k % 3];
-            x.clamp(0.0, 1.0) * 255.0
-        }));
+        f.extend(
+            rgb.iter()
+                .enumerate()
+                .map(|(k, &v)| l.tone[v as usize][k % 3]),
+        );
         if l.blur > 0.0 && l.previous.len() == f.len() {
             for (x, p) in f.iter_mut().zip(&l.previous) {
                 *x = (1.0 - l.blur) * *x + l.blur * p;
