@@ -1,6 +1,6 @@
 //! navrl: deep-RL indoor drone navigation with transfer learning.
 //!
-//! Data flows one way: [`config`] → [`sim`] → [`render`] → [`env`] → learning → [`pipeline`].
+//! Data flows one way: [`config`] → [`sim`] → [`render`] → [`env`](mod@env) → learning → [`pipeline`].
 //! See ARCHITECTURE.md for what each module owns and may use.
 
 pub mod config;

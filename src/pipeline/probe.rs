@@ -47,7 +47,7 @@ impl Probe {
 
     /// Whether the weights at `step` are due for a probe (`finished`: the phase's last step).
     pub fn due(&self, step: u64, finished: bool) -> bool {
-        self.last != Some(step) && (step % self.every == 0 || finished)
+        self.last != Some(step) && (step.is_multiple_of(self.every) || finished)
     }
 
     /// Mean distance `model` flies from the validation poses (each flight capped), with the

@@ -116,11 +116,8 @@ fn initial_model(
 }
 
 fn world_at(step: u64, switch_every: u64, worlds: usize) -> usize {
-    if switch_every == 0 {
-        0
-    } else {
-        ((step / switch_every) as usize) % worlds
-    }
+    step.checked_div(switch_every)
+        .map_or(0, |k| (k as usize) % worlds)
 }
 
 /// Runs (or resumes) a phase into `out`; returns its final state.
