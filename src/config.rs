@@ -406,10 +406,14 @@ impl Default for SensorConfig {
 impl SensorConfig {
     /// Whether frames pass through the sensor at all.
     pub fn active(&self) -> bool {
-        self.h264_kbps > 0
-            || [self.light, self.tint, self.exposure, self.blur, self.noise]
-                .iter()
-                .any(|&v| v > 0.0)
+        self.h264_kbps > 0 || self.photometric()
+    }
+
+    /// Whether light, tint, exposure, blur or noise is on (a pass over the pixels).
+    pub fn photometric(&self) -> bool {
+        [self.light, self.tint, self.exposure, self.blur, self.noise]
+            .iter()
+            .any(|&v| v > 0.0)
     }
 
     /// The size frames are rendered at: the stream's with the round trip, else the input's.

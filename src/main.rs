@@ -371,10 +371,13 @@ fn run(cli: Cli) -> Result<()> {
             record,
         } => {
             let (Some(run), Some(env)) = (run, env) else {
-                let (msf, std, crashes, open) = navrl::fly::from_flights::real_msf(&flights)?;
+                let (m, open) = navrl::fly::from_flights::real_msf(&flights)?;
                 println!(
-                    "real-hallway MSF over {} flights: {msf:.2} m (std {std:.2} m, {crashes} crash-ended episodes; {open} cut short by a landing, not counted)",
-                    flights.len()
+                    "real-hallway MSF over {} flights: {:.2} m (std {:.2} m, {} crash-ended episodes; {open} cut short by a landing, not counted)",
+                    flights.len(),
+                    m.mean,
+                    m.std,
+                    m.distances.len()
                 );
                 return Ok(());
             };

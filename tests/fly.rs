@@ -15,7 +15,7 @@ use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
 use navrl::tello::fake::{CollisionReply, FakeLog, FakeOptions, FakeTello};
 
 mod common;
-use common::{free_port, weights, WallAhead};
+use common::{free_port, moves, weights, WallAhead};
 
 /// The real drone's timeouts (the test preset's are shorter): no fault may wait them out.
 const REAL_TIMEOUTS: [&str; 4] = [
@@ -238,17 +238,11 @@ fn ctrl_c_during_a_flight_lands() {
     assert!(!l.flying);
 }
 
-#[test]
-fn a_drone_that_goes_silent_mid_flight_is_given_up_on_in_bounded_time() {
+/// `navrl fly` with the real drone's timeouts against an emulator with `opts`' fault.
+fn fly_through_fault(opts: FakeOptions) -> (tempfile::TempDir, FakeTello, String, Duration) {
     let tmp = tempfile::tempdir().unwrap();
     let ports = Ports::new();
-    let drone = fake(
-        &ports,
-        FakeOptions {
-            silent_after: Some(12),
-            ..Default::default()
-        },
-    );
+    let drone = fake(&ports, opts);
     let child = fly_cmd(tmp.path(), drone.addr, &ports, &REAL_TIMEOUTS)
         .spawn()
         .unwrap();
@@ -256,41 +250,37 @@ fn a_drone_that_goes_silent_mid_flight_is_given_up_on_in_bounded_time() {
     let log = text(&out);
     assert!(!out.status.success(), "a lost drone is a failure: {log}");
     assert!(log.contains("link lost"), "{log}");
-    assert!(log.contains("landing NOT confirmed"), "{log}");
     // Start-up, 12 commands, then the 1 s link timeout bounds every wait: not 8 s a try.
     assert!(took < Duration::from_secs(12), "gave up after {took:?}");
+    (tmp, drone, log, took)
+}
+
+#[test]
+fn a_drone_that_goes_silent_mid_flight_is_given_up_on_in_bounded_time() {
+    let (_tmp, _drone, log, _) = fly_through_fault(FakeOptions {
+        silent_after: Some(12),
+        ..Default::default()
+    });
+    assert!(log.contains("landing NOT confirmed"), "{log}");
 }
 
 #[test]
 fn a_one_way_fade_ends_the_flight_without_flying_a_move_twice() {
-    let tmp = tempfile::tempdir().unwrap();
-    let ports = Ports::new();
-    let drone = fake(
-        &ports,
-        FakeOptions {
-            fade_after: Some(12),
-            ..Default::default()
-        },
-    );
-    let child = fly_cmd(tmp.path(), drone.addr, &ports, &REAL_TIMEOUTS)
-        .spawn()
-        .unwrap();
-    let (out, took) = wait_bounded(child, Duration::from_secs(30));
-    let log = text(&out);
-    assert!(!out.status.success() && log.contains("link lost"), "{log}");
-    assert!(took < Duration::from_secs(12), "gave up after {took:?}");
+    let (tmp, drone, _, _) = fly_through_fault(FakeOptions {
+        fade_after: Some(12),
+        ..Default::default()
+    });
     let cmds = std::fs::read_to_string(tmp.path().join("fly/commands.log")).unwrap();
     let sent = ["> forward", "> cw", "> ccw"]
         .iter()
         .map(|m| cmds.matches(m).count())
         .sum::<usize>();
     let l = drone.log();
-    let flown = l
-        .executed
-        .iter()
-        .filter(|c| *c != "takeoff" && *c != "land")
-        .count();
-    assert_eq!(flown, sent, "every move sent once, flown once: {cmds}");
+    assert_eq!(
+        moves(&l.executed).len(),
+        sent,
+        "every move sent once, flown once: {cmds}"
+    );
     assert_eq!(l.executed.last().map(String::as_str), Some("land"), "{l:?}");
     assert!(!l.flying, "the fade still carried the landing to the drone");
 }
@@ -562,11 +552,7 @@ fn last2_fine_tuning_in_flight_keeps_the_frozen_layers_and_the_operators_steps()
     // 30% of the replies were lost, yet no move was flown twice: the emulator executed one
     // move per step, plus the turn away after each collision it reported.
     let l = drone.log();
-    let moves = l
-        .executed
-        .iter()
-        .filter(|c| *c != "takeoff" && *c != "land")
-        .count() as u64;
+    let moves = moves(&l.executed).len() as u64;
     assert!(
         moves >= s.steps && moves <= s.steps + l.collisions as u64,
         "{moves} moves for {} steps and {} collisions: {:?}",

@@ -10,6 +10,7 @@ use navrl::tello::fake::{CollisionReply, FakeOptions, FakeTello, FakeWorld, Flat
 use navrl::tello::{Answer, Command, LinkLost, Query, Reply, Tello, TelloConfig};
 
 mod common;
+use common::moves;
 
 /// A free loopback port for the client's state socket.
 fn free_port() -> std::net::SocketAddr {
@@ -53,11 +54,17 @@ fn connect_in(
 /// The real drone's 8-second move timeout: no test below may wait it out.
 const REAL_MOVE_TIMEOUT: Duration = Duration::from_secs(8);
 
-fn moves(executed: &[String]) -> Vec<&String> {
-    executed
-        .iter()
-        .filter(|c| *c != "takeoff" && *c != "land")
-        .collect()
+/// The emulator answering moves once flown, in `world`, and a client with the real drone's
+/// move timeout.
+fn connect_realtime(opts: FakeOptions, world: Box<dyn FakeWorld>) -> (FakeTello, Tello) {
+    connect_in(
+        FakeOptions {
+            realtime: true,
+            ..opts
+        },
+        world,
+        REAL_MOVE_TIMEOUT,
+    )
 }
 
 #[test]
@@ -245,14 +252,12 @@ fn a_stream_joined_midway_is_decoded_from_the_next_keyframe() {
 
 #[test]
 fn a_drone_that_goes_silent_mid_move_is_given_up_on_within_the_link_timeout() {
-    let (fake, tello) = connect_in(
+    let (fake, tello) = connect_realtime(
         FakeOptions {
             silent_after: Some(2),
-            realtime: true,
             ..Default::default()
         },
         Box::new(FlatWorld),
-        REAL_MOVE_TIMEOUT,
     );
     tello.send(Command::Takeoff).unwrap();
     let t0 = Instant::now();
@@ -280,14 +285,12 @@ fn a_drone_that_goes_silent_mid_move_is_given_up_on_within_the_link_timeout() {
 #[test]
 fn a_one_way_fade_never_flies_a_move_twice_and_still_lands() {
     // Commands 4 and later still reach the drone and execute, but nothing comes back.
-    let (fake, tello) = connect_in(
+    let (fake, tello) = connect_realtime(
         FakeOptions {
             fade_after: Some(3),
-            realtime: true,
             ..Default::default()
         },
         Box::new(FlatWorld),
-        REAL_MOVE_TIMEOUT,
     );
     tello.send(Command::Takeoff).unwrap();
     tello.send(Command::Forward(20)).unwrap();
@@ -315,16 +318,14 @@ fn a_one_way_fade_never_flies_a_move_twice_and_still_lands() {
 
 #[test]
 fn lost_replies_and_lost_commands_end_with_the_state_not_the_move_timeout() {
-    let (fake, tello) = connect_in(
+    let (fake, tello) = connect_realtime(
         FakeOptions {
             drop_replies: 0.4,
             drop_commands: 0.2,
-            realtime: true,
             seed: 11,
             ..Default::default()
         },
         Box::new(FlatWorld),
-        REAL_MOVE_TIMEOUT,
     );
     tello.send(Command::Takeoff).unwrap();
     let (mut lost, mut resent) = (0, 0);
@@ -367,15 +368,13 @@ fn collisions_are_crashes_whatever_the_drone_answers() {
         (CollisionReply::Silent, true),
     ] {
         let what = format!("{reply:?}, motors off: {motors_off}");
-        let (fake, tello) = connect_in(
+        let (fake, tello) = connect_realtime(
             FakeOptions {
                 collision_reply: reply,
                 hit_stops_motors: motors_off,
-                realtime: true,
                 ..Default::default()
             },
             Box::new(common::WallAhead),
-            REAL_MOVE_TIMEOUT,
         );
         tello.send(Command::Takeoff).unwrap();
         let free = tello.fly_move(Command::Cw(45)).unwrap();

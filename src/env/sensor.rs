@@ -117,8 +117,6 @@ impl RoundTrip {
 /// One drone's camera: its draws, this episode's settings, its previous frame, its stream.
 struct Lens {
     rng: StdRng,
-    gain: [f32; 3],
-    gamma: f32,
     /// This episode's light, tint and exposure per channel and 8-bit level.
     tone: Vec<[f32; 3]>,
     blur: f32,
@@ -155,8 +153,6 @@ impl Sensor {
                 .transpose()?;
             lenses.push(Lens {
                 rng: StdRng::seed_from_u64(s),
-                gain: [1.0; 3],
-                gamma: 1.0,
                 tone: vec![],
                 blur: 0.0,
                 previous: vec![],
@@ -189,14 +185,13 @@ impl Sensor {
             }
         };
         let level = around(c.light);
-        l.gain = [
+        let gain = [
             level * around(c.tint),
             level * around(c.tint),
             level * around(c.tint),
         ];
         let e = around(c.exposure);
-        l.gamma = if e < 1.0 { 1.0 / (2.0 - e) } else { e };
-        let (gain, gamma) = (l.gain, l.gamma);
+        let gamma = if e < 1.0 { 1.0 / (2.0 - e) } else { e };
         l.tone = (0..256)
             .map(|v| {
                 let x = (v as f32 / 255.0).powf(gamma);
@@ -225,47 +220,42 @@ impl Sensor {
             render.0,
             render.1
         );
-        let c = &self.cfg;
-        let noise = c.noise;
+        let (photometric, noise) = (self.cfg.photometric(), self.cfg.noise);
         let l = &mut self.lenses[i];
-        if [c.light, c.tint, c.exposure, c.blur, c.noise]
-            .iter()
-            .all(|&v| v == 0.0)
-        {
-            // The round trip alone: no pass over the pixels in floats.
-            let mut bytes = rgb.to_vec();
-            if let Some(codec) = l.codec.as_mut() {
-                codec.pass(&mut bytes, render)?;
+        let mut bytes = if photometric {
+            let f = &mut self.scratch;
+            f.clear();
+            f.extend(
+                rgb.iter()
+                    .enumerate()
+                    .map(|(k, &v)| l.tone[v as usize][k % 3]),
+            );
+            if l.blur > 0.0 {
+                if l.previous.len() == f.len() {
+                    for (x, p) in f.iter_mut().zip(&l.previous) {
+                        *x = (1.0 - l.blur) * *x + l.blur * p;
+                    }
+                }
+                l.previous.clone_from(f);
             }
-            *out = resize_rgb(&bytes, render, input)?;
-            return Ok(());
-        }
-        let f = &mut self.scratch;
-        f.clear();
-        f.extend(
-            rgb.iter()
-                .enumerate()
-                .map(|(k, &v)| l.tone[v as usize][k % 3]),
-        );
-        if l.blur > 0.0 && l.previous.len() == f.len() {
-            for (x, p) in f.iter_mut().zip(&l.previous) {
-                *x = (1.0 - l.blur) * *x + l.blur * p;
+            if noise > 0.0 {
+                f.iter()
+                    .map(|x| (x + noise * gaussian(&mut l.rng)).round().clamp(0.0, 255.0) as u8)
+                    .collect()
+            } else {
+                f.iter().map(|x| x.round() as u8).collect()
             }
-        }
-        l.previous.clone_from(f);
-        let mut bytes: Vec<u8> = if noise > 0.0 {
-            let mut out = Vec::with_capacity(f.len());
-            for x in f.iter() {
-                out.push((x + noise * gaussian(&mut l.rng)).round().clamp(0.0, 255.0) as u8);
-            }
-            out
         } else {
-            f.iter().map(|x| x.round() as u8).collect()
+            rgb.to_vec()
         };
         if let Some(codec) = l.codec.as_mut() {
             codec.pass(&mut bytes, render)?;
         }
-        *out = resize_rgb(&bytes, render, input)?;
+        *out = if render == input {
+            bytes
+        } else {
+            resize_rgb(&bytes, render, input)?
+        };
         Ok(())
     }
 }

@@ -251,17 +251,17 @@ impl SimEnv {
     /// layout they see, and passes them through the sensor.
     fn render_drones(&mut self, which: &[usize]) -> Result<()> {
         let p = &self.places[self.current];
-        let mut variants: Vec<usize> = which.iter().map(|&i| p.agents[i].variant).collect();
-        variants.sort_unstable();
-        variants.dedup();
-        for v in variants {
+        for (v, &scene) in p.scenes.iter().enumerate() {
             let group: Vec<usize> = which
                 .iter()
                 .copied()
                 .filter(|&i| p.agents[i].variant == v)
                 .collect();
+            if group.is_empty() {
+                continue;
+            }
             let poses: Vec<DronePose> = group.iter().map(|&i| p.agents[i].pose).collect();
-            self.renderer.render(p.scenes[v], &poses, &mut self.spare)?;
+            self.renderer.render(scene, &poses, &mut self.spare)?;
             for (j, &i) in group.iter().enumerate() {
                 std::mem::swap(&mut self.frames[i], &mut self.spare[j]);
             }

@@ -26,6 +26,18 @@ pub struct DatasetInfo {
     pub actions: usize,
 }
 
+impl DatasetInfo {
+    /// The header of a dataset of `width` x `height` frames, in this navrl's format.
+    pub fn new(width: u32, height: u32, actions: usize) -> DatasetInfo {
+        DatasetInfo {
+            format: FORMAT,
+            width,
+            height,
+            actions,
+        }
+    }
+}
+
 /// The drone's state when a step ended (None: no fresh state).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct StateRecord {

@@ -11,6 +11,7 @@ use super::dataset::RecordedFlight;
 use super::session::{read_flights, TelloPolicy};
 use crate::config::Config;
 use crate::model::{self, TrainType};
+use crate::pipeline::msf::MsfResult;
 use crate::pipeline::training;
 use crate::rl::Trainer;
 
@@ -97,10 +98,10 @@ pub fn finetune_from_flights(cfg: &Config, a: &FromFlightsArgs) -> Result<FromFl
     })
 }
 
-/// Real-hallway Mean Safe Flight: the mean safe flight of the crash-ended episodes of every
-/// flight's `flights.csv` (the episode a landing cut short does not count), its standard
-/// deviation, the crashes counted and the open episodes left out.
-pub fn real_msf(flights: &[PathBuf]) -> Result<(f32, f32, usize, usize)> {
+/// Real-hallway Mean Safe Flight: the safe flights of the crash-ended episodes of every
+/// flight's `flights.csv` (the episode a landing cut short does not count), and how many
+/// episodes were left out for that.
+pub fn real_msf(flights: &[PathBuf]) -> Result<(MsfResult, usize)> {
     let mut crashed = vec![];
     let mut open = 0;
     for dir in flights {
@@ -115,8 +116,6 @@ pub fn real_msf(flights: &[PathBuf]) -> Result<(f32, f32, usize, usize)> {
     if crashed.is_empty() {
         bail!("no crash-ended episode in these flights: Mean Safe Flight needs at least one");
     }
-    let n = crashed.len() as f32;
-    let mean = crashed.iter().sum::<f32>() / n;
-    let var = crashed.iter().map(|d| (d - mean).powi(2)).sum::<f32>() / n;
-    Ok((mean, var.sqrt(), crashed.len(), open))
+    let capped = vec![false; crashed.len()];
+    Ok((MsfResult::from(crashed, capped), open))
 }

@@ -189,12 +189,7 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     let mut env = TelloEnv::new(cfg, &tello, &video, (w as u32, h as u32))?;
     let mut trainer = Trainer::new(learner, &rl, &env, cfg.seed)?;
     trainer.learn = args.train_type.is_some();
-    let info = DatasetInfo {
-        format: 1,
-        width: w as u32,
-        height: h as u32,
-        actions: 3,
-    };
+    let info = DatasetInfo::new(w as u32, h as u32, 3);
     let mut dataset = Recorder::create(args.out, &info, env.observation(0))?;
     let mut air = Airborne::take_off(&tello)?;
     tracing::info!("airborne; battery {battery:?}");
@@ -234,14 +229,15 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
                 panic!("injected panic at step {}", trainer.step);
             }
             let report = trainer.step_with(&mut env, &[expert])?;
-            if let (Some(&action), Some(step)) = (report.actions.first(), env.last_step()) {
+            if let (Some(&action), Some((step, crash))) = (report.actions.first(), env.last_step())
+            {
                 let rec = StepRecord {
                     step: trainer.step,
                     action,
                     expert: expert.is_some(),
                     reward: step.reward,
                     done: step.done,
-                    crash: env.last_crash,
+                    crash,
                     distance_m: step.distance_m,
                     episode_m: step.episode_m,
                     t_s: air.since.elapsed().as_secs_f64(),

@@ -34,9 +34,8 @@ pub struct TelloEnv<'a> {
     grounded: bool,
     /// Crashes the drone showed (not the operator's marks).
     pub crashes: usize,
-    /// How the last step's episode ended, if it did.
-    pub last_crash: Option<CrashKind>,
-    last: Option<Step>,
+    /// The last step that completed, and what ended its episode if it ended.
+    last: Option<(Step, Option<CrashKind>)>,
     /// The full-size frame behind the current observation (for the display).
     pub frame: Arc<VideoFrame>,
     /// Distance flown in this flight, all episodes.
@@ -81,7 +80,6 @@ impl<'a> TelloEnv<'a> {
             crash_marked: false,
             grounded: false,
             crashes: 0,
-            last_crash: None,
             last: None,
             frame: frame.clone(),
             flown_m: 0.0,
@@ -96,7 +94,7 @@ impl<'a> TelloEnv<'a> {
     }
 
     /// The outcome of the last step, when it completed.
-    pub fn last_step(&self) -> Option<Step> {
+    pub fn last_step(&self) -> Option<(Step, Option<CrashKind>)> {
         self.last
     }
 
@@ -200,19 +198,17 @@ impl Environment for TelloEnv<'_> {
 
     fn step(&mut self, actions: &[usize]) -> Result<Vec<Step>> {
         self.last = None;
-        let step = self.fly_step(actions)?;
-        self.last = Some(step);
+        let (step, crash) = self.fly_step(actions)?;
+        self.last = Some((step, crash));
         Ok(vec![step])
     }
 }
 
 impl TelloEnv<'_> {
-    /// One move (or the operator's crash mark) and its outcome.
-    fn fly_step(&mut self, actions: &[usize]) -> Result<Step> {
-        self.last_crash = None;
+    /// One move (or the operator's crash mark), its outcome and what ended the episode.
+    fn fly_step(&mut self, actions: &[usize]) -> Result<(Step, Option<CrashKind>)> {
         if std::mem::take(&mut self.crash_marked) {
-            self.last_crash = Some(CrashKind::Marked);
-            return self.crash();
+            return Ok((self.crash()?, Some(CrashKind::Marked)));
         }
         let (cmd, reward, metres) = match actions.first() {
             Some(0) => (
@@ -229,18 +225,18 @@ impl TelloEnv<'_> {
             .fly_move(cmd)
             .with_context(|| format!("flying {cmd}"))?;
         if self.crashed(&o) {
-            self.last_crash = Some(CrashKind::Hit);
-            return self.crash();
+            return Ok((self.crash()?, Some(CrashKind::Hit)));
         }
         self.refresh(Instant::now())?;
         self.episode_m += metres;
         self.flown_m += metres;
-        Ok(Step {
+        let step = Step {
             reward,
             done: false,
             crash: None,
             distance_m: metres,
             episode_m: self.episode_m,
-        })
+        };
+        Ok((step, None))
     }
 }

@@ -26,7 +26,8 @@ pub struct MsfResult {
 }
 
 impl MsfResult {
-    fn from(distances: Vec<f32>, capped: Vec<bool>) -> Self {
+    /// Mean and (population) standard deviation of safe flights, one per start or episode.
+    pub fn from(distances: Vec<f32>, capped: Vec<bool>) -> Self {
         let n = distances.len().max(1) as f32;
         let mean = distances.iter().sum::<f32>() / n;
         let std = (distances

@@ -26,6 +26,14 @@ pub fn free_port() -> u16 {
         .port()
 }
 
+/// The moves an emulated drone executed: everything but takeoff and land.
+pub fn moves(executed: &[String]) -> Vec<&String> {
+    executed
+        .iter()
+        .filter(|c| *c != "takeoff" && *c != "land")
+        .collect()
+}
+
 /// An emulator world where every forward move hits a wall 10 cm ahead; turns and the other
 /// moves fly freely over the flat floor (whose picture it shows).
 pub struct WallAhead;
