@@ -7,7 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use navrl::config::Config;
-use navrl::model::{device_for, AlexNetDuel, NetSpec, TrainType};
+use navrl::model::{device_for, AlexNetDuel, TrainType};
 use navrl::rl::{Batch, FrameId, Learner, Replay, ReplayConfig, Transition};
 use rand::SeedableRng;
 
@@ -17,10 +17,10 @@ fn bench_train_step(c: &mut Criterion) {
         presets.push("paper");
     }
     let backend = std::env::var("NAVRL_BENCH_BACKEND").unwrap_or_else(|_| "flex".into());
-    let dev = device_for(&backend).unwrap();
+    let dev = device_for(backend.parse().unwrap()).unwrap();
     for preset in presets {
         let cfg = Config::load(preset, &[]).unwrap();
-        let spec = NetSpec::from_config(&cfg).unwrap();
+        let spec = cfg.net_spec().unwrap();
         let mut g = c.benchmark_group(format!("train_step_{preset}_{backend}"));
         g.sample_size(10);
         for tt in [

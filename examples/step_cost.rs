@@ -4,15 +4,15 @@
 use std::time::Instant;
 
 use navrl::config::Config;
-use navrl::model::{device_for, AlexNetDuel, NetSpec, TrainType};
+use navrl::model::{device_for, AlexNetDuel, TrainType};
 use navrl::rl::{Batch, Learner};
 
 fn main() -> anyhow::Result<()> {
     let preset = std::env::args().nth(1).unwrap_or_else(|| "cpu".into());
     let overrides: Vec<String> = std::env::args().skip(2).collect();
     let cfg = Config::load(&preset, &overrides)?;
-    let spec = NetSpec::from_config(&cfg)?;
-    let dev = device_for(&cfg.model.backend)?;
+    let spec = cfg.net_spec()?;
+    let dev = device_for(cfg.model.backend)?;
     let fb = 3 * spec.input[0] * spec.input[1];
     for tt in [TrainType::E2e, TrainType::Last(2)] {
         let learner0 = Learner::new(

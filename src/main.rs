@@ -151,7 +151,7 @@ enum Command {
         train_type: Option<String>,
         /// The drone's address, overriding fly.drone (e.g. 127.0.0.1:9889 for the emulator).
         #[arg(long)]
-        drone: Option<String>,
+        drone: Option<std::net::SocketAddr>,
         #[arg(long, default_value = "runs/fly")]
         out: PathBuf,
         /// Land after this many steps.

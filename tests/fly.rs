@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use navrl::config::Config;
 use navrl::fly::{self, FlightSummary, FlyArgs, SimWorld, StopReason};
-use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
+use navrl::model::{self, AlexNetDuel, TrainType};
 use navrl::tello::fake::{CollisionReply, FakeLog, FakeOptions, FakeTello};
 
 mod common;
@@ -41,8 +41,8 @@ fn tello_cfg(extra: &[String]) -> Config {
 
 /// A seeded 3-action tiny network, as `train-meta --set actions.kind=tello` would write.
 fn checkpoint(dir: &Path, cfg: &Config) -> PathBuf {
-    let spec = NetSpec::from_config(cfg).unwrap();
-    let device = model::device_for(&cfg.model.backend).unwrap();
+    let spec = cfg.net_spec().unwrap();
+    let device = model::device_for(cfg.model.backend).unwrap();
     let m = AlexNetDuel::init(&spec, cfg.seed, &device);
     let p = dir.join("tello.safetensors");
     let h = navrl::pipeline::training::header(cfg, &spec, TrainType::E2e, 0);
@@ -305,7 +305,7 @@ fn fly_into_the_wall(opts: FakeOptions, extra: &[&str]) -> (FlightSummary, FakeL
         Box::new(WallAhead),
     )
     .unwrap();
-    cfg.fly.drone = drone.addr.to_string();
+    cfg.fly.drone = drone.addr;
     let ck = checkpoint(tmp.path(), &cfg);
     let s = fly::fly(
         &cfg,
@@ -512,7 +512,7 @@ fn last2_fine_tuning_in_flight_keeps_the_frozen_layers_and_the_operators_steps()
     )
     .unwrap();
     let mut cfg = cfg;
-    cfg.fly.drone = drone.addr.to_string();
+    cfg.fly.drone = drone.addr;
     let ck = checkpoint(tmp.path(), &cfg);
     let out = tmp.path().join("fly");
     // The operator takes over for three moves, gives control back, then marks a crash.
@@ -533,8 +533,8 @@ fn last2_fine_tuning_in_flight_keeps_the_frozen_layers_and_the_operators_steps()
     assert!(s.landed);
     assert_eq!(s.expert_steps, 3, "the operator's steps stay in the replay");
     assert!(!s.flights_m.is_empty(), "the marked crash ends an episode");
-    let spec = NetSpec::from_config(&cfg).unwrap();
-    let device = model::device_for(&cfg.model.backend).unwrap();
+    let spec = cfg.net_spec().unwrap();
+    let device = model::device_for(cfg.model.backend).unwrap();
     let before = weights(&model::load(&ck, &spec, &device).unwrap().0);
     let after = weights(
         &model::load(&out.join("weights.safetensors"), &spec, &device)

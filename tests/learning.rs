@@ -3,7 +3,7 @@
 use burn::prelude::*;
 use navrl::config::Config;
 use navrl::env::{Environment, Step};
-use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
+use navrl::model::{self, AlexNetDuel, TrainType};
 use navrl::rl::{Learner, Trainer};
 
 fn tiny(extra: &[&str]) -> Config {
@@ -12,7 +12,7 @@ fn tiny(extra: &[&str]) -> Config {
 }
 
 fn device() -> Device {
-    model::device_for("flex").unwrap()
+    model::device_for(navrl::model::Backend::Flex).unwrap()
 }
 
 fn params(m: &AlexNetDuel) -> Vec<(String, Vec<f32>)> {
@@ -34,7 +34,7 @@ fn params(m: &AlexNetDuel) -> Vec<(String, Vec<f32>)> {
 #[test]
 fn last2_freezes_everything_but_fc9_and_fc10_and_keeps_no_optimizer_state_for_it() {
     let cfg = tiny(&["rl.train_type=last2"]);
-    let spec = NetSpec::from_config(&cfg).unwrap();
+    let spec = cfg.net_spec().unwrap();
     let dev = device();
     let before = params(&AlexNetDuel::init(&spec, 1, &dev));
     let mut learner = Learner::new(
@@ -86,7 +86,7 @@ fn last2_freezes_everything_but_fc9_and_fc10_and_keeps_no_optimizer_state_for_it
 #[test]
 fn cached_head_gives_the_same_q_values_as_the_full_forward() {
     let cfg = tiny(&[]);
-    let spec = NetSpec::from_config(&cfg).unwrap();
+    let spec = cfg.net_spec().unwrap();
     let dev = device();
     let net = AlexNetDuel::init(&spec, 3, &dev);
     let frames: Vec<Vec<u8>> = (0..4)
@@ -118,7 +118,7 @@ fn cached_head_gives_the_same_q_values_as_the_full_forward() {
 #[test]
 fn double_dqn_targets_use_online_argmax_and_target_values() {
     let cfg = tiny(&["actions.kind=tello"]);
-    let spec = NetSpec::from_config(&cfg).unwrap();
+    let spec = cfg.net_spec().unwrap();
     let dev = device();
     let mut learner = Learner::new(
         AlexNetDuel::init(&spec, 4, &dev),
@@ -154,7 +154,7 @@ fn double_dqn_targets_use_online_argmax_and_target_values() {
 fn checkpoints_round_trip_and_mismatches_are_clear_errors() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = tiny(&[]);
-    let spec = NetSpec::from_config(&cfg).unwrap();
+    let spec = cfg.net_spec().unwrap();
     let dev = device();
     let net = AlexNetDuel::init(&spec, 9, &dev);
     let header = model::CheckpointHeader {
@@ -170,10 +170,10 @@ fn checkpoints_round_trip_and_mismatches_are_clear_errors() {
     assert_eq!(h, header);
     assert_eq!(params(&loaded), params(&net));
 
-    let tello = NetSpec::from_config(&tiny(&["actions.kind=tello"])).unwrap();
+    let tello = tiny(&["actions.kind=tello"]).net_spec().unwrap();
     let e = model::load(&path, &tello, &dev).unwrap_err().to_string();
     assert!(e.contains("25 actions") && e.contains("3"), "{e}");
-    let other = NetSpec::from_config(&tiny(&["model.fc=[64, 32, 16, 16]"])).unwrap();
+    let other = tiny(&["model.fc=[64, 32, 16, 16]"]).net_spec().unwrap();
     let e = model::load(&path, &other, &dev).unwrap_err().to_string();
     assert!(e.contains("does not match"), "{e}");
     std::fs::write(dir.path().join("bad.safetensors"), b"garbage!garbage").unwrap();
@@ -282,7 +282,7 @@ fn ddqn_with_per_learns_the_optimal_policy_of_an_image_chain() {
         "rl.target_every=100",
         "rl.lr=0.003",
     ]);
-    let spec = NetSpec::from_config(&cfg).unwrap();
+    let spec = cfg.net_spec().unwrap();
     let dev = device();
     let mut env = Chain::new();
     let learner = Learner::new(
@@ -324,7 +324,7 @@ fn ddqn_with_per_learns_the_optimal_policy_of_an_image_chain() {
 #[test]
 fn the_auxiliary_depth_loss_trains_the_convolutions_and_stays_out_of_the_network() {
     let cfg = tiny(&[]);
-    let spec = NetSpec::from_config(&cfg).unwrap();
+    let spec = cfg.net_spec().unwrap();
     let dev = device();
     let learner = |tt| {
         Learner::new(

@@ -6,7 +6,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use navrl::config::Config;
-use navrl::model::{self, AlexNetDuel, NetSpec, TrainType};
+use navrl::model::{self, AlexNetDuel, TrainType};
 use navrl::pipeline::commands::{self, FinetuneArgs};
 use navrl::pipeline::msf;
 use navrl::pipeline::probe::Probe;
@@ -43,8 +43,8 @@ fn condo_args<'a>(meta: &'a Path, out: &'a Path, train_type: TrainType) -> Finet
 fn load(cfg: &Config, dir: &Path) -> AlexNetDuel {
     model::load(
         &dir.join("weights.safetensors"),
-        &NetSpec::from_config(cfg).unwrap(),
-        &model::device_for("flex").unwrap(),
+        &cfg.net_spec().unwrap(),
+        &model::device_for(navrl::model::Backend::Flex).unwrap(),
     )
     .unwrap()
     .0

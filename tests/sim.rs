@@ -2,8 +2,10 @@
 
 use std::sync::Arc;
 
-use navrl::config::{Config, RendererKind};
+use navrl::config::Config;
+
 use navrl::env::{Crash, Environment, SimEnvBuilder};
+use navrl::render::RendererKind;
 use navrl::render::{Camera, CpuRenderer, GpuRenderer, Renderer};
 use navrl::sim::{parse_env, Collision, Drone, DronePose, Library, TextureSet, Vec3, World};
 

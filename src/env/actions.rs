@@ -3,7 +3,9 @@
 
 use rand::Rng;
 
-use crate::config::{ActionConfig, ActionKind, ActionVariant, CameraConfig};
+use crate::env::{ActionConfig, ActionKind, ActionVariant};
+
+use crate::render::CameraConfig;
 
 /// What an action asks of the drone, relative to its current heading.
 #[derive(Debug, Clone, Copy, PartialEq)]

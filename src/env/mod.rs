@@ -2,6 +2,7 @@
 //! resets, and K drones stepped together and rendered in one batch.
 
 mod actions;
+mod config;
 mod depth_grid;
 mod reward;
 pub mod sensor;
@@ -10,9 +11,10 @@ mod sim_env;
 use anyhow::Result;
 
 pub use actions::{ActionSpace, Motion};
+pub use config::{ActionConfig, ActionKind, ActionVariant, EnvConfig, RewardConfig, SensorConfig};
 pub use depth_grid::depth_grid;
 pub use reward::{centre_depth, depth_reward};
-pub use sensor::{resize_rgb, Sensor, SensorConfig};
+pub use sensor::{resize_rgb, Sensor};
 pub use sim_env::{SimEnv, SimEnvBuilder};
 
 /// Why an episode ended.

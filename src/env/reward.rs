@@ -1,6 +1,6 @@
 //! The depth-window reward and crash rule (SPEC section 5, after the original `avg_depth`).
 
-use crate::config::RewardConfig;
+use crate::env::RewardConfig;
 
 /// C: the mean of the smallest `low_fraction` of normalised depths in the centre window.
 /// The window is (H/n) x (W/n), n = max(mean_depth_m / divisor, 1), slightly above centre.

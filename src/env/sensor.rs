@@ -17,7 +17,7 @@ use openh264::OpenH264API;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-pub use crate::config::SensorConfig;
+use super::config::SensorConfig;
 
 /// The Tello's stream: 960x720 at 30 frames/s (SPEC section 8).
 const TELLO_PIXELS: f32 = 960.0 * 720.0;

@@ -12,11 +12,11 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 use super::actions::ActionSpace;
+use super::config::{EnvConfig, RewardConfig};
 use super::depth_grid::depth_grid;
 use super::reward::{centre_depth, depth_reward};
 use super::sensor::{resample_nearest, Sensor};
 use super::{Crash, Environment, Step};
-use crate::config::{Config, RewardConfig};
 use crate::render::{make_renderer, Frame, Renderer, SceneId};
 use crate::sim::Role;
 use crate::sim::{Drone, DronePose, EnvSpec, Library, TextureSet, Vec3, World};
@@ -74,7 +74,7 @@ fn drone_rng(seed: u64, k: usize) -> StdRng {
 /// Options for [`SimEnv`]; `agent_base` offsets the drones' seeds, so drone k of a K-drone env
 /// and a 1-drone env with `agent_base = k` fly identically.
 pub struct SimEnvBuilder<'a> {
-    pub cfg: &'a Config,
+    pub cfg: EnvConfig<'a>,
     pub envs: Vec<&'a EnvSpec>,
     pub agents: usize,
     pub agent_base: usize,
@@ -83,13 +83,17 @@ pub struct SimEnvBuilder<'a> {
 }
 
 impl<'a> SimEnvBuilder<'a> {
-    pub fn new(cfg: &'a Config, library: &'a Library, names: &[&str]) -> Result<Self> {
+    pub fn new(
+        cfg: impl Into<EnvConfig<'a>>,
+        library: &'a Library,
+        names: &[&str],
+    ) -> Result<Self> {
         let envs = names
             .iter()
             .map(|n| library.get(n))
             .collect::<Result<Vec<_>>>()?;
         Ok(SimEnvBuilder {
-            cfg,
+            cfg: cfg.into(),
             envs,
             agents: 1,
             agent_base: 0,
@@ -128,7 +132,7 @@ impl<'a> SimEnvBuilder<'a> {
             Some(r) => r,
             None => {
                 let (width, height) = cfg.sensor.render_size(input);
-                let camera = crate::config::CameraConfig {
+                let camera = crate::render::CameraConfig {
                     width,
                     height,
                     ..cfg.camera.clone()
@@ -139,7 +143,7 @@ impl<'a> SimEnvBuilder<'a> {
         let rendered = (renderer.camera().width, renderer.camera().height);
         let sensor = if cfg.sensor.active() || rendered != input {
             let s = Sensor::new(
-                &cfg.sensor,
+                cfg.sensor,
                 cfg.seed,
                 self.agent_base,
                 self.agents,
@@ -220,7 +224,7 @@ impl<'a> SimEnvBuilder<'a> {
                 })
                 .collect(),
             spare: vec![],
-            actions: ActionSpace::from_config(&cfg.actions, &cfg.camera),
+            actions: ActionSpace::from_config(cfg.actions, cfg.camera),
             reward: cfg.reward.clone(),
             drone: Drone {
                 radius: cfg.drone.radius_m,

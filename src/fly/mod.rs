@@ -16,8 +16,6 @@ pub mod tui;
 
 use std::time::Duration;
 
-use anyhow::{Context, Result};
-
 pub use keys::{Key, KeySource, ScriptedKeys, TerminalKeys};
 pub use safety::StopReason;
 pub use session::{fly, read_flights, FlightLine, FlightSummary, FlyArgs, TelloPolicy};
@@ -28,18 +26,14 @@ use crate::config::FlyConfig;
 use crate::tello::TelloConfig;
 
 /// The driver's settings from the `[fly]` config section.
-pub fn tello_config(cfg: &FlyConfig) -> Result<TelloConfig> {
-    let drone = cfg
-        .drone
-        .parse()
-        .with_context(|| format!("fly.drone = {:?} is not an address:port", cfg.drone))?;
-    Ok(TelloConfig {
-        drone,
+pub fn tello_config(cfg: &FlyConfig) -> TelloConfig {
+    TelloConfig {
+        drone: cfg.drone,
         state: ([0, 0, 0, 0], cfg.state_port).into(),
         reply_timeout: Duration::from_millis(cfg.reply_timeout_ms),
         move_timeout: Duration::from_millis(cfg.move_timeout_ms),
         retries: cfg.retries,
         link_timeout: Duration::from_millis(cfg.link_timeout_ms),
         ..TelloConfig::default()
-    })
+    }
 }

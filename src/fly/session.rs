@@ -12,7 +12,8 @@ use super::keys::{Key, KeySource, ScriptedKeys, TerminalKeys};
 use super::safety::{self, Airborne, StopReason};
 use super::tello_env::TelloEnv;
 use super::tui::{Display, Status};
-use crate::config::{ActionKind, Config};
+use crate::config::Config;
+use crate::env::ActionKind;
 use crate::env::Environment;
 use crate::model::{self, NetSpec, TrainType};
 use crate::pipeline::{interrupt, training};
@@ -107,7 +108,7 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
 pub struct TelloPolicy {
     pub cfg: Config,
     pub spec: NetSpec,
-    pub rl: crate::config::RlConfig,
+    pub rl: crate::rl::RlConfig,
     pub learner: Learner,
 }
 
@@ -124,8 +125,8 @@ impl TelloPolicy {
                 header.actions
             );
         }
-        let spec = NetSpec::from_config(&cfg)?;
-        let device = model::device_for(&cfg.model.backend)?;
+        let spec = cfg.net_spec()?;
+        let device = model::device_for(cfg.model.backend)?;
         let (net, _) = model::load(checkpoint, &spec, &device)?;
         let mut rl = cfg.rl.clone();
         rl.wait_before_train = cfg.finetune.wait_before_train;
@@ -162,7 +163,7 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     };
 
     let video = VideoReceiver::start(([0, 0, 0, 0], cfg.fly.video_port).into())?;
-    let tello = Tello::connect(super::tello_config(&cfg.fly)?)?;
+    let tello = Tello::connect(super::tello_config(&cfg.fly))?;
     let mut log = FlightLog::create(args.out)?;
     let wait = std::time::Duration::from_millis(cfg.fly.link_timeout_ms * 2);
     let t0 = std::time::Instant::now();

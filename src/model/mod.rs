@@ -3,6 +3,7 @@
 //! Knows nothing of the simulator.
 
 mod checkpoint;
+mod config;
 mod device;
 mod input;
 mod net;
@@ -10,8 +11,9 @@ mod spec;
 mod train_type;
 
 pub use checkpoint::{load, load_conv_weights, read_header, save, CheckpointHeader};
+pub use config::{Backend, ModelConfig};
 pub use device::device_for;
 pub use input::{frames_to_tensor, standardize_into};
 pub use net::{seeded_linear, AlexNetDuel};
-pub use spec::{ConvSpec, LayerRow, NetSpec, FC_LEVELS};
-pub use train_type::TrainType;
+pub use spec::{ConvSpec, LayerRow, NetSpec};
+pub use train_type::{TrainType, FC_LEVELS};

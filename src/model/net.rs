@@ -13,8 +13,9 @@ use burn::tensor::activation::relu;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::spec::{NetSpec, FC_LEVELS};
+use super::spec::NetSpec;
 use super::train_type::TrainType;
+use super::train_type::FC_LEVELS;
 
 #[derive(Module, Debug)]
 pub struct AlexNetDuel {

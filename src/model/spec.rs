@@ -1,14 +1,11 @@
 //! The network's shape as data: layer sizes from the config, parameter and MAC counts per
 //! layer, and what each train type trains. Everything here is computed from the layers.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
 
-use super::train_type::TrainType;
-use crate::config::Config;
-
-/// Number of fully-connected levels per stream: fc6, fc7, fc8, fc9 and the output fc10.
-pub const FC_LEVELS: usize = 5;
+use super::config::ModelConfig;
+use super::train_type::{TrainType, FC_LEVELS};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ConvSpec {
@@ -82,9 +79,9 @@ impl NetSpec {
         Ok(spec)
     }
 
-    /// The network a config describes: camera size as input, actions from the action space.
-    pub fn from_config(cfg: &Config) -> Result<Self> {
-        let m = &cfg.model;
+    /// The network a `[model]` section describes over an input of `[height, width]` and
+    /// `actions` outputs.
+    pub fn from_model(m: &ModelConfig, input: [usize; 2], actions: usize) -> Result<Self> {
         for &p in &m.pool_after {
             if p == 0 || p > m.conv.len() {
                 bail!(
@@ -105,13 +102,7 @@ impl NetSpec {
                 pool: m.pool_after.contains(&(i + 1)),
             })
             .collect();
-        NetSpec::new(
-            [cfg.camera.height as usize, cfg.camera.width as usize],
-            convs,
-            m.fc,
-            cfg.actions.count(),
-        )
-        .with_context(|| format!("model of preset {}", cfg.preset))
+        NetSpec::new(input, convs, m.fc, actions)
     }
 
     /// The paper's network (SPEC section 2).
@@ -301,11 +292,17 @@ mod tests {
     #[test]
     fn presets_build_and_the_paper_preset_is_the_paper_net() {
         for name in ["paper", "cpu", "tiny"] {
-            let spec = NetSpec::from_config(&Config::load(name, &[]).unwrap()).unwrap();
+            let spec = crate::config::Config::load(name, &[])
+                .unwrap()
+                .net_spec()
+                .unwrap();
             assert!(spec.flat() > 0, "{name}");
         }
         assert_eq!(
-            NetSpec::from_config(&Config::load("paper", &[]).unwrap()).unwrap(),
+            crate::config::Config::load("paper", &[])
+                .unwrap()
+                .net_spec()
+                .unwrap(),
             NetSpec::paper(25)
         );
     }

@@ -7,7 +7,8 @@ use std::str::FromStr;
 use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
 
-use super::spec::FC_LEVELS;
+/// Number of fully-connected levels per stream: fc6, fc7, fc8, fc9 and the output fc10.
+pub const FC_LEVELS: usize = 5;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]

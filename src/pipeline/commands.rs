@@ -9,7 +9,8 @@ use anyhow::{bail, Context, Result};
 use super::msf::{eval_msf, MsfResult, Policy};
 use super::run_dir::{peak_moving_average, policy_weights, RunDir, RunState};
 use super::training::{load_model, run_phase, InitWeights, Phase, Schedule, Threshold};
-use crate::config::{ActionVariant, Config};
+use crate::config::Config;
+use crate::env::ActionVariant;
 use crate::model::{AlexNetDuel, CheckpointHeader, TrainType};
 use crate::sim::{Library, Role};
 
@@ -39,7 +40,7 @@ pub fn run_or_reuse(cfg: &Config, out: &Path, phase: Phase) -> Result<RunState> 
 /// A policy for the Tello's moves trained behind another camera flies the drone on pictures
 /// it never saw: say so (the `tello` preset has the drone's camera).
 fn warn_if_not_the_tello_camera(cfg: &Config) -> Result<()> {
-    if cfg.actions.kind != crate::config::ActionKind::Tello {
+    if cfg.actions.kind != crate::env::ActionKind::Tello {
         return Ok(());
     }
     let tello = Config::load("tello", &[])?.camera;

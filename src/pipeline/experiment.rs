@@ -10,7 +10,8 @@ use anyhow::{bail, Result};
 
 use super::commands::{finetune_or_reuse, meta_phase, msf_of, run_or_reuse, variant_name};
 use super::plot::grouped_bar_chart;
-use crate::config::{ActionVariant, Config};
+use crate::config::Config;
+use crate::env::ActionVariant;
 use crate::model::TrainType;
 use crate::sim::Library;
 

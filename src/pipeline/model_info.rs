@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use anyhow::Result;
 
 use crate::config::Config;
-use crate::model::{NetSpec, TrainType};
+use crate::model::TrainType;
 
 fn human(n: usize) -> String {
     match n {
@@ -35,7 +35,7 @@ fn grouped(n: usize) -> String {
 }
 
 pub fn model_table(cfg: &Config) -> Result<String> {
-    let spec = NetSpec::from_config(cfg)?;
+    let spec = cfg.net_spec()?;
     let mut s = String::new();
     writeln!(
         s,

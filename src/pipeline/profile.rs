@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
-use crate::model::{device_for, AlexNetDuel, NetSpec, TrainType};
+use crate::model::{device_for, AlexNetDuel, TrainType};
 use crate::rl::Learner;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -64,8 +64,8 @@ pub fn run_case(
     cached: bool,
     iterations: usize,
 ) -> Result<CaseResult> {
-    let spec = NetSpec::from_config(cfg)?;
-    let dev = device_for(&cfg.model.backend)?;
+    let spec = cfg.net_spec()?;
+    let dev = device_for(cfg.model.backend)?;
     let mut rl = cfg.rl.clone();
     rl.cache_frozen = cached;
     let mut learner = Learner::new(
@@ -108,7 +108,7 @@ pub fn profile(
     out: &Path,
 ) -> Result<String> {
     let cfg = Config::load(cfg_name, overrides)?;
-    let spec = NetSpec::from_config(&cfg)?;
+    let spec = cfg.net_spec()?;
     let exe = std::env::current_exe().context("locating the navrl binary")?;
     let mut results = vec![];
     for tt in TrainType::PAPER {

@@ -79,8 +79,8 @@ pub struct Schedule {
 }
 
 pub fn load_model(cfg: &Config, path: &Path) -> Result<(AlexNetDuel, CheckpointHeader)> {
-    let spec = NetSpec::from_config(cfg)?;
-    let device = model::device_for(&cfg.model.backend)?;
+    let spec = cfg.net_spec()?;
+    let device = model::device_for(cfg.model.backend)?;
     model::load(path, &spec, &device)
 }
 
@@ -132,14 +132,14 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     }
     let cfg = &cfg;
     let (dir, prior) = RunDir::open(out, cfg, phase.resume)?;
-    let spec = NetSpec::from_config(cfg)?;
+    let spec = cfg.net_spec()?;
     let lib = Library::load(&cfg.library.env_dirs)?;
     let names: Vec<&str> = phase.envs.iter().map(|s| s.as_str()).collect();
     let mut env: SimEnv = SimEnvBuilder::new(cfg, &lib, &names)?
         .agents(phase.drones)
         .build()?;
     super::msf::add_training_starts(&mut env, cfg, &names)?;
-    let device = model::device_for(&cfg.model.backend)?;
+    let device = model::device_for(cfg.model.backend)?;
     let model = match &prior {
         Some(_) => model::load(&dir.weights(), &spec, &device)?.0,
         None => initial_model(cfg, &spec, &phase.init, &device)?,

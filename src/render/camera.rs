@@ -2,7 +2,7 @@
 //!
 //! The GPU shader (`shader.wgsl`) computes the same formulas; keep the two in step.
 
-use crate::config::CameraConfig;
+use crate::render::CameraConfig;
 use crate::sim::{DronePose, Light, Vec3};
 
 /// Intrinsics of the drone's camera; horizontal and vertical FOV are set separately.

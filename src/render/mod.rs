@@ -4,6 +4,7 @@
 //! [`CpuRenderer`] (a ray caster over the same boxes), the fallback and the test oracle.
 
 mod camera;
+mod config;
 mod cpu;
 mod gpu;
 mod image_out;
@@ -13,11 +14,11 @@ use std::sync::Arc;
 use anyhow::Result;
 
 pub use camera::{face_uv, shade, Basis, Camera};
+pub use config::{CameraConfig, RendererKind};
 pub use cpu::CpuRenderer;
 pub use gpu::GpuRenderer;
 pub use image_out::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map};
 
-use crate::config::{CameraConfig, RendererKind};
 use crate::sim::{DronePose, TextureSet, World};
 
 /// One camera image: RGB (3 bytes per pixel, row 0 at the top) and planar depth in metres.

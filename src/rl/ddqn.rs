@@ -12,8 +12,8 @@ use burn::prelude::*;
 
 use super::aux_depth::AuxDepth;
 use super::replay::Batch;
-use crate::config::{Reduction, RlConfig};
 use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
+use crate::rl::{Reduction, RlConfig};
 
 pub struct Learner {
     spec: NetSpec,

@@ -2,12 +2,14 @@
 //! exploration schedules and the training loop over the `env::Environment` trait.
 
 mod aux_depth;
+mod config;
 mod ddqn;
 mod replay;
 mod schedule;
 mod sum_tree;
 mod trainer;
 
+pub use config::{EpsilonKind, Reduction, RlConfig};
 pub use ddqn::{argmax, Evaluation, Learner, TrainStats};
 pub use replay::{Batch, FrameId, Replay, ReplayConfig, Transition};
 pub use schedule::{greedy_probability, per_beta};

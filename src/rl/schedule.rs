@@ -1,6 +1,6 @@
 //! Exploration and importance-sampling schedules.
 
-use crate::config::EpsilonKind;
+use crate::rl::EpsilonKind;
 
 /// Probability of taking the greedy action at step `t`: `start` before `wait`; then from
 /// `start` towards 1 by the original's 1 - exp(-2 (t - wait) / (saturation - wait)), or a

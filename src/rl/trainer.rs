@@ -10,8 +10,8 @@ use rand::{Rng, SeedableRng};
 use super::ddqn::{argmax, Learner, TrainStats};
 use super::replay::{Batch, FrameId, Replay, ReplayConfig, Transition};
 use super::schedule::{greedy_probability, per_beta};
-use crate::config::RlConfig;
 use crate::env::Environment;
+use crate::rl::RlConfig;
 
 /// One finished episode (crash to crash).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,12 +1,14 @@
 //! The simulator: environment files, worlds of boxes with parry colliders, textures, and a
 //! drone that moves by swept steps. Deterministic: nothing here reads a clock or global RNG.
 
+mod config;
 mod drone;
 mod envfile;
 mod library;
 mod texture;
 mod world;
 
+pub use config::{DroneConfig, LibraryConfig};
 pub use drone::{Collision, Drone, DronePose, MoveOutcome};
 pub use envfile::{
     default_legend, parse_env, BlockSpec, EnvFileError, EnvSpec, Furniture, Light, Role, StartSpec,

@@ -1,0 +1,45 @@
+//! The `[camera]` section: what the renderers draw and which of them does.
+
+use anyhow::{bail, Result};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    pub width: u32,
+    pub height: u32,
+    pub fov_h_deg: f32,
+    pub fov_v_deg: f32,
+    pub near_m: f32,
+    pub far_m: f32,
+    /// Which renderer draws the camera: "gpu" (wgpu), "cpu" (ray caster) or "auto".
+    pub renderer: RendererKind,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum RendererKind {
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+impl CameraConfig {
+    pub fn validate(&self) -> Result<()> {
+        if self.width < 8 || self.height < 8 {
+            bail!("camera.width and camera.height must be at least 8");
+        }
+        for (k, v) in [
+            ("camera.fov_h_deg", self.fov_h_deg),
+            ("camera.fov_v_deg", self.fov_v_deg),
+        ] {
+            if !(1.0..179.0).contains(&v) {
+                bail!("{k} = {v} must lie in 1..179 degrees");
+            }
+        }
+        if !(self.near_m > 0.0 && self.far_m > self.near_m) {
+            bail!("camera.near_m must be positive and below camera.far_m");
+        }
+        Ok(())
+    }
+}
