@@ -6,7 +6,7 @@
 
 use navrl::config::Config;
 use navrl::env::{Environment, SimEnvBuilder};
-use navrl::pipeline::msf::msf_starts;
+use navrl::eval::msf_starts;
 use navrl::sim::Library;
 
 fn main() -> anyhow::Result<()> {

@@ -5,10 +5,15 @@
 
 pub mod config;
 pub mod env;
+pub mod eval;
 pub mod fly;
+pub mod interrupt;
 pub mod model;
+pub mod phase;
+pub mod picture;
 pub mod pipeline;
 pub mod render;
 pub mod rl;
 pub mod sim;
+pub mod store;
 pub mod tello;

@@ -45,7 +45,7 @@ fn checkpoint(dir: &Path, cfg: &Config) -> PathBuf {
     let device = model::device_for(cfg.model.backend).unwrap();
     let m = AlexNetDuel::init(&spec, cfg.seed, &device);
     let p = dir.join("tello.safetensors");
-    let h = navrl::pipeline::training::header(cfg, &spec, TrainType::E2e, 0);
+    let h = navrl::store::header(cfg, &spec, TrainType::E2e, 0);
     model::save(&m, &h, &p).unwrap();
     p
 }

@@ -6,12 +6,11 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use navrl::config::Config;
+use navrl::eval::{self as msf, Probe};
 use navrl::model::{self, AlexNetDuel, TrainType};
-use navrl::pipeline::commands::{self, FinetuneArgs};
-use navrl::pipeline::msf;
-use navrl::pipeline::probe::Probe;
-use navrl::pipeline::run_dir::{policy_weights, RunDir, RunState};
+use navrl::pipeline::{self, FinetuneArgs};
 use navrl::sim::Library;
+use navrl::store::{policy_weights, RunDir, RunState};
 
 mod common;
 use common::weights;
@@ -55,14 +54,14 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tiny(&[]);
     let meta = tmp.path().join("meta");
-    let s = commands::train_meta(&cfg, &meta, false).unwrap();
+    let s = pipeline::train_meta(&cfg, &meta, false).unwrap();
     assert!(s.finished && s.step == 120 && s.episodes > 0, "{s:?}");
     let meta_w = weights(&load(&cfg, &meta));
     for tt in ["e2e", "last4", "last3", "last2"] {
         let tt: TrainType = tt.parse().unwrap();
         let out = tmp.path().join(tt.to_string());
         let args = condo_args(&meta, &out, tt);
-        let s = commands::finetune(&cfg, &args).unwrap();
+        let s = pipeline::finetune(&cfg, &args).unwrap();
         assert!(s.finished, "{tt}: {s:?}");
         let budget = if tt == TrainType::E2e { 60 } else { 80 };
         assert_eq!(s.step, budget, "{tt}: its own step budget");
@@ -85,7 +84,7 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
     assert_eq!(md.matches("| finetune |").count(), 4, "{md}");
     assert!(tmp.path().join("returns.png").exists());
     let gif = tmp.path().join("flight.gif");
-    let (_, steps) = navrl::pipeline::record::record_flight(
+    let (_, steps) = navrl::picture::record_flight(
         &cfg,
         "condo",
         &load(&cfg, &tmp.path().join("last2")),
@@ -102,7 +101,7 @@ fn meta_then_every_train_type_keeps_frozen_layers_bit_identical() {
     .into_frames()
     .count();
     assert_eq!(frames, steps, "one GIF frame per step");
-    let r = commands::msf_of(&cfg, Some(&tmp.path().join("last2")), "condo", 4).unwrap();
+    let r = pipeline::msf_of(&cfg, Some(&tmp.path().join("last2")), "condo", 4).unwrap();
     assert_eq!(r.distances.len(), 4);
     assert!(r
         .distances
@@ -123,7 +122,7 @@ fn assert_probes_pick_the_best(cfg: &Config, out: &Path, s: &RunState, budget: u
     let best = s.best.expect("a probing run has a best probe");
     let top = probes.iter().map(|p| p.msf_m).fold(f32::MIN, f32::max);
     assert_eq!(best.msf_m, top);
-    let (m, h) = navrl::pipeline::training::load_model(cfg, &dir.best_weights()).unwrap();
+    let (m, h) = navrl::store::load_model(cfg, &dir.best_weights()).unwrap();
     assert_eq!(
         h.step, best.step,
         "best.safetensors holds the best probe's weights"
@@ -155,7 +154,7 @@ fn assert_probes_pick_the_best(cfg: &Config, out: &Path, s: &RunState, budget: u
     );
     assert_eq!(chosen, winner);
     assert_eq!(policy_weights(out), dir.policy());
-    let (m, h) = commands::load_policy(cfg, out).unwrap();
+    let (m, h) = navrl::store::load_policy(cfg, out).unwrap();
     assert_eq!(
         h.step, chosen.step,
         "policy.safetensors holds the chosen weights"
@@ -178,7 +177,7 @@ fn assert_probes_pick_the_best(cfg: &Config, out: &Path, s: &RunState, budget: u
 fn probing_chooses_weights_but_does_not_change_training() {
     let tmp = tempfile::tempdir().unwrap();
     let meta = tmp.path().join("meta");
-    commands::train_meta(&tiny(&["meta.steps=40"]), &meta, false).unwrap();
+    pipeline::train_meta(&tiny(&["meta.steps=40"]), &meta, false).unwrap();
     let run = |every: &str| {
         let cfg = tiny(&[
             &format!("finetune.probe_every={every}"),
@@ -186,7 +185,7 @@ fn probing_chooses_weights_but_does_not_change_training() {
         ]);
         let out = tmp.path().join(format!("probe-{every}"));
         let args = condo_args(&meta, &out, TrainType::Last(3));
-        let s = commands::finetune(&cfg, &args).unwrap();
+        let s = pipeline::finetune(&cfg, &args).unwrap();
         let episodes = std::fs::read_to_string(out.join("episodes.jsonl")).unwrap();
         (s, episodes, weights(&load(&cfg, &out)), out)
     };
@@ -230,7 +229,7 @@ fn bad_or_mismatched_meta_weights_are_rejected_with_a_clear_error() {
     let out = tmp.path().join("ft");
     let missing = tmp.path().join("nothing");
     let args = condo_args(&missing, &out, TrainType::Last(2));
-    let e = format!("{:#}", commands::finetune(&cfg, &args).unwrap_err());
+    let e = format!("{:#}", pipeline::finetune(&cfg, &args).unwrap_err());
     assert!(e.contains("no meta weights"), "{e}");
 
     let corrupt = tmp.path().join("corrupt");
@@ -244,19 +243,19 @@ fn bad_or_mismatched_meta_weights_are_rejected_with_a_clear_error() {
         meta: &corrupt,
         ..args
     };
-    let e = format!("{:#}", commands::finetune(&cfg, &args).unwrap_err());
+    let e = format!("{:#}", pipeline::finetune(&cfg, &args).unwrap_err());
     assert!(e.contains("corrupt") || e.contains("truncated"), "{e}");
 
     // Meta weights of the 3-action Tello network do not fit the 25-action grid.
     let tello = tiny(&["actions.kind=tello", "meta.steps=10"]);
     let meta3 = tmp.path().join("meta3");
-    commands::train_meta(&tello, &meta3, false).unwrap();
+    pipeline::train_meta(&tello, &meta3, false).unwrap();
     let args = FinetuneArgs {
         meta: &meta3,
         out: &tmp.path().join("ft2"),
         ..args
     };
-    let e = format!("{:#}", commands::finetune(&cfg, &args).unwrap_err());
+    let e = format!("{:#}", pipeline::finetune(&cfg, &args).unwrap_err());
     assert!(e.contains("3 actions") && e.contains("25"), "{e}");
 }
 
@@ -392,7 +391,7 @@ fn meta_with_the_depth_loss_logs_it_and_its_weights_fine_tune_as_any() {
     let tmp = tempfile::tempdir().unwrap();
     let cfg = tiny(&["meta.steps=200", "meta.aux_depth=2.0"]);
     let meta = tmp.path().join("meta");
-    commands::train_meta(&cfg, &meta, false).unwrap();
+    pipeline::train_meta(&cfg, &meta, false).unwrap();
     let steps = std::fs::read_to_string(meta.join("steps.jsonl")).unwrap();
     let line: serde_json::Value = serde_json::from_str(steps.lines().last().unwrap()).unwrap();
     let aux = line["aux_loss"].as_f64().unwrap();
@@ -402,7 +401,7 @@ fn meta_with_the_depth_loss_logs_it_and_its_weights_fine_tune_as_any() {
     );
     let out = tmp.path().join("last2");
     let args = condo_args(&meta, &out, TrainType::Last(2));
-    let s = commands::finetune(&cfg, &args).unwrap();
+    let s = pipeline::finetune(&cfg, &args).unwrap();
     assert!(s.finished, "{s:?}");
     let ft = std::fs::read_to_string(out.join("steps.jsonl")).unwrap_or_default();
     assert!(!ft.contains("aux_loss"), "fine-tunes train no depth head");

@@ -337,7 +337,7 @@ fn every_start_pose_is_safe_to_fly_from() {
 
 #[test]
 fn training_episodes_reset_to_seeded_free_poses_that_are_never_msf_starts() {
-    use navrl::pipeline::msf::{add_training_starts, msf_starts};
+    use navrl::eval::{add_training_starts, msf_starts};
     let cfg = Config::load(
         "tiny",
         &["camera.renderer=cpu".into(), "drone.train_starts=12".into()],

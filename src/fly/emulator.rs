@@ -8,7 +8,7 @@ use anyhow::Result;
 
 use super::SimWorld;
 use crate::config::Config;
-use crate::pipeline::interrupt;
+use crate::interrupt;
 use crate::tello::fake::{FakeOptions, FakeTello, FakeWorld, FlatWorld};
 
 /// Runs the emulator until Ctrl-C; `env` "flat" is the endless empty floor.

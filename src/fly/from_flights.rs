@@ -8,12 +8,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 
 use super::dataset::RecordedFlight;
-use super::session::{read_flights, TelloPolicy};
+use super::flights_csv::read_flights;
+use super::policy::TelloPolicy;
 use crate::config::Config;
+use crate::eval::MsfResult;
 use crate::model::{self, TrainType};
-use crate::pipeline::msf::MsfResult;
-use crate::pipeline::training;
 use crate::rl::Trainer;
+use crate::store;
 
 /// Every step of `flights` (run directories of `navrl fly`, or their `dataset/`) stored in a
 /// trainer over `policy`, in flight order, the operator's steps pinned; no training.
@@ -86,7 +87,7 @@ pub fn finetune_from_flights(cfg: &Config, a: &FromFlightsArgs) -> Result<FromFl
         }
     }
     let weights = a.out.join("weights.safetensors");
-    let h = training::header(&cfg, &spec, a.train_type, a.iterations);
+    let h = store::header(&cfg, &spec, a.train_type, a.iterations);
     model::save(trainer.learner.model(), &h, &weights)?;
     Ok(FromFlightsSummary {
         transitions,

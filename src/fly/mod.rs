@@ -6,8 +6,11 @@
 
 pub mod dataset;
 pub mod emulator;
+mod flight_hooks;
+mod flights_csv;
 pub mod from_flights;
 pub mod keys;
+mod policy;
 pub mod safety;
 mod session;
 pub mod sim_world;
@@ -16,9 +19,11 @@ pub mod tui;
 
 use std::time::Duration;
 
+pub use flights_csv::{read_flights, FlightLine};
 pub use keys::{Key, KeySource, ScriptedKeys, TerminalKeys};
+pub use policy::TelloPolicy;
 pub use safety::StopReason;
-pub use session::{fly, read_flights, FlightLine, FlightSummary, FlyArgs, TelloPolicy};
+pub use session::{fly, FlightSummary, FlyArgs};
 pub use sim_world::SimWorld;
 pub use tello_env::TelloEnv;
 

@@ -5,7 +5,7 @@
 use std::time::{Duration, Instant};
 
 use crate::config::FlyConfig;
-use crate::pipeline::interrupt;
+use crate::interrupt;
 use crate::tello::{Command, LinkLost, Query, Reply, Tello};
 
 #[derive(Debug, Clone, PartialEq)]

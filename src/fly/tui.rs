@@ -10,7 +10,7 @@ use std::time::Duration;
 use image::imageops::{self, FilterType};
 use image::RgbImage;
 
-use crate::pipeline::record::heat_map;
+use crate::picture::heat_map;
 use crate::tello::VideoFrame;
 
 const ACTIONS: [&str; 3] = ["forward", "cw", "ccw"];

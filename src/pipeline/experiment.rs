@@ -8,11 +8,13 @@ use std::path::Path;
 
 use anyhow::{bail, Result};
 
-use super::commands::{finetune_or_reuse, meta_phase, msf_of, run_or_reuse, variant_name};
-use super::plot::grouped_bar_chart;
+use super::msf_table::msf_of;
+use super::names::{finetune_run, meta_run};
+use super::train::{finetune_or_reuse, meta_phase, run_or_reuse};
 use crate::config::Config;
 use crate::env::ActionVariant;
 use crate::model::TrainType;
+use crate::picture::grouped_bar_chart;
 use crate::sim::Library;
 
 /// The paper's rows.
@@ -44,7 +46,7 @@ pub fn experiment(
     resume: bool,
 ) -> Result<String> {
     let lib = Library::load(&cfg.library.env_dirs)?;
-    run_or_reuse(cfg, &out.join("meta"), meta_phase(cfg, &lib, resume))?;
+    run_or_reuse(cfg, &meta_run(out), meta_phase(cfg, &lib, resume))?;
     let cols = ["e2e", "last4", "last3", "last2", "meta"];
     let mut md = format!(
         "# navrl experiment: preset {}, Mean Safe Flight (m) over {} fixed starts\n\n",
@@ -52,26 +54,19 @@ pub fn experiment(
     );
     writeln!(md, "| environment | action space | {} |", cols.join(" | "))?;
     writeln!(md, "|---|---|{}", "---:|".repeat(cols.len()))?;
-    let mut csv = format!("environment,action_space,{}\n", cols.join(","));
+    let mut csv = csv::Writer::from_writer(vec![]);
+    csv.write_record(["environment", "action_space"].iter().chain(&cols))?;
     let mut bars = vec![];
     for (env, variant) in rows {
         let mut c = cfg.clone();
         c.actions.variant = *variant;
-        let v = variant_name(*variant);
+        let v = *variant;
         let mut msf = vec![];
         for tt in TrainType::PAPER {
             finetune_or_reuse(&c, out, env, v, tt, resume)?;
-            msf.push(
-                msf_of(
-                    &c,
-                    Some(&out.join(format!("{env}-{v}-{tt}"))),
-                    env,
-                    c.eval.starts,
-                )?
-                .mean,
-            );
+            msf.push(msf_of(&c, Some(&finetune_run(out, env, v, tt)), env, c.eval.starts)?.mean);
         }
-        msf.push(msf_of(&c, Some(&out.join("meta")), env, c.eval.starts)?.mean);
+        msf.push(msf_of(&c, Some(&meta_run(out)), env, c.eval.starts)?.mean);
         let cells = |digits: usize, sep: &str| {
             msf.iter()
                 .map(|m| format!("{m:.digits$}"))
@@ -79,7 +74,8 @@ pub fn experiment(
                 .join(sep)
         };
         writeln!(md, "| {env} | {v} | {} |", cells(1, " | "))?;
-        writeln!(csv, "{env},{v},{}", cells(3, ","))?;
+        let fields = [env.clone(), v.to_string()].into_iter();
+        csv.write_record(fields.chain(msf.iter().map(|m| format!("{m:.3}"))))?;
         let e2e = msf[0].max(1e-6);
         bars.push((
             format!("{env} {v}"),
@@ -103,7 +99,7 @@ pub fn experiment(
         cols.join(", ")
     )?;
     std::fs::write(out.join("msf.md"), &md)?;
-    std::fs::write(out.join("msf.csv"), csv)?;
+    std::fs::write(out.join("msf.csv"), csv.into_inner()?)?;
     grouped_bar_chart("Mean Safe Flight normalised to e2e", &cols, &bars)
         .save(out.join("msf_normalized.png"))?;
     super::report::report(out, cfg.finetune.return_window)?;

@@ -1,16 +1,18 @@
 //! The commands behind the CLI. Each takes plain arguments and returns a result, so tests can
 //! call them without spawning the binary.
 
-pub mod commands;
 pub mod experiment;
-pub mod interrupt;
+pub mod main_job;
 pub mod model_info;
-pub mod msf;
-pub mod plot;
-pub mod probe;
+pub mod msf_table;
+pub mod names;
 pub mod profile;
-pub mod record;
 pub mod report;
-pub mod run_dir;
 pub mod sim_tools;
-pub mod training;
+pub mod train;
+
+pub use main_job::pipeline;
+pub use msf_table::{msf_line, msf_of, MSF_HEADER};
+pub use train::{
+    e2e_threshold, finetune, finished_e2e, sibling_threshold, train_meta, FinetuneArgs,
+};

@@ -152,7 +152,19 @@ pub fn profile(
     std::fs::create_dir_all(out)?;
     let e2e = results[0].runtime_s;
     let mut md = String::new();
-    let mut csv = String::from("train_type,path,trainable_weights,train_macs,iterations,runtime_s,ms_per_iter,speedup_vs_e2e,peak_rss_mb,energy_j_per_iter\n");
+    let mut csv = csv::Writer::from_writer(vec![]);
+    csv.write_record([
+        "train_type",
+        "path",
+        "trainable_weights",
+        "train_macs",
+        "iterations",
+        "runtime_s",
+        "ms_per_iter",
+        "speedup_vs_e2e",
+        "peak_rss_mb",
+        "energy_j_per_iter",
+    ])?;
     writeln!(
         md,
         "# navrl profile: preset {}, {} iterations, batch {}, backend {}\n",
@@ -182,20 +194,21 @@ pub fn profile(
             e2e / r.runtime_s,
             r.peak_rss_mb
         )?;
-        writeln!(
-            csv,
-            "{},{},{w},{m},{},{:.4},{ms:.3},{:.2},{:.1},{}",
-            r.train_type,
-            if r.cached { "cached" } else { "full" },
-            r.iterations,
-            r.runtime_s,
-            e2e / r.runtime_s,
-            r.peak_rss_mb,
-            r.energy_j.map_or(String::new(), |j| format!("{j:.4}"))
-        )?;
+        csv.write_record([
+            r.train_type.to_string(),
+            (if r.cached { "cached" } else { "full" }).into(),
+            w.to_string(),
+            m.to_string(),
+            r.iterations.to_string(),
+            format!("{:.4}", r.runtime_s),
+            format!("{ms:.3}"),
+            format!("{:.2}", e2e / r.runtime_s),
+            format!("{:.1}", r.peak_rss_mb),
+            r.energy_j.map_or(String::new(), |j| format!("{j:.4}")),
+        ])?;
     }
     std::fs::write(out.join("profile.md"), &md)?;
-    std::fs::write(out.join("profile.csv"), &csv)?;
+    std::fs::write(out.join("profile.csv"), csv.into_inner()?)?;
     let bars: Vec<(String, f64)> = results
         .iter()
         .map(|r| {
@@ -205,7 +218,7 @@ pub fn profile(
             )
         })
         .collect();
-    super::plot::bar_chart(
+    crate::picture::bar_chart(
         "training runtime, normalised to e2e (* = cached trunk)",
         &bars,
     )

@@ -8,9 +8,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
-use super::commands::{policy_line, variant_name};
-use super::plot::{line_chart, panels};
-use super::run_dir::{moving_average, RunDir};
+use crate::picture::{line_chart, panels};
+use crate::store::{moving_average, RunDir};
 
 /// Run directories at `dir` itself or one level below it, sorted by name.
 fn runs_under(dir: &Path) -> Result<Vec<RunDir>> {
@@ -99,11 +98,9 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
             s.train_s,
             s.stop_reason,
             moving_average(&returns, window).map_or("-".into(), |r| format!("{r:.2}")),
-            policy_line(&s)
+            s.policy_line()
         )?;
-        let variant = run
-            .config()
-            .map_or("?", |c| variant_name(c.actions.variant));
+        let variant = run.config().map_or("?", |c| c.actions.variant.name());
         let envs = match s.envs.len() {
             0..=2 => s.envs.join("+"),
             n => format!("{n} envs"),

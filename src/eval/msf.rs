@@ -1,10 +1,11 @@
 //! Mean Safe Flight: from the same fixed start poses for every policy, fly greedily until the
 //! first crash; the distance flown (capped at a maximum) per start, then mean and spread.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
+use super::starts::msf_starts_in;
 use crate::config::Config;
 use crate::env::{Environment, SimEnv, SimEnvBuilder};
 use crate::model::{frames_to_tensor, AlexNetDuel};
@@ -43,87 +44,6 @@ impl MsfResult {
             std,
         }
     }
-}
-
-/// The evaluation start poses of an environment: its listed starts, then safe poses in free
-/// cells drawn from a seed derived from the config seed and the environment's name (the same
-/// for every policy and train type).
-pub fn msf_starts(cfg: &Config, lib: &Library, env_name: &str, n: usize) -> Result<Vec<DronePose>> {
-    let mut env = SimEnvBuilder::new(cfg, lib, &[env_name])?.build()?;
-    msf_starts_in(&mut env, cfg, env_name, n)
-}
-
-/// [`msf_starts`] in the current world of an environment already built.
-pub fn msf_starts_in(
-    env: &mut SimEnv,
-    cfg: &Config,
-    env_name: &str,
-    n: usize,
-) -> Result<Vec<DronePose>> {
-    let mut starts: Vec<DronePose> = env.starts().iter().copied().take(n).collect();
-    let extra = env
-        .sample_free_poses(n - starts.len(), cfg.seed ^ name_hash(env_name), &[])
-        .with_context(|| format!("{n} MSF start poses in {env_name}"))?;
-    starts.extend(extra);
-    Ok(starts)
-}
-
-/// Adds `drone.train_starts` poses to the reset pool of every world of a training environment
-/// (`names` in world order): drawn with their own seed, never one of the world's MSF starts, so
-/// training episodes begin all over the plan and MSF flies from poses none of them began at
-/// (beyond the listed starts, which both use).
-pub fn add_training_starts(env: &mut SimEnv, cfg: &Config, names: &[&str]) -> Result<()> {
-    let n = cfg.drone.train_starts;
-    if n == 0 {
-        return Ok(());
-    }
-    let current = env.current_world();
-    for (w, name) in names.iter().enumerate() {
-        env.switch_world(w)?;
-        let pool = poses_beside_msf(env, cfg, name, n, TRAIN_SALT)
-            .with_context(|| format!("drone.train_starts = {n} in {name}"))?;
-        env.add_starts(&pool);
-    }
-    env.switch_world(current)
-}
-
-const TRAIN_SALT: u64 = 0x7124_1A57_0000_0000;
-const PROBE_SALT: u64 = 0x960B_E000_0000_0000;
-const CONFIRM_SALT: u64 = 0xC0F1_3000_0000_0000;
-
-/// `n` safe poses in the current world, drawn with a seed of their own (`salt`), none of them
-/// one of the world's `eval.starts` MSF starts.
-fn poses_beside_msf(
-    env: &mut SimEnv,
-    cfg: &Config,
-    name: &str,
-    n: usize,
-    salt: u64,
-) -> Result<Vec<DronePose>> {
-    let held_out = msf_starts_in(env, cfg, name, cfg.eval.starts)?;
-    env.sample_free_poses(n, cfg.seed ^ name_hash(name) ^ salt, &held_out)
-}
-
-/// The validation poses a fine-tune's probe flies from (`finetune.probe_starts`): drawn like
-/// the training pool but with another seed, and never an MSF start, so choosing weights by
-/// them does not look at the test.
-pub fn probe_starts_in(env: &mut SimEnv, cfg: &Config, name: &str) -> Result<Vec<DronePose>> {
-    let n = cfg.finetune.probe_starts;
-    poses_beside_msf(env, cfg, name, n, PROBE_SALT)
-        .with_context(|| format!("finetune.probe_starts = {n} in {name}"))
-}
-
-/// The second validation set, which the best probes fly again from (`finetune.confirm_starts`).
-pub fn confirm_starts_in(env: &mut SimEnv, cfg: &Config, name: &str) -> Result<Vec<DronePose>> {
-    let n = cfg.finetune.confirm_starts;
-    poses_beside_msf(env, cfg, name, n, CONFIRM_SALT)
-        .with_context(|| format!("finetune.confirm_starts = {n} in {name}"))
-}
-
-fn name_hash(name: &str) -> u64 {
-    name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
-    })
 }
 
 /// Flies `policy` from every start at once (one drone per start, rendered in one batch).

@@ -1,18 +1,17 @@
-//! `train-meta`, `finetune`, `eval-msf` and the newcomer's `pipeline`: the paper's method from
-//! the command line, each phase in its own run directory.
+//! `train-meta` and `finetune`: the paper's two phases as [`Phase`]s, each in its own run
+//! directory, reused when finished and resumed when asked; lastK's threshold from its e2e run.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
-use super::msf::{eval_msf, MsfResult, Policy};
-use super::run_dir::{peak_moving_average, policy_weights, RunDir, RunState};
-use super::training::{load_model, run_phase, InitWeights, Phase, Schedule, Threshold};
+use super::names::{e2e_sibling, finetune_run, meta_run};
 use crate::config::Config;
-use crate::env::ActionVariant;
-use crate::model::{AlexNetDuel, CheckpointHeader, TrainType};
+use crate::env::{ActionKind, ActionVariant};
+use crate::model::TrainType;
+use crate::phase::{run_phase, InitWeights, Phase, Schedule, Threshold};
 use crate::sim::{Library, Role};
+use crate::store::{peak_moving_average, policy_weights, PhaseKind, RunDir, RunState};
 
 pub fn meta_envs(cfg: &Config, lib: &Library) -> Vec<String> {
     if cfg.meta.envs.is_empty() {
@@ -40,7 +39,7 @@ pub fn run_or_reuse(cfg: &Config, out: &Path, phase: Phase) -> Result<RunState> 
 /// A policy for the Tello's moves trained behind another camera flies the drone on pictures
 /// it never saw: say so (the `tello` preset has the drone's camera).
 fn warn_if_not_the_tello_camera(cfg: &Config) -> Result<()> {
-    if cfg.actions.kind != crate::env::ActionKind::Tello {
+    if cfg.actions.kind != ActionKind::Tello {
         return Ok(());
     }
     let tello = Config::load("tello", &[])?.camera;
@@ -59,7 +58,7 @@ fn warn_if_not_the_tello_camera(cfg: &Config) -> Result<()> {
 
 pub fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
     Phase {
-        name: "meta".into(),
+        kind: PhaseKind::Meta,
         envs: meta_envs(cfg, lib),
         train_type: TrainType::E2e,
         steps: cfg.meta.steps,
@@ -130,7 +129,7 @@ pub fn finetune(cfg: &Config, a: &FinetuneArgs) -> Result<RunState> {
 
 /// The online phase: meta weights in, the train type's layers trained, the fine-tune budget,
 /// exploration and training cadence, and (for lastK) the e2e return to reach.
-fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
+pub fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
     let meta = policy_weights(a.meta);
     if !meta.exists() {
         bail!(
@@ -147,7 +146,7 @@ fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
         )?),
     };
     let phase = Phase {
-        name: "finetune".into(),
+        kind: PhaseKind::Finetune,
         envs: vec![a.env.to_string()],
         train_type: a.train_type,
         steps: match a.train_type {
@@ -176,80 +175,20 @@ fn finetune_phase(cfg: &Config, a: &FinetuneArgs) -> Result<Phase> {
     Ok(phase)
 }
 
-/// The weights that stand for a run (see [`policy_weights`]).
-pub fn load_policy(cfg: &Config, run: &Path) -> Result<(AlexNetDuel, CheckpointHeader)> {
-    load_model(cfg, &policy_weights(run))
-}
-
-/// MSF of a run's weights (or the random floor, with `run = None`).
-pub fn msf_of(cfg: &Config, run: Option<&Path>, env: &str, starts: usize) -> Result<MsfResult> {
-    let lib = Library::load(&cfg.library.env_dirs)?;
-    match run {
-        None => eval_msf(cfg, &lib, env, &Policy::Random, starts),
-        Some(r) => {
-            let (model, _) = load_policy(cfg, r)?;
-            eval_msf(cfg, &lib, env, &Policy::Greedy(&model), starts)
-        }
-    }
-}
-
-pub fn msf_line(name: &str, r: &MsfResult) -> String {
-    let capped = r.capped.iter().filter(|c| **c).count();
-    let per: Vec<String> = r.distances.iter().map(|d| format!("{d:.1}")).collect();
-    format!(
-        "| {name} | {:.1} | {:.1} | {capped}/{} | {} |",
-        r.mean,
-        r.std,
-        r.distances.len(),
-        per.join(" ")
-    )
-}
-
-/// Which weights stand for a run: the confirmed candidate's, the best probe's (with the
-/// probes' share of the training time), or the last step's.
-pub fn policy_line(s: &RunState) -> String {
-    match (s.chosen, s.best) {
-        (Some(c), _) => format!(
-            "confirmed: step {} of the best {} ({:.1} m; probe {:.1} m; probes {:.0} s)",
-            c.step,
-            s.candidates.len(),
-            c.confirm_m,
-            c.probe_m,
-            s.probe_s
-        ),
-        (None, Some(b)) => format!(
-            "best probe: step {} ({:.1} m; probes {:.0} s)",
-            b.step, b.msf_m, s.probe_s
-        ),
-        (None, None) => "last step".into(),
-    }
-}
-
-pub const MSF_HEADER: &str =
-    "| policy | MSF (m) | std (m) | capped | per start (m) |\n|---|---:|---:|---:|---|";
-
-pub fn variant_name(v: ActionVariant) -> &'static str {
-    match v {
-        ActionVariant::Normal => "normal",
-        ActionVariant::Dilated => "dilated",
-        ActionVariant::Rotated => "rotated",
-    }
-}
-
 /// Fine-tunes `out/meta` into `out/<env>-<variant>-<tt>` (lastK against the sibling e2e run),
 /// or returns the finished run already there.
 pub fn finetune_or_reuse(
     cfg: &Config,
     out: &Path,
     env: &str,
-    variant: &str,
+    variant: ActionVariant,
     tt: TrainType,
     resume: bool,
 ) -> Result<RunState> {
-    let out_dir = out.join(format!("{env}-{variant}-{tt}"));
-    let e2e_dir = out.join(format!("{env}-{variant}-e2e"));
+    let out_dir = finetune_run(out, env, variant, tt);
+    let e2e_dir = finetune_run(out, env, variant, TrainType::E2e);
     let args = FinetuneArgs {
-        meta: &out.join("meta"),
+        meta: &meta_run(out),
         env,
         train_type: tt,
         out: &out_dir,
@@ -259,60 +198,14 @@ pub fn finetune_or_reuse(
     run_or_reuse(cfg, &out_dir, finetune_phase(cfg, &args)?)
 }
 
-/// `navrl pipeline`: meta training, e2e and last2 fine-tuning on one test environment, then
-/// Mean Safe Flight of random, meta-only, last2 and e2e, with the training time of each.
-pub fn pipeline(cfg: &Config, out: &Path, env: &str, resume: bool) -> Result<String> {
-    let dir = |n: &str| -> PathBuf { out.join(n) };
-    let variant = variant_name(cfg.actions.variant);
-    let lib = Library::load(&cfg.library.env_dirs)?;
-    let meta = run_or_reuse(cfg, &dir("meta"), meta_phase(cfg, &lib, resume))?;
-    let mut runs = vec![("meta".to_string(), meta)];
-    for tt in [TrainType::E2e, TrainType::Last(2)] {
-        runs.push((
-            tt.to_string(),
-            finetune_or_reuse(cfg, out, env, variant, tt, resume)?,
-        ));
-    }
-    let starts = cfg.eval.starts;
-    let mut table = String::new();
-    writeln!(
-        table,
-        "# navrl pipeline: preset {}, test environment {env} ({variant} actions)\n",
-        cfg.preset
-    )?;
-    writeln!(table, "{MSF_HEADER}")?;
-    writeln!(
-        table,
-        "{}",
-        msf_line("random", &msf_of(cfg, None, env, starts)?)
-    )?;
-    let run_dirs = [
-        ("meta-only", dir("meta")),
-        ("last2", dir(&format!("{env}-{variant}-last2"))),
-        ("e2e", dir(&format!("{env}-{variant}-e2e"))),
-    ];
-    for (name, d) in &run_dirs {
-        writeln!(
-            table,
-            "{}",
-            msf_line(name, &msf_of(cfg, Some(d), env, starts)?)
-        )?;
-    }
-    writeln!(table, "\n| run | train type | steps | episodes | training time (s) | steps/s | stopped by | final return (moving avg) | policy |\n|---|---|---:|---:|---:|---:|---|---:|---|")?;
-    for (name, s) in &runs {
-        writeln!(
-            table,
-            "| {name} | {} | {} | {} | {:.0} | {:.1} | {} | {} | {} |",
-            s.train_type,
-            s.step,
-            s.episodes,
-            s.train_s,
-            s.step as f64 / s.train_s.max(1e-9),
-            s.stop_reason,
-            s.final_return_ma.map_or("-".into(), |r| format!("{r:.2}")),
-            policy_line(s)
-        )?;
-    }
-    std::fs::write(out.join("summary.md"), &table).context("writing summary.md")?;
-    Ok(table)
+/// The e2e run whose threshold a lastK run in `out` takes by default: the finished e2e
+/// sibling of the same environment and action space, if there is one.
+pub fn sibling_threshold(
+    out: &Path,
+    env: &str,
+    variant: ActionVariant,
+    tt: TrainType,
+) -> Option<PathBuf> {
+    let sibling = e2e_sibling(out, env, variant);
+    (tt != TrainType::E2e && finished_e2e(&sibling).is_ok()).then_some(sibling)
 }

@@ -1,15 +1,16 @@
 //! A run's directory: the resolved config, the weights, the run state (for `--resume`) and
 //! metrics as JSON lines. Everything needed to regenerate its tables and plots.
 
-use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Write};
+use std::fs::OpenOptions;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use super::metrics::{read_lines, EpisodeLine, StepLine};
+use super::state::{Confirmed, ProbeMark, RunState};
 use crate::config::Config;
-use crate::model::TrainType;
 use crate::rl::EpisodeRecord;
 
 pub const WEIGHTS: &str = "weights.safetensors";
@@ -25,72 +26,6 @@ const CONFIG: &str = "config.toml";
 const EPISODES: &str = "episodes.jsonl";
 const STEPS: &str = "steps.jsonl";
 
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct RunState {
-    /// "meta" or "finetune".
-    pub phase: String,
-    pub train_type: TrainType,
-    pub envs: Vec<String>,
-    pub step: u64,
-    pub episodes: u64,
-    pub finished: bool,
-    /// Wall-clock seconds spent training (summed over resumes).
-    pub train_s: f64,
-    /// Moving-average return over the last `return_window` episodes at the end.
-    pub final_return_ma: Option<f32>,
-    /// Why training stopped: "budget", "threshold", "interrupted".
-    pub stop_reason: String,
-    /// The best probe so far, whose weights are in `best.safetensors` (runs that probe).
-    #[serde(default)]
-    pub best: Option<ProbeMark>,
-    /// Seconds of `train_s` spent flying probes.
-    #[serde(default)]
-    pub probe_s: f64,
-    /// The best `finetune.confirm_top` probes, best first; their weights wait in
-    /// `candidate-<step>.safetensors` until the confirmation flight has chosen among them.
-    #[serde(default)]
-    pub candidates: Vec<ProbeMark>,
-    /// The candidate the confirmation flight chose, whose weights are in `policy.safetensors`.
-    #[serde(default)]
-    pub chosen: Option<Confirmed>,
-}
-
-impl RunState {
-    /// The state of a phase before its first step.
-    pub fn start(phase: &str, train_type: TrainType, envs: &[String]) -> RunState {
-        RunState {
-            phase: phase.to_string(),
-            train_type,
-            envs: envs.to_vec(),
-            step: 0,
-            episodes: 0,
-            finished: false,
-            train_s: 0.0,
-            final_return_ma: None,
-            stop_reason: String::new(),
-            best: None,
-            probe_s: 0.0,
-            candidates: vec![],
-            chosen: None,
-        }
-    }
-}
-
-/// One probe: the weights at `step` flew `msf_m` metres on average from the validation poses.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-pub struct ProbeMark {
-    pub step: u64,
-    pub msf_m: f32,
-}
-
-/// One candidate flown again: `probe_m` on the probe's poses, `confirm_m` on the others.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
-pub struct Confirmed {
-    pub step: u64,
-    pub probe_m: f32,
-    pub confirm_m: f32,
-}
-
 /// The weights that stand for a run: the confirmed choice, else the best probe's when it
 /// probed, else the last step's.
 pub fn policy_weights(run: &Path) -> PathBuf {
@@ -99,29 +34,6 @@ pub fn policy_weights(run: &Path) -> PathBuf {
         .map(|f| run.join(f))
         .find(|p| p.exists())
         .unwrap_or_else(|| run.join(WEIGHTS))
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct EpisodeLine {
-    pub episode: u64,
-    pub step: u64,
-    #[serde(rename = "return")]
-    pub ret: f32,
-    pub distance_m: f32,
-    pub steps: u32,
-    pub env: String,
-}
-
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct StepLine {
-    pub step: u64,
-    pub loss: Option<f32>,
-    /// The auxiliary depth loss, in runs that train one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub aux_loss: Option<f32>,
-    pub greedy: f32,
-    pub steps_per_s: f32,
-    pub return_ma: Option<f32>,
 }
 
 pub struct RunDir {
@@ -288,57 +200,11 @@ impl RunDir {
     }
 }
 
-fn read_lines<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
-    let Ok(f) = File::open(path) else {
-        return Ok(vec![]);
-    };
-    BufReader::new(f)
-        .lines()
-        .enumerate()
-        .map(|(i, l)| {
-            let l = l?;
-            serde_json::from_str(&l)
-                .with_context(|| format!("{}:{}: bad metrics line", path.display(), i + 1))
-        })
-        .collect()
-}
-
-/// Mean of the last `n` values.
-pub fn moving_average(values: &[f32], n: usize) -> Option<f32> {
-    if values.is_empty() || n == 0 {
-        return None;
-    }
-    let tail = &values[values.len().saturating_sub(n)..];
-    Some(tail.iter().sum::<f32>() / tail.len() as f32)
-}
-
-/// The highest mean of `n` consecutive values (the mean of all of them when there are fewer).
-pub fn peak_moving_average(values: &[f32], n: usize) -> Option<f32> {
-    if n == 0 || values.len() <= n {
-        return moving_average(values, n);
-    }
-    let mut sum: f64 = values[..n].iter().map(|&v| v as f64).sum();
-    let mut best = sum;
-    for i in n..values.len() {
-        sum += values[i] as f64 - values[i - n] as f64;
-        best = best.max(sum);
-    }
-    Some((best / n as f64) as f32)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn peak_moving_average_is_the_best_window() {
-        let v = [1.0, 5.0, 5.0, 1.0, 1.0];
-        assert_eq!(peak_moving_average(&v, 2), Some(5.0));
-        assert_eq!(peak_moving_average(&v, 5), Some(2.6));
-        assert_eq!(peak_moving_average(&v, 9), Some(2.6));
-        assert_eq!(peak_moving_average(&v, 0), None);
-        assert_eq!(peak_moving_average(&[], 3), None);
-    }
+    use crate::model::TrainType;
+    use crate::store::{PhaseKind, RunStop};
 
     #[test]
     fn resuming_drops_metrics_logged_after_the_last_checkpoint() {
@@ -358,8 +224,8 @@ mod tests {
         }
         dir.save_state(&RunState {
             step: 200,
-            stop_reason: "interrupted".into(),
-            ..RunState::start("meta", TrainType::E2e, &[])
+            stop_reason: RunStop::Interrupted,
+            ..RunState::start(PhaseKind::Meta, TrainType::E2e, &[])
         })
         .unwrap();
         // A crash after step 300 was logged but before its checkpoint: resume from 200.

@@ -7,12 +7,13 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 
-use super::msf::{confirm_starts_in, fly_from, probe_starts_in, Policy};
-use super::run_dir::{Confirmed, ProbeMark, RunDir, RunState};
+use super::msf::{fly_from, Policy};
+use super::starts::{confirm_starts_in, probe_starts_in};
 use crate::config::Config;
 use crate::env::{SimEnv, SimEnvBuilder};
 use crate::model::{self, AlexNetDuel, CheckpointHeader};
 use crate::sim::{DronePose, Library};
+use crate::store::{load_model, Confirmed, ProbeMark, RunDir, RunState};
 
 pub struct Probe {
     name: String,
@@ -125,7 +126,7 @@ impl Probe {
         let (mut env, starts) = self.confirm_poses(cfg, lib)?;
         let mut chosen: Option<Confirmed> = None;
         for c in &state.candidates {
-            let (m, _) = super::training::load_model(cfg, &dir.candidate_weights(c.step))?;
+            let (m, _) = load_model(cfg, &dir.candidate_weights(c.step))?;
             let confirm_m = fly(&mut env, cfg, &starts, &m, self.seed, self.max_m)?;
             let mark = Confirmed {
                 step: c.step,

@@ -1,0 +1,254 @@
+//! One training phase, the loop both `train-meta` and `finetune` run: Algorithm 1 over one or
+//! several environments through [`PhaseLoop`], with the run directory's hooks (checkpoints,
+//! metrics, probes, Ctrl-C, lastK's threshold) and `--resume`. `fly` runs the same loop with
+//! a drone's hooks.
+
+pub mod hooks;
+mod rules;
+mod run_hooks;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use burn::prelude::Device;
+
+pub use hooks::{
+    Checkpointer, Driver, Evaluator, Next, PhaseLoop, Recorder, Round, StepBudget, StopRule,
+};
+use rules::ThresholdRule;
+pub use rules::{CtrlC, Threshold};
+use run_hooks::{world_at, ProbeEvaluator, RunRecorder, Saver, WorldSchedule};
+
+use crate::config::Config;
+use crate::env::{SimEnv, SimEnvBuilder};
+use crate::eval::{add_training_starts, Probe};
+use crate::interrupt;
+use crate::model::{self, AlexNetDuel, NetSpec, TrainType};
+use crate::rl::{Learner, Trainer};
+use crate::sim::Library;
+use crate::store::{PhaseKind, RunDir, RunState, RunStop};
+
+/// Where a phase's initial weights come from.
+#[derive(Debug, Clone)]
+pub enum InitWeights {
+    /// Seeded random initialisation (plus `model.conv_weights` when configured).
+    Random,
+    /// A checkpoint, e.g. the meta weights.
+    Checkpoint(PathBuf),
+}
+
+#[derive(Debug, Clone)]
+pub struct Phase {
+    pub kind: PhaseKind,
+    pub envs: Vec<String>,
+    pub train_type: TrainType,
+    pub steps: u64,
+    /// Switch environments every this many steps (0: never).
+    pub switch_every: u64,
+    pub drones: usize,
+    pub checkpoint_every: u64,
+    /// Stop once this is reached (lastK against e2e).
+    pub threshold: Option<Threshold>,
+    pub return_window: usize,
+    pub init: InitWeights,
+    pub resume: bool,
+    /// Exploration and training cadence replacing the config's `rl` values for this phase.
+    pub schedule: Option<Schedule>,
+    /// Probe the weights every this many steps and keep the best (0: never; see `eval::Probe`).
+    pub probe_every: u64,
+    /// Weight of the auxiliary depth loss (0: none; see `rl::AuxDepth`).
+    pub aux_depth: f32,
+}
+
+/// The exploration schedule and training cadence of a phase (the online phase has its own: it
+/// starts from trained weights, and lastK's training steps are cheap).
+#[derive(Debug, Clone)]
+pub struct Schedule {
+    pub wait_before_train: u64,
+    pub epsilon_saturation: u64,
+    pub greedy_start: f32,
+    pub train_every: u64,
+}
+
+/// What a training phase's hooks share: the run's state and every episode's return so far.
+pub struct RunLedger {
+    pub state: RunState,
+    pub returns: Vec<f32>,
+}
+
+fn initial_model(
+    cfg: &Config,
+    spec: &NetSpec,
+    init: &InitWeights,
+    device: &Device,
+) -> Result<AlexNetDuel> {
+    match init {
+        InitWeights::Random => {
+            let mut m = AlexNetDuel::init(spec, cfg.seed, device);
+            if let Some(p) = &cfg.model.conv_weights {
+                let n = model::load_conv_weights(&mut m, p)?;
+                tracing::info!("loaded {n} convolution tensors from {}", p.display());
+            }
+            Ok(m)
+        }
+        InitWeights::Checkpoint(p) => Ok(model::load(p, spec, device)
+            .with_context(|| format!("loading initial weights {}", p.display()))?
+            .0),
+    }
+}
+
+/// The config with a phase's own exploration and cadence in `[rl]`.
+fn with_schedule(cfg: &Config, schedule: Option<&Schedule>) -> Config {
+    let mut cfg = cfg.clone();
+    if let Some(e) = schedule {
+        cfg.rl.wait_before_train = e.wait_before_train;
+        cfg.rl.epsilon_saturation = e.epsilon_saturation;
+        cfg.rl.greedy_start = e.greedy_start;
+        cfg.rl.train_every = e.train_every;
+    }
+    cfg
+}
+
+/// The learner and trainer of a phase, from its initial weights or the run's checkpoint.
+fn build_trainer(
+    cfg: &Config,
+    spec: &NetSpec,
+    phase: &Phase,
+    dir: &RunDir,
+    prior: Option<&RunState>,
+    env: &SimEnv,
+) -> Result<Trainer> {
+    let device = model::device_for(cfg.model.backend)?;
+    let model = match prior {
+        Some(_) => model::load(&dir.weights(), spec, &device)?.0,
+        None => initial_model(cfg, spec, &phase.init, &device)?,
+    };
+    let mut learner = Learner::new(model, spec.clone(), phase.train_type, &cfg.rl, &device)?;
+    if phase.aux_depth > 0.0 {
+        learner = learner.with_aux_depth(cfg.actions.grid as usize, phase.aux_depth, cfg.seed)?;
+        if prior.is_some() {
+            tracing::warn!("the auxiliary depth head is not checkpointed: it restarts from a fresh initialisation");
+        }
+    }
+    let mut trainer = Trainer::new(learner, &cfg.rl, env, cfg.seed)?;
+    if let Some(s) = prior {
+        trainer.step = s.step;
+        trainer.episodes = s.episodes;
+    }
+    Ok(trainer)
+}
+
+/// Runs (or resumes) a phase into `out`; returns its final state.
+pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
+    interrupt::install();
+    let cfg = &with_schedule(cfg, phase.schedule.as_ref());
+    let (dir, prior) = RunDir::open(out, cfg, phase.resume)?;
+    let spec = cfg.net_spec()?;
+    let lib = Library::load(&cfg.library.env_dirs)?;
+    let names: Vec<&str> = phase.envs.iter().map(|s| s.as_str()).collect();
+    let mut env: SimEnv = SimEnvBuilder::new(cfg, &lib, &names)?
+        .agents(phase.drones)
+        .build()?;
+    add_training_starts(&mut env, cfg, &names)?;
+    let mut trainer = build_trainer(cfg, &spec, phase, &dir, prior.as_ref(), &env)?;
+    if prior.is_some() {
+        tracing::warn!(
+            "resuming {} at step {}: the replay is not checkpointed and refills from empty",
+            out.display(),
+            trainer.step
+        );
+    }
+    let w0 = world_at(trainer.step, phase.switch_every, env.world_count());
+    env.switch_world(w0)?;
+    trainer.set_context(w0, &env)?;
+    let mut ledger = RunLedger {
+        state: prior
+            .clone()
+            .unwrap_or_else(|| RunState::start(phase.kind, phase.train_type, &phase.envs)),
+        returns: dir.episodes()?.iter().map(|e| e.ret).collect(),
+    };
+
+    let prefix = format!("{} {}", phase.kind, phase.train_type);
+    let mut recorder = RunRecorder::new(
+        &dir,
+        &phase.envs,
+        phase.return_window,
+        phase.steps,
+        prefix,
+        trainer.step,
+    );
+    let mut saver = Saver {
+        cfg,
+        spec: &spec,
+        dir: &dir,
+        train_type: phase.train_type,
+        every: phase.checkpoint_every,
+        window: phase.return_window,
+        prior_train_s: ledger.state.train_s,
+        started: Instant::now(),
+    };
+    let mut probe = match phase.probe_every {
+        0 => None,
+        every => Some(ProbeEvaluator {
+            probe: Probe::new(cfg, &lib, &names, every)?,
+            cfg,
+            spec: &spec,
+            train_type: phase.train_type,
+            dir: &dir,
+        }),
+    };
+    if ledger.state.best.is_none() {
+        if let Some(p) = &mut probe {
+            p.evaluate(&trainer, &mut ledger, false)?;
+        }
+    }
+    let mut budget = StepBudget {
+        steps: phase.steps,
+        stop: RunStop::Budget,
+    };
+    let mut ctrl_c = CtrlC {
+        stop: RunStop::Interrupted,
+    };
+    let mut threshold = phase.threshold.map(|threshold| ThresholdRule {
+        threshold,
+        window: phase.return_window,
+    });
+    let mut stops: Vec<&mut dyn StopRule<SimEnv, RunLedger, RunStop>> =
+        vec![&mut ctrl_c, &mut budget];
+    if let Some(t) = &mut threshold {
+        stops.push(t);
+    }
+    let mut schedule = WorldSchedule {
+        switch_every: phase.switch_every,
+    };
+    ledger.state.stop_reason = RunStop::Budget;
+    let stop = PhaseLoop {
+        driver: &mut schedule,
+        stops,
+        recorder: &mut recorder,
+        evaluator: probe.as_mut().map(|p| p as &mut dyn Evaluator<RunLedger>),
+        checkpointer: Some(&mut saver),
+    }
+    .run(&mut trainer, &mut env, &mut ledger)?;
+    recorder.bar.finish_and_clear();
+    ledger.state.stop_reason = stop;
+    let done = stop != RunStop::Interrupted;
+    if done {
+        if let Some(p) = &mut probe {
+            p.evaluate(&trainer, &mut ledger, true)?;
+            p.probe.confirm(cfg, &lib, &dir, &mut ledger.state)?;
+        }
+    }
+    saver.save(&trainer, &mut ledger, done)?;
+    let state = ledger.state;
+    tracing::info!(
+        "{} {}: {} steps, {} episodes, stopped by {}",
+        phase.kind,
+        phase.train_type,
+        state.step,
+        state.episodes,
+        state.stop_reason
+    );
+    Ok(state)
+}

@@ -1,0 +1,27 @@
+//! Where runs live: every command names a fine-tune's directory here, so the pipeline, the
+//! experiment and `finetune` agree on it (and on where lastK finds its e2e sibling).
+
+use std::path::{Path, PathBuf};
+
+use crate::env::ActionVariant;
+use crate::model::TrainType;
+
+/// The meta run of an output folder.
+pub fn meta_run(out: &Path) -> PathBuf {
+    out.join("meta")
+}
+
+/// `<out>/<env>-<action space>-<train type>`.
+pub fn finetune_run(out: &Path, env: &str, variant: ActionVariant, tt: TrainType) -> PathBuf {
+    out.join(format!("{env}-{variant}-{tt}"))
+}
+
+/// The e2e run beside a fine-tune's directory, which sets its threshold.
+pub fn e2e_sibling(run: &Path, env: &str, variant: ActionVariant) -> PathBuf {
+    finetune_run(
+        run.parent().unwrap_or(Path::new("")),
+        env,
+        variant,
+        TrainType::E2e,
+    )
+}
