@@ -227,4 +227,28 @@ mod tests {
             &["meta.aux_depth=2.5"],
         );
     }
+
+    #[test]
+    fn typed_keys_are_parsed_at_load_with_the_key_named() {
+        assert_clear_error(
+            &["model.backend=flx"],
+            "model.backend",
+            &["model.backend=flex"],
+        );
+        assert_clear_error(
+            &["rl.train_type=last9"],
+            "rl.train_type",
+            &["rl.train_type=last2"],
+        );
+        assert_clear_error(
+            &["fly.drone=192.168.10.1"],
+            "fly.drone",
+            &["fly.drone=\"127.0.0.1:8889\""],
+        );
+        let cfg = Config::load("tiny", &["fly.drone=\"127.0.0.1:9000\"".into()]).unwrap();
+        assert_eq!(
+            cfg.fly.drone,
+            std::net::SocketAddr::from(([127, 0, 0, 1], 9000))
+        );
+    }
 }

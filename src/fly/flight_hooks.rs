@@ -17,7 +17,7 @@ use super::tui::{Display, Status};
 use crate::config::{Config, FlyConfig};
 use crate::env::Environment;
 use crate::model::{self, NetSpec, TrainType};
-use crate::phase::{Checkpointer, Driver, Next, Recorder, Round, StopRule};
+use crate::phase::{Checkpointer, Driver, Next, PhaseLoop, Recorder, Round, StepBudget, StopRule};
 use crate::rl::{StepReport, Trainer};
 use crate::store;
 use crate::tello::Tello;
@@ -148,7 +148,7 @@ pub(super) struct FlightRecorder<'a> {
     pub airborne_since: Instant,
     pub dataset: Dataset,
     pub display: Display,
-    pub log: &'a mut FlightLog,
+    pub log: FlightLog,
 }
 
 impl FlightRecorder<'_> {
@@ -236,5 +236,41 @@ impl Checkpointer<FlightLedger> for FlightSaver<'_> {
     fn save(&mut self, t: &Trainer, _: &mut FlightLedger, _finished: bool) -> Result<()> {
         let h = store::header(self.cfg, self.spec, self.train_type, t.step);
         model::save(t.learner.model(), &h, &self.weights)
+    }
+}
+
+/// Every hook of a flight, owned together so that one loop can borrow them.
+pub(super) struct FlightHooks<'a> {
+    pub pilot: Pilot,
+    pub recorder: FlightRecorder<'a>,
+    pub safety: Safety<'a>,
+    pub steps: Option<StepBudget<StopReason>>,
+    pub episodes: Option<EpisodeBudget>,
+    pub grounded: Grounded,
+    /// Present when the flight learns.
+    pub saver: Option<FlightSaver<'a>>,
+}
+
+impl FlightHooks<'_> {
+    pub fn phase_loop<'e>(&mut self) -> PhaseLoop<'_, Env<'e>, FlightLedger, StopReason> {
+        let mut stops: Vec<&mut dyn StopRule<Env<'e>, FlightLedger, StopReason>> =
+            vec![&mut self.safety];
+        if let Some(s) = &mut self.steps {
+            stops.push(s);
+        }
+        if let Some(e) = &mut self.episodes {
+            stops.push(e);
+        }
+        stops.push(&mut self.grounded);
+        PhaseLoop {
+            driver: &mut self.pilot,
+            stops,
+            recorder: &mut self.recorder,
+            evaluator: None,
+            checkpointer: self
+                .saver
+                .as_mut()
+                .map(|s| s as &mut dyn Checkpointer<FlightLedger>),
+        }
     }
 }

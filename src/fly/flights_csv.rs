@@ -23,7 +23,7 @@ struct Row {
     ended_by: String,
 }
 
-/// The episodes of `dir/flights.csv`, as [`write_flights`] writes them.
+/// The episodes of `dir/flights.csv`, as `navrl fly` writes them.
 pub fn read_flights(dir: &Path) -> Result<Vec<FlightLine>> {
     let p = dir.join(FILE);
     let mut r =

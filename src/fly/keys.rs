@@ -1,10 +1,12 @@
-//! The operator's keyboard during a flight: the terminal in raw mode (no line buffering, no
+//! The operator's keyboard during a flight: the terminal in cbreak mode (no line buffering, no
 //! echo; Ctrl-C still raises SIGINT), read on a thread; or a script of keys, for tests and
 //! rehearsals without a terminal.
 
 use std::collections::VecDeque;
 use std::io::{IsTerminal, Read};
 use std::sync::mpsc::{self, Receiver};
+
+use rustix::termios::{self, LocalModes, OptionalActions, SpecialCodeIndex, Termios};
 
 /// What the operator can ask for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -56,10 +58,13 @@ fn decode(bytes: &[u8]) -> Vec<Key> {
     keys
 }
 
-/// The controlling terminal in raw mode, restored on drop.
+/// The controlling terminal in cbreak mode (no line buffering, no echo; output processing
+/// and Ctrl-C's SIGINT stay as they are), restored on drop. Raw mode, what crossterm offers,
+/// would also turn off output processing and signals: the status board's lines and the log's
+/// would no longer start at the left margin, and Ctrl-C would no longer be SIGINT.
 pub struct TerminalKeys {
     rx: Receiver<Vec<u8>>,
-    saved: Option<libc::termios>,
+    saved: Option<Termios>,
 }
 
 impl TerminalKeys {
@@ -69,19 +74,14 @@ impl TerminalKeys {
         if !stdin.is_terminal() {
             return None;
         }
-        // SAFETY: tcgetattr/tcsetattr on fd 0 with a zeroed, then filled, termios.
-        let saved = unsafe {
-            let mut t: libc::termios = std::mem::zeroed();
-            if libc::tcgetattr(0, &mut t) != 0 {
-                return None;
-            }
-            let mut raw = t;
-            raw.c_lflag &= !(libc::ICANON | libc::ECHO);
-            raw.c_cc[libc::VMIN] = 1;
-            raw.c_cc[libc::VTIME] = 0;
-            libc::tcsetattr(0, libc::TCSANOW, &raw);
-            t
-        };
+        let saved = termios::tcgetattr(&stdin).ok()?;
+        let mut cbreak = saved.clone();
+        cbreak.local_modes &= !(LocalModes::ICANON | LocalModes::ECHO);
+        cbreak.special_codes[SpecialCodeIndex::VMIN] = 1;
+        cbreak.special_codes[SpecialCodeIndex::VTIME] = 0;
+        if let Err(e) = termios::tcsetattr(&stdin, OptionalActions::Now, &cbreak) {
+            tracing::warn!("the terminal stays line-buffered: {e}");
+        }
         let (tx, rx) = mpsc::channel();
         std::thread::spawn(move || {
             let mut buf = [0u8; 16];
@@ -109,10 +109,7 @@ impl KeySource for TerminalKeys {
 impl Drop for TerminalKeys {
     fn drop(&mut self) {
         if let Some(t) = self.saved.take() {
-            // SAFETY: restores the attributes read in `open`.
-            unsafe {
-                libc::tcsetattr(0, libc::TCSANOW, &t);
-            }
+            let _ = termios::tcsetattr(std::io::stdin(), OptionalActions::Now, &t);
         }
     }
 }

@@ -8,7 +8,8 @@ use anyhow::{bail, Context, Result};
 
 use super::dataset::{DatasetInfo, Recorder as Dataset};
 use super::flight_hooks::{
-    EpisodeBudget, FlightLedger, FlightLog, FlightRecorder, FlightSaver, Grounded, Pilot, Safety,
+    EpisodeBudget, FlightHooks, FlightLedger, FlightLog, FlightRecorder, FlightSaver, Grounded,
+    Pilot, Safety,
 };
 use super::flights_csv::write_flights;
 use super::keys::{KeySource, ScriptedKeys, TerminalKeys};
@@ -20,7 +21,7 @@ use crate::config::Config;
 use crate::env::Environment;
 use crate::interrupt;
 use crate::model::TrainType;
-use crate::phase::{Checkpointer, PhaseLoop, StepBudget, StopRule};
+use crate::phase::{Checkpointer, StepBudget};
 use crate::rl::Trainer;
 use crate::tello::{Command, Tello, VideoReceiver};
 
@@ -87,28 +88,11 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     std::fs::create_dir_all(args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     std::fs::write(args.out.join("config.toml"), cfg.to_toml()?)?;
-    let keys: Box<dyn KeySource> = match args.keys {
-        Some(script) => Box::new(ScriptedKeys::parse(script)?),
-        None => match TerminalKeys::open() {
-            Some(k) => Box::new(k),
-            None => Box::new(ScriptedKeys::default()),
-        },
-    };
-
+    let keys = operator_keys(args.keys)?;
     let video = VideoReceiver::start(([0, 0, 0, 0], cfg.fly.video_port).into())?;
     let tello = Tello::connect(super::tello_config(&cfg.fly))?;
-    let mut log = FlightLog::create(args.out)?;
-    wait_for_state(&tello, cfg)?;
-    let battery = safety::battery(&tello);
-    if let Some(b) = battery.filter(|&b| b < cfg.fly.min_battery as f64) {
-        bail!(
-            "battery {b:.0}% is below fly.min_battery {}%: not taking off",
-            cfg.fly.min_battery
-        );
-    }
-    tello
-        .send(Command::StreamOn)
-        .context("starting the video")?;
+    let log = FlightLog::create(args.out)?;
+    let battery = ready_to_fly(&tello, cfg)?;
     let [h, w] = spec.input;
     let mut env = TelloEnv::new(cfg, &tello, &video, (w as u32, h as u32))?;
     let mut trainer = Trainer::new(learner, &rl, &env, cfg.seed)?;
@@ -119,65 +103,45 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     tracing::info!("airborne; battery {battery:?}");
 
     let mut ledger = FlightLedger::default();
-    let mut saver = FlightSaver {
-        cfg,
-        spec: &spec,
-        train_type: tt,
-        weights: args.out.join("weights.safetensors"),
-    };
-    let stop = {
-        let mut pilot = Pilot {
+    let mut hooks = FlightHooks {
+        pilot: Pilot {
             keys,
             inject_panic_at: args.inject_panic_at,
-        };
-        let mut recorder = FlightRecorder {
+        },
+        recorder: FlightRecorder {
             tello: &tello,
             airborne_since: air.since,
             dataset,
             display: Display::new(args.out.join("live.png")),
-            log: &mut log,
-        };
-        let mut safety = Safety {
+            log,
+        },
+        safety: Safety {
             tello: &tello,
             cfg: &cfg.fly,
             airborne_since: air.since,
-        };
-        let mut steps = args.max_steps.map(|steps| StepBudget {
+        },
+        steps: args.max_steps.map(|steps| StepBudget {
             steps,
             stop: StopReason::StepBudget,
-        });
-        let mut episodes = args.episodes.map(EpisodeBudget);
-        let mut grounded = Grounded;
-        let mut stops: Vec<&mut dyn StopRule<TelloEnv, FlightLedger, StopReason>> =
-            vec![&mut safety];
-        if let Some(s) = &mut steps {
-            stops.push(s);
-        }
-        if let Some(e) = &mut episodes {
-            stops.push(e);
-        }
-        stops.push(&mut grounded);
-        let learning = trainer.learn;
-        let mut flight = PhaseLoop {
-            driver: &mut pilot,
-            stops,
-            recorder: &mut recorder,
-            evaluator: None,
-            checkpointer: learning.then_some(&mut saver as &mut dyn Checkpointer<FlightLedger>),
-        };
-        let flown = catch_unwind(AssertUnwindSafe(|| {
-            flight.run(&mut trainer, &mut env, &mut ledger)
-        }));
-        match flown {
-            Ok(Ok(stop)) => stop,
-            Ok(Err(e)) if safety::is_link_lost(&e, &tello) => {
-                tracing::error!("{e:#}");
-                StopReason::LinkLost(tello.link_age().unwrap_or_default())
-            }
-            Ok(Err(e)) => StopReason::Failure(format!("{e:#}")),
-            Err(p) => StopReason::Failure(format!("panic: {}", panic_message(&*p))),
-        }
+        }),
+        episodes: args.episodes.map(EpisodeBudget),
+        grounded: Grounded,
+        saver: trainer.learn.then(|| FlightSaver {
+            cfg,
+            spec: &spec,
+            train_type: tt,
+            weights: args.out.join("weights.safetensors"),
+        }),
     };
+    let flown = catch_unwind(AssertUnwindSafe(|| {
+        hooks.phase_loop().run(&mut trainer, &mut env, &mut ledger)
+    }));
+    let stop = stop_reason(flown, &tello);
+    let FlightHooks {
+        saver,
+        recorder: FlightRecorder { mut log, .. },
+        ..
+    } = hooks;
     let landed = if stop == StopReason::Emergency {
         air.emergency();
         false
@@ -187,11 +151,12 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     tracing::info!("flight ended: {stop}; landed: {landed}");
     let _ = tello.send(Command::StreamOff);
     log.drain(&tello);
-    let checkpoint = if trainer.learn {
-        saver.save(&trainer, &mut ledger, true)?;
-        Some(saver.weights)
-    } else {
-        None
+    let checkpoint = match saver {
+        Some(mut saver) => {
+            saver.save(&trainer, &mut ledger, true)?;
+            Some(saver.weights)
+        }
+        None => None,
     };
     let summary = FlightSummary {
         steps: trainer.step,
@@ -207,6 +172,47 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     };
     write_flights(args.out, &summary.flights_m, summary.open_m)?;
     Ok(summary)
+}
+
+/// Why the loop ended: its stop, or the error or panic that ended it (a lost link told apart).
+fn stop_reason(flown: std::thread::Result<Result<StopReason>>, tello: &Tello) -> StopReason {
+    match flown {
+        Ok(Ok(stop)) => stop,
+        Ok(Err(e)) if safety::is_link_lost(&e, tello) => {
+            tracing::error!("{e:#}");
+            StopReason::LinkLost(tello.link_age().unwrap_or_default())
+        }
+        Ok(Err(e)) => StopReason::Failure(format!("{e:#}")),
+        Err(p) => StopReason::Failure(format!("panic: {}", panic_message(&*p))),
+    }
+}
+
+/// The operator's keys: a script when given, else the terminal when there is one.
+fn operator_keys(script: Option<&str>) -> Result<Box<dyn KeySource>> {
+    Ok(match script {
+        Some(script) => Box::new(ScriptedKeys::parse(script)?),
+        None => match TerminalKeys::open() {
+            Some(k) => Box::new(k),
+            None => Box::new(ScriptedKeys::default()),
+        },
+    })
+}
+
+/// Before takeoff: the state stream heard, the battery above `fly.min_battery`, the video on.
+/// Returns the battery as the drone reported it.
+fn ready_to_fly(tello: &Tello, cfg: &Config) -> Result<Option<f64>> {
+    wait_for_state(tello, cfg)?;
+    let battery = safety::battery(tello);
+    if let Some(b) = battery.filter(|&b| b < cfg.fly.min_battery as f64) {
+        bail!(
+            "battery {b:.0}% is below fly.min_battery {}%: not taking off",
+            cfg.fly.min_battery
+        );
+    }
+    tello
+        .send(Command::StreamOn)
+        .context("starting the video")?;
+    Ok(battery)
 }
 
 /// The drone answers; its state stream must reach us too before it takes off.

@@ -8,7 +8,6 @@ mod rules;
 mod run_hooks;
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::{Context, Result};
 use burn::prelude::Device;
@@ -16,18 +15,18 @@ use burn::prelude::Device;
 pub use hooks::{
     Checkpointer, Driver, Evaluator, Next, PhaseLoop, Recorder, Round, StepBudget, StopRule,
 };
-use rules::ThresholdRule;
+
 pub use rules::{CtrlC, Threshold};
-use run_hooks::{world_at, ProbeEvaluator, RunRecorder, Saver, WorldSchedule};
+use run_hooks::{world_at, RunHooks, RunParts};
 
 use crate::config::Config;
 use crate::env::{SimEnv, SimEnvBuilder};
-use crate::eval::{add_training_starts, Probe};
+use crate::eval::add_training_starts;
 use crate::interrupt;
 use crate::model::{self, AlexNetDuel, NetSpec, TrainType};
 use crate::rl::{Learner, Trainer};
 use crate::sim::Library;
-use crate::store::{PhaseKind, RunDir, RunState, RunStop};
+use crate::store::{PhaseKind, RunDir, RunState};
 
 /// Where a phase's initial weights come from.
 #[derive(Debug, Clone)]
@@ -163,84 +162,22 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     env.switch_world(w0)?;
     trainer.set_context(w0, &env)?;
     let mut ledger = RunLedger {
-        state: prior
-            .clone()
-            .unwrap_or_else(|| RunState::start(phase.kind, phase.train_type, &phase.envs)),
+        state: prior.unwrap_or_else(|| RunState::start(phase.kind, phase.train_type, &phase.envs)),
         returns: dir.episodes()?.iter().map(|e| e.ret).collect(),
     };
-
-    let prefix = format!("{} {}", phase.kind, phase.train_type);
-    let mut recorder = RunRecorder::new(
-        &dir,
-        &phase.envs,
-        phase.return_window,
-        phase.steps,
-        prefix,
-        trainer.step,
-    );
-    let mut saver = Saver {
+    let run = RunParts {
         cfg,
         spec: &spec,
         dir: &dir,
-        train_type: phase.train_type,
-        every: phase.checkpoint_every,
-        window: phase.return_window,
-        prior_train_s: ledger.state.train_s,
-        started: Instant::now(),
+        lib: &lib,
+        names: &names,
     };
-    let mut probe = match phase.probe_every {
-        0 => None,
-        every => Some(ProbeEvaluator {
-            probe: Probe::new(cfg, &lib, &names, every)?,
-            cfg,
-            spec: &spec,
-            train_type: phase.train_type,
-            dir: &dir,
-        }),
-    };
-    if ledger.state.best.is_none() {
-        if let Some(p) = &mut probe {
-            p.evaluate(&trainer, &mut ledger, false)?;
-        }
-    }
-    let mut budget = StepBudget {
-        steps: phase.steps,
-        stop: RunStop::Budget,
-    };
-    let mut ctrl_c = CtrlC {
-        stop: RunStop::Interrupted,
-    };
-    let mut threshold = phase.threshold.map(|threshold| ThresholdRule {
-        threshold,
-        window: phase.return_window,
-    });
-    let mut stops: Vec<&mut dyn StopRule<SimEnv, RunLedger, RunStop>> =
-        vec![&mut ctrl_c, &mut budget];
-    if let Some(t) = &mut threshold {
-        stops.push(t);
-    }
-    let mut schedule = WorldSchedule {
-        switch_every: phase.switch_every,
-    };
-    ledger.state.stop_reason = RunStop::Budget;
-    let stop = PhaseLoop {
-        driver: &mut schedule,
-        stops,
-        recorder: &mut recorder,
-        evaluator: probe.as_mut().map(|p| p as &mut dyn Evaluator<RunLedger>),
-        checkpointer: Some(&mut saver),
-    }
-    .run(&mut trainer, &mut env, &mut ledger)?;
-    recorder.bar.finish_and_clear();
-    ledger.state.stop_reason = stop;
-    let done = stop != RunStop::Interrupted;
-    if done {
-        if let Some(p) = &mut probe {
-            p.evaluate(&trainer, &mut ledger, true)?;
-            p.probe.confirm(cfg, &lib, &dir, &mut ledger.state)?;
-        }
-    }
-    saver.save(&trainer, &mut ledger, done)?;
+    let mut hooks = RunHooks::new(&run, phase, trainer.step, ledger.state.train_s)?;
+    hooks.start(&trainer, &mut ledger)?;
+    let stop = hooks
+        .phase_loop()
+        .run(&mut trainer, &mut env, &mut ledger)?;
+    hooks.finish(stop, &trainer, &mut ledger)?;
     let state = ledger.state;
     tracing::info!(
         "{} {}: {} steps, {} episodes, stopped by {}",

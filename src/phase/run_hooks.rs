@@ -7,13 +7,17 @@ use std::time::Instant;
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::hooks::{Checkpointer, Driver, Evaluator, Next, Recorder, Round};
-use super::RunLedger;
+use super::hooks::{
+    Checkpointer, Driver, Evaluator, Next, PhaseLoop, Recorder, Round, StepBudget, StopRule,
+};
+use super::rules::{CtrlC, ThresholdRule};
+use super::{Phase, RunLedger};
 use crate::config::Config;
 use crate::env::SimEnv;
 use crate::eval::Probe;
 use crate::model::{self, NetSpec, TrainType};
 use crate::rl::Trainer;
+use crate::sim::Library;
 use crate::store::{header, moving_average, RunDir, RunStop, StepLine};
 
 /// The world a step trains in: the next every `switch_every` steps (0: the first only).
@@ -175,5 +179,129 @@ impl Checkpointer<RunLedger> for Saver<'_> {
         state.train_s = self.prior_train_s + self.started.elapsed().as_secs_f64();
         state.final_return_ma = moving_average(&l.returns, self.window);
         self.dir.save_state(state)
+    }
+}
+
+/// What a phase's hooks read: the config, the network, the run directory, the library and
+/// the phase's environments.
+pub(super) struct RunParts<'a> {
+    pub cfg: &'a Config,
+    pub spec: &'a NetSpec,
+    pub dir: &'a RunDir,
+    pub lib: &'a Library,
+    pub names: &'a [&'a str],
+}
+
+/// Every hook of a training phase, owned together so that one loop can borrow them.
+pub(super) struct RunHooks<'a> {
+    run: &'a RunParts<'a>,
+    schedule: WorldSchedule,
+    recorder: RunRecorder<'a>,
+    saver: Saver<'a>,
+    probe: Option<ProbeEvaluator<'a>>,
+    budget: StepBudget<RunStop>,
+    ctrl_c: CtrlC<RunStop>,
+    threshold: Option<ThresholdRule>,
+}
+
+impl<'a> RunHooks<'a> {
+    pub fn new(
+        run: &'a RunParts<'a>,
+        phase: &'a Phase,
+        at: u64,
+        prior_train_s: f64,
+    ) -> Result<Self> {
+        let prefix = format!("{} {}", phase.kind, phase.train_type);
+        let probe = match phase.probe_every {
+            0 => None,
+            every => Some(ProbeEvaluator {
+                probe: Probe::new(run.cfg, run.lib, run.names, every)?,
+                cfg: run.cfg,
+                spec: run.spec,
+                train_type: phase.train_type,
+                dir: run.dir,
+            }),
+        };
+        Ok(RunHooks {
+            run,
+            schedule: WorldSchedule {
+                switch_every: phase.switch_every,
+            },
+            recorder: RunRecorder::new(
+                run.dir,
+                &phase.envs,
+                phase.return_window,
+                phase.steps,
+                prefix,
+                at,
+            ),
+            saver: Saver {
+                cfg: run.cfg,
+                spec: run.spec,
+                dir: run.dir,
+                train_type: phase.train_type,
+                every: phase.checkpoint_every,
+                window: phase.return_window,
+                prior_train_s,
+                started: Instant::now(),
+            },
+            probe,
+            budget: StepBudget {
+                steps: phase.steps,
+                stop: RunStop::Budget,
+            },
+            ctrl_c: CtrlC {
+                stop: RunStop::Interrupted,
+            },
+            threshold: phase.threshold.map(|threshold| ThresholdRule {
+                threshold,
+                window: phase.return_window,
+            }),
+        })
+    }
+
+    /// Before the first step: a run not yet probed is probed as it starts.
+    pub fn start(&mut self, t: &Trainer, l: &mut RunLedger) -> Result<()> {
+        if l.state.best.is_none() {
+            if let Some(p) = &mut self.probe {
+                p.evaluate(t, l, false)?;
+            }
+        }
+        l.state.stop_reason = RunStop::Budget;
+        Ok(())
+    }
+
+    pub fn phase_loop(&mut self) -> PhaseLoop<'_, SimEnv, RunLedger, RunStop> {
+        let mut stops: Vec<&mut dyn StopRule<SimEnv, RunLedger, RunStop>> =
+            vec![&mut self.ctrl_c, &mut self.budget];
+        if let Some(t) = &mut self.threshold {
+            stops.push(t);
+        }
+        PhaseLoop {
+            driver: &mut self.schedule,
+            stops,
+            recorder: &mut self.recorder,
+            evaluator: self
+                .probe
+                .as_mut()
+                .map(|p| p as &mut dyn Evaluator<RunLedger>),
+            checkpointer: Some(&mut self.saver),
+        }
+    }
+
+    /// After the loop: a phase that ran to its end is probed a last time and its candidates
+    /// confirmed; either way the weights and the state are saved.
+    pub fn finish(&mut self, stop: RunStop, t: &Trainer, l: &mut RunLedger) -> Result<()> {
+        self.recorder.bar.finish_and_clear();
+        l.state.stop_reason = stop;
+        let done = stop != RunStop::Interrupted;
+        if done {
+            if let Some(p) = &mut self.probe {
+                p.evaluate(t, l, true)?;
+                p.probe
+                    .confirm(self.run.cfg, self.run.lib, self.run.dir, &mut l.state)?;
+            }
+        }
+        self.saver.save(t, l, done)
     }
 }
