@@ -1,7 +1,10 @@
 //! navrl: deep-RL indoor drone navigation with transfer learning.
 //!
-//! Data flows one way: [`config`] → [`sim`] → [`render`] → [`env`](mod@env) → learning → [`pipeline`].
-//! See ARCHITECTURE.md for what each module owns and may use.
+//! Layers, each importing only those below it: [`sim`], [`model`], [`tello`] and
+//! [`interrupt`] at the bottom; [`render`] → [`env`](mod@env) → [`rl`]; the aggregate
+//! [`config`]; then the run layers [`store`], [`picture`], [`eval`], [`phase`] (the loop and
+//! its hooks), and at the top [`fly`] and [`pipeline`] (the commands). ARCHITECTURE.md draws
+//! the edges, and `tests/architecture.rs` holds the code to them.
 
 pub mod config;
 pub mod env;

@@ -1,6 +1,6 @@
 //! One function per command: typed flags in, a library call, what it did printed.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
@@ -79,10 +79,7 @@ fn finetune_from_flights(a: &FinetuneArgs) -> Result<()> {
     } else {
         a.meta.clone()
     };
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("runs/from-flights-{tt}")));
+    let out = a.out.clone().unwrap_or_else(|| names::from_flights_run(tt));
     let s = fly::from_flights::finetune_from_flights(
         &a.cfg.load()?,
         &fly::from_flights::FromFlightsArgs {

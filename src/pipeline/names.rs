@@ -25,3 +25,8 @@ pub fn e2e_sibling(run: &Path, env: &str, variant: ActionVariant) -> PathBuf {
         TrainType::E2e,
     )
 }
+
+/// Where `finetune --from-flights` writes by default: `runs/from-flights-<train type>`.
+pub fn from_flights_run(tt: TrainType) -> PathBuf {
+    PathBuf::from(format!("runs/from-flights-{tt}"))
+}
