@@ -337,6 +337,26 @@ fn ctrl_c_saves_and_resume_finishes_the_run() {
 }
 
 #[test]
+fn a_run_without_a_terminal_logs_its_progress() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_navrl"))
+        .args(["train-meta", "-c", "tiny", "--set", "meta.steps=400"])
+        .args(["--set", "camera.renderer=cpu", "--out"])
+        .arg(tmp.path().join("meta"))
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{log}");
+    let line = log
+        .lines()
+        .find(|l| l.contains("meta e2e: step 200/400 (50%)"));
+    assert!(
+        line.is_some_and(|l| l.contains("steps/s, ETA ") && l.contains("return")),
+        "{log}"
+    );
+}
+
+#[test]
 fn profile_command_prints_the_cost_table() {
     let tmp = tempfile::tempdir().unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_navrl"))

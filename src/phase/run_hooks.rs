@@ -2,7 +2,8 @@
 //! switching), the recorder (episodes, step lines, the progress bar), the probe as evaluator,
 //! and the checkpointer (weights and state, train time summed over resumes).
 
-use std::time::Instant;
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -47,7 +48,8 @@ impl Driver<SimEnv, RunLedger, RunStop> for WorldSchedule {
     }
 }
 
-/// Episodes and step lines into the run directory, and the progress bar.
+/// Episodes and step lines into the run directory, and the progress bar; without a terminal
+/// (a batch job's log file), where the bar draws nothing, a progress line in the log instead.
 pub(super) struct RunRecorder<'a> {
     pub dir: &'a RunDir,
     pub envs: &'a [String],
@@ -56,6 +58,40 @@ pub(super) struct RunRecorder<'a> {
     since: (Instant, u64),
     last_loss: Option<f32>,
     last_aux: Option<f32>,
+    lines: Option<ProgressLines>,
+}
+
+/// Progress lines for a log no one watches live: the first at the first step line, then at
+/// most one every [`LINE_EVERY`].
+struct ProgressLines {
+    prefix: String,
+    steps: u64,
+    start: (Instant, u64),
+    last: Option<Instant>,
+}
+
+const LINE_EVERY: Duration = Duration::from_secs(30);
+
+impl ProgressLines {
+    fn log(&mut self, step: u64, sps: f32, return_ma: Option<f32>, greedy: f32) {
+        if self.last.is_some_and(|t| t.elapsed() < LINE_EVERY) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let (t0, s0) = self.start;
+        let rate = (step - s0) as f64 / t0.elapsed().as_secs_f64().max(1e-6);
+        let eta = (self.steps.saturating_sub(step) as f64 / rate.max(1e-9)) as u64;
+        tracing::info!(
+            "{}: step {step}/{} ({:.0}%), {sps:.0} steps/s, ETA {}:{:02}:{:02}, return {}, greedy {greedy:.2}",
+            self.prefix,
+            self.steps,
+            100.0 * step as f64 / self.steps.max(1) as f64,
+            eta / 3600,
+            eta / 60 % 60,
+            eta % 60,
+            return_ma.map_or("-".into(), |r| format!("{r:.2}")),
+        );
+    }
 }
 
 impl<'a> RunRecorder<'a> {
@@ -74,6 +110,12 @@ impl<'a> RunRecorder<'a> {
             )
             .expect("valid template"),
         );
+        let lines = (!std::io::stderr().is_terminal()).then(|| ProgressLines {
+            prefix: prefix.clone(),
+            steps,
+            start: (Instant::now(), at),
+            last: None,
+        });
         bar.set_prefix(prefix);
         bar.set_position(at);
         RunRecorder {
@@ -84,6 +126,7 @@ impl<'a> RunRecorder<'a> {
             since: (Instant::now(), at),
             last_loss: None,
             last_aux: None,
+            lines,
         }
     }
 }
@@ -120,6 +163,9 @@ impl<E> Recorder<E, RunLedger> for RunRecorder<'_> {
                 ma.unwrap_or(0.0),
                 report.greedy
             ));
+            if let Some(lines) = &mut self.lines {
+                lines.log(t.step, sps, ma, report.greedy);
+            }
         }
         self.bar.set_position(t.step);
         Ok(())
