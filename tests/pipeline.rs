@@ -366,8 +366,19 @@ fn profile_command_prints_the_cost_table() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
-    assert_eq!(text.matches("| last2 |").count(), 2, "{text}");
+    let (cost, onboard) = text
+        .split_once("On-board loop")
+        .expect("the on-board table");
+    assert_eq!(cost.matches("| last2 |").count(), 2, "{text}");
     assert!(text.contains("cached trunk") && text.contains("full forward"));
+    // One row per train type, each with a measured loop rate.
+    for tt in ["e2e", "last4", "last3", "last2"] {
+        let row = onboard
+            .lines()
+            .find(|l| l.starts_with(&format!("| {tt} |")));
+        let hz = row.and_then(|l| l.split('|').nth(2)?.trim().parse::<f64>().ok());
+        assert!(hz.is_some_and(|h| h > 0.0), "{tt}: {text}");
+    }
     for f in ["profile.md", "profile.csv", "profile.png"] {
         assert!(tmp.path().join(f).exists(), "{f}");
     }

@@ -172,8 +172,18 @@ pub fn profile(a: ProfileArgs) -> Result<()> {
 }
 
 pub fn profile_case(a: ProfileCaseArgs) -> Result<()> {
-    let r = profile::run_case(&a.cfg.load()?, a.train_type, a.cached, a.iterations)?;
-    println!("{}", serde_json::to_string(&r)?);
+    let cfg = a.cfg.load()?;
+    let json = if a.onboard {
+        serde_json::to_string(&profile::run_loop(&cfg, a.train_type, a.iterations)?)?
+    } else {
+        serde_json::to_string(&profile::run_case(
+            &cfg,
+            a.train_type,
+            a.cached,
+            a.iterations,
+        )?)?
+    };
+    println!("{json}");
     Ok(())
 }
 

@@ -304,6 +304,9 @@ pub struct ProfileCaseArgs {
     pub iterations: usize,
     #[arg(long)]
     pub cached: bool,
+    /// The on-board loop (act on one frame, then one training step) instead of training alone.
+    #[arg(long)]
+    pub onboard: bool,
 }
 
 #[derive(Args)]

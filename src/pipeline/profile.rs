@@ -99,6 +99,84 @@ pub fn run_case(
     })
 }
 
+/// The drone's own loop: act on the newest frame (one forward, which also yields the trunk's
+/// features to cache), then one training step of the train type (lastK on cached features).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LoopResult {
+    pub train_type: TrainType,
+    pub iterations: usize,
+    /// Loops per second.
+    pub hz: f64,
+    /// Milliseconds of each loop spent acting.
+    pub act_ms: f64,
+}
+
+/// The on-board loop in this process, `iterations` times after two warm-up loops.
+pub fn run_loop(cfg: &Config, tt: TrainType, iterations: usize) -> Result<LoopResult> {
+    let spec = cfg.net_spec()?;
+    let dev = device_for(cfg.model.backend)?;
+    let mut rl = cfg.rl.clone();
+    rl.cache_frozen = tt != TrainType::E2e;
+    let net = AlexNetDuel::init(&spec, cfg.seed, &dev);
+    let mut learner = Learner::new(net, spec.clone(), tt, &rl, &dev)?;
+    let b = learner.synthetic_batch(rl.batch, cfg.seed)?;
+    let frame: Vec<u8> = (0..3 * spec.input[0] * spec.input[1])
+        .map(|i| (i * 7 % 251) as u8)
+        .collect();
+    let (mut act, mut total) = (0.0, 0.0);
+    for k in 0..iterations + 2 {
+        let t = Instant::now();
+        learner.evaluate(&[&frame])?;
+        let acted = t.elapsed().as_secs_f64();
+        learner.train_step(&b)?;
+        if k >= 2 {
+            act += acted;
+            total += t.elapsed().as_secs_f64();
+        }
+    }
+    let n = iterations.max(1) as f64;
+    Ok(LoopResult {
+        train_type: tt,
+        iterations,
+        hz: n / total.max(1e-9),
+        act_ms: 1e3 * act / n,
+    })
+}
+
+/// `navrl profile-case` as a child process; with `pin`, on CPU 0 alone (`taskset`), as a
+/// drone's single core would run it.
+fn run_child(cfg_name: &str, overrides: &[String], args: &[String], pin: bool) -> Result<Vec<u8>> {
+    let exe = std::env::current_exe().context("locating the navrl binary")?;
+    let mut cmd = if pin {
+        let mut c = Command::new("taskset");
+        c.args(["-c", "0"]).arg(&exe);
+        c
+    } else {
+        Command::new(&exe)
+    };
+    cmd.args(["profile-case", "-c", cfg_name]).args(args);
+    for o in overrides {
+        cmd.args(["--set", o]);
+    }
+    let o = cmd.output().context("running navrl profile-case")?;
+    if !o.status.success() {
+        bail!(
+            "profile-case {} failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    Ok(o.stdout)
+}
+
+/// Whether `taskset` can pin a process here.
+fn can_pin() -> bool {
+    Command::new("taskset")
+        .args(["-c", "0", "true"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
 /// Runs every case in a child `navrl profile-case` and writes the table (Markdown + CSV) and
 /// the normalised bar plot into `out`.
 pub fn profile(
@@ -109,42 +187,28 @@ pub fn profile(
 ) -> Result<String> {
     let cfg = Config::load(cfg_name, overrides)?;
     let spec = cfg.net_spec()?;
-    let exe = std::env::current_exe().context("locating the navrl binary")?;
     let mut results = vec![];
     for tt in TrainType::PAPER {
         for cached in [false, true] {
             if cached && tt == TrainType::E2e {
                 continue;
             }
-            let mut cmd = Command::new(&exe);
-            cmd.args([
-                "profile-case",
-                "-c",
-                cfg_name,
-                "--train-type",
-                &tt.to_string(),
-                "--iterations",
-                &iterations.to_string(),
-            ]);
-            for o in overrides {
-                cmd.args(["--set", o]);
-            }
+            let mut args = vec![
+                "--train-type".to_string(),
+                tt.to_string(),
+                "--iterations".into(),
+                iterations.to_string(),
+            ];
             if cached {
-                cmd.arg("--cached");
+                args.push("--cached".into());
             }
             tracing::info!(
                 "profiling {tt} ({})",
                 if cached { "cached" } else { "full forward" }
             );
-            let o = cmd.output().context("running navrl profile-case")?;
-            if !o.status.success() {
-                bail!(
-                    "profile-case {tt} failed: {}",
-                    String::from_utf8_lossy(&o.stderr)
-                );
-            }
+            let stdout = run_child(cfg_name, overrides, &args, false)?;
             results.push(
-                serde_json::from_slice::<CaseResult>(&o.stdout)
+                serde_json::from_slice::<CaseResult>(&stdout)
                     .context("reading profile-case output")?,
             );
         }
@@ -207,6 +271,7 @@ pub fn profile(
             r.energy_j.map_or(String::new(), |j| format!("{j:.4}")),
         ])?;
     }
+    onboard_table(&mut md, cfg_name, overrides, iterations)?;
     std::fs::write(out.join("profile.md"), &md)?;
     std::fs::write(out.join("profile.csv"), csv.into_inner()?)?;
     let bars: Vec<(String, f64)> = results
@@ -224,4 +289,54 @@ pub fn profile(
     )
     .save(out.join("profile.png"))?;
     Ok(md)
+}
+
+/// The on-board loop per train type, each in a child pinned to one core where `taskset` can.
+fn onboard_table(
+    md: &mut String,
+    cfg_name: &str,
+    overrides: &[String],
+    iterations: usize,
+) -> Result<()> {
+    let pin = can_pin();
+    if !pin {
+        tracing::warn!("taskset cannot pin here: the on-board loop runs on every core");
+    }
+    let cores = if pin {
+        "one core (taskset -c 0)"
+    } else {
+        "all cores (no taskset)"
+    };
+    writeln!(
+        md,
+        "\nOn-board loop on {cores}: act on the newest frame, then one training step \
+         (lastK on cached trunk features), {iterations} loops.\n"
+    )?;
+    writeln!(
+        md,
+        "| train type | loop rate (Hz) | act (ms) | train step (ms) |"
+    )?;
+    writeln!(md, "|---|---:|---:|---:|")?;
+    for tt in TrainType::PAPER {
+        tracing::info!("on-board loop {tt}");
+        let args = [
+            "--train-type".to_string(),
+            tt.to_string(),
+            "--iterations".into(),
+            iterations.to_string(),
+            "--onboard".into(),
+        ];
+        let stdout = run_child(cfg_name, overrides, &args, pin)?;
+        let r: LoopResult =
+            serde_json::from_slice(&stdout).context("reading profile-case --onboard output")?;
+        let loop_ms = 1e3 / r.hz;
+        writeln!(
+            md,
+            "| {tt} | {:.1} | {:.2} | {:.2} |",
+            r.hz,
+            r.act_ms,
+            loop_ms - r.act_ms
+        )?;
+    }
+    Ok(())
 }
