@@ -15,10 +15,9 @@ pub struct FlightLine {
     pub crashed: bool,
 }
 
+/// The columns read back (`episode` is only the line's number).
 #[derive(Deserialize)]
 struct Row {
-    #[allow(dead_code)]
-    episode: u64,
     safe_flight_m: f32,
     ended_by: String,
 }

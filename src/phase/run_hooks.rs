@@ -175,10 +175,8 @@ impl<E> Recorder<E, RunLedger> for RunRecorder<'_> {
 /// The probe as the phase's evaluator: due every `probe_every` steps and at the end.
 pub(super) struct ProbeEvaluator<'a> {
     pub probe: Probe,
-    pub cfg: &'a Config,
-    pub spec: &'a NetSpec,
+    pub run: &'a RunParts<'a>,
     pub train_type: TrainType,
-    pub dir: &'a RunDir,
 }
 
 impl Evaluator<RunLedger> for ProbeEvaluator<'_> {
@@ -186,10 +184,11 @@ impl Evaluator<RunLedger> for ProbeEvaluator<'_> {
         if !self.probe.due(t.step, finished) {
             return Ok(());
         }
-        let h = header(self.cfg, self.spec, self.train_type, t.step);
+        let run = self.run;
+        let h = header(run.cfg, run.spec, self.train_type, t.step);
         let m = self
             .probe
-            .check(self.cfg, self.dir, t.learner.model(), &h, &mut l.state)?;
+            .check(run.cfg, run.dir, t.learner.model(), &h, &mut l.state)?;
         tracing::debug!("probe at step {}: {:.1} m", m.step, m.msf_m);
         Ok(())
     }
@@ -197,9 +196,7 @@ impl Evaluator<RunLedger> for ProbeEvaluator<'_> {
 
 /// Writes the weights and the run state; train time adds up over resumes.
 pub(super) struct Saver<'a> {
-    pub cfg: &'a Config,
-    pub spec: &'a NetSpec,
-    pub dir: &'a RunDir,
+    pub run: &'a RunParts<'a>,
     pub train_type: TrainType,
     pub every: u64,
     pub window: usize,
@@ -213,10 +210,11 @@ impl Checkpointer<RunLedger> for Saver<'_> {
     }
 
     fn save(&mut self, t: &Trainer, l: &mut RunLedger, finished: bool) -> Result<()> {
+        let run = self.run;
         model::save(
             t.learner.model(),
-            &header(self.cfg, self.spec, self.train_type, t.step),
-            &self.dir.weights(),
+            &header(run.cfg, run.spec, self.train_type, t.step),
+            &run.dir.weights(),
         )?;
         let state = &mut l.state;
         state.step = t.step;
@@ -224,7 +222,7 @@ impl Checkpointer<RunLedger> for Saver<'_> {
         state.finished = finished;
         state.train_s = self.prior_train_s + self.started.elapsed().as_secs_f64();
         state.final_return_ma = moving_average(&l.returns, self.window);
-        self.dir.save_state(state)
+        run.dir.save_state(state)
     }
 }
 
@@ -262,10 +260,8 @@ impl<'a> RunHooks<'a> {
             0 => None,
             every => Some(ProbeEvaluator {
                 probe: Probe::new(run.cfg, run.lib, run.names, every)?,
-                cfg: run.cfg,
-                spec: run.spec,
+                run,
                 train_type: phase.train_type,
-                dir: run.dir,
             }),
         };
         Ok(RunHooks {
@@ -282,9 +278,7 @@ impl<'a> RunHooks<'a> {
                 at,
             ),
             saver: Saver {
-                cfg: run.cfg,
-                spec: run.spec,
-                dir: run.dir,
+                run,
                 train_type: phase.train_type,
                 every: phase.checkpoint_every,
                 window: phase.return_window,

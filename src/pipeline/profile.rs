@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
 use crate::model::{device_for, AlexNetDuel, TrainType};
-use crate::rl::Learner;
+use crate::rl::{Batch, Learner};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CaseResult {
@@ -57,6 +57,19 @@ fn rapl_uj() -> Option<u64> {
     total
 }
 
+/// A freshly initialised learner of train type `tt` (`cached`: on the trunk features stored
+/// with the frames) and a replay-like batch for it.
+fn case_learner(cfg: &Config, tt: TrainType, cached: bool) -> Result<(Learner, Batch)> {
+    let spec = cfg.net_spec()?;
+    let dev = device_for(cfg.model.backend)?;
+    let mut rl = cfg.rl.clone();
+    rl.cache_frozen = cached;
+    let net = AlexNetDuel::init(&spec, cfg.seed, &dev);
+    let learner = Learner::new(net, spec, tt, &rl, &dev)?;
+    let batch = learner.synthetic_batch(rl.batch, cfg.seed)?;
+    Ok((learner, batch))
+}
+
 /// One case in this process: K iterations of a training step on a replay-like batch.
 pub fn run_case(
     cfg: &Config,
@@ -64,18 +77,7 @@ pub fn run_case(
     cached: bool,
     iterations: usize,
 ) -> Result<CaseResult> {
-    let spec = cfg.net_spec()?;
-    let dev = device_for(cfg.model.backend)?;
-    let mut rl = cfg.rl.clone();
-    rl.cache_frozen = cached;
-    let mut learner = Learner::new(
-        AlexNetDuel::init(&spec, cfg.seed, &dev),
-        spec.clone(),
-        tt,
-        &rl,
-        &dev,
-    )?;
-    let b = learner.synthetic_batch(rl.batch, cfg.seed)?;
+    let (mut learner, b) = case_learner(cfg, tt, cached)?;
     for _ in 0..2 {
         learner.train_step(&b)?;
     }
@@ -113,16 +115,9 @@ pub struct LoopResult {
 
 /// The on-board loop in this process, `iterations` times after two warm-up loops.
 pub fn run_loop(cfg: &Config, tt: TrainType, iterations: usize) -> Result<LoopResult> {
-    let spec = cfg.net_spec()?;
-    let dev = device_for(cfg.model.backend)?;
-    let mut rl = cfg.rl.clone();
-    rl.cache_frozen = tt != TrainType::E2e;
-    let net = AlexNetDuel::init(&spec, cfg.seed, &dev);
-    let mut learner = Learner::new(net, spec.clone(), tt, &rl, &dev)?;
-    let b = learner.synthetic_batch(rl.batch, cfg.seed)?;
-    let frame: Vec<u8> = (0..3 * spec.input[0] * spec.input[1])
-        .map(|i| (i * 7 % 251) as u8)
-        .collect();
+    let (mut learner, b) = case_learner(cfg, tt, tt != TrainType::E2e)?;
+    let [h, w] = learner.spec().input;
+    let frame: Vec<u8> = (0..3 * h * w).map(|i| (i * 7 % 251) as u8).collect();
     let (mut act, mut total) = (0.0, 0.0);
     for k in 0..iterations + 2 {
         let t = Instant::now();
