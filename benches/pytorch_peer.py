@@ -3,6 +3,10 @@ preset), the same Double-DQN training step (online and target forward on s', onl
 on s, importance-weighted Huber, backward, Adam), batch 32, on the CPU.
 
     python benches/pytorch_peer.py configs/cpu.toml [--steps 20]
+    python benches/pytorch_peer.py configs/cpu.toml --navrl target/release/examples/step_cost
+
+The second form alternates navrl's `examples/step_cost` and PyTorch for `--rounds` rounds (this
+machine is noisy) and prints the medians and the median per-round ratio.
 
 Prints ms per training step for e2e, last4 and last2 on the paper's path (full forward,
 frozen layers without gradients) and last2 on the cached path (the head only, from stored
@@ -10,6 +14,8 @@ trunk features) -- the rows navrl's bench prints, so the two can be compared lin
 """
 
 import argparse
+import os
+import subprocess
 import time
 import tomllib
 
@@ -101,42 +107,90 @@ def step_fn(cfg, net, target, opt, batch, cut, cached):
     return loss.item()
 
 
+def setup(cfg, cut, cached, n):
+    net = AlexNetDuel(cfg)
+    h, w = net.input
+    if cut is not None:
+        net.freeze(cut)
+    target = AlexNetDuel(cfg)
+    target.load_state_dict(net.state_dict())
+    params = [p for p in net.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=cfg["rl"]["lr"],
+                           betas=(cfg["rl"]["adam_beta1"], cfg["rl"]["adam_beta2"]))
+    frames = lambda: torch.randint(0, 256, (n, 3, h, w), dtype=torch.uint8)
+    if cached:
+        with torch.no_grad():
+            s, s2 = net.trunk(standardize(frames()), cut), net.trunk(standardize(frames()), cut)
+    else:
+        s, s2 = frames(), frames()
+    batch = (s, s2, torch.arange(n) % net.actions, torch.arange(n) * 0.1,
+             (torch.arange(n) % 3 != 0).float(), torch.ones(n))
+    return net, target, opt, batch
+
+
+def torch_ms(cfg, cut, cached, n, steps):
+    """Mean ms of one training step after three warm-up steps."""
+    net, target, opt, batch = setup(cfg, cut, cached, n)
+    for _ in range(3):
+        step_fn(cfg, net, target, opt, batch, cut or 0, cached)
+    t = time.perf_counter()
+    for _ in range(steps):
+        step_fn(cfg, net, target, opt, batch, cut or 0, cached)
+    return (time.perf_counter() - t) * 1e3 / steps
+
+
+def navrl_ms(binary, preset):
+    """navrl's e2e and cached last2 step, from `examples/step_cost` (built with --release)."""
+    out = subprocess.run([binary, preset], capture_output=True, text=True, check=True).stdout
+    rows = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 4 and parts[1] == "train_step":
+            rows[parts[0]] = float(parts[3])
+    return rows["e2e"], rows["last2"]
+
+
+def median(xs):
+    xs = sorted(xs)
+    return xs[len(xs) // 2]
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("preset")
     ap.add_argument("--steps", type=int, default=20)
     ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--navrl", metavar="STEP_COST",
+                    help="also time navrl (target/release/examples/step_cost), interleaved "
+                         "round by round with PyTorch, and print the ratios")
+    ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
     with open(args.preset, "rb") as f:
         cfg = tomllib.load(f)
     torch.manual_seed(1)
     n = args.batch
     print(f"PyTorch {torch.__version__}, {torch.get_num_threads()} threads, {args.preset}, batch {n}")
+    if args.navrl:
+        # This machine is noisy: alternate the two, and compare medians of the rounds.
+        preset = os.path.splitext(os.path.basename(args.preset))[0]
+        rows = {"e2e/full": ([], []), "last2/cached": ([], [])}
+        for r in range(args.rounds):
+            e2e, last2 = navrl_ms(args.navrl, preset)
+            rows["e2e/full"][0].append(e2e)
+            rows["last2/cached"][0].append(last2)
+            rows["e2e/full"][1].append(torch_ms(cfg, None, False, n, args.steps))
+            rows["last2/cached"][1].append(torch_ms(cfg, 3, True, n, args.steps))
+            print(f"round {r + 1}: " + ", ".join(
+                f"{k} navrl {v[0][-1]:.2f} / PyTorch {v[1][-1]:.2f} ms" for k, v in rows.items()))
+        print("| step | navrl (ms, median) | PyTorch (ms, median) | navrl / PyTorch |")
+        print("|---|---:|---:|---:|")
+        for k, (ours, theirs) in rows.items():
+            ratios = [a / b for a, b in zip(ours, theirs)]
+            print(f"| {k} | {median(ours):.2f} | {median(theirs):.2f} | {median(ratios):.2f}x |")
+        return
     for name, cut, cached in [("e2e", None, False), ("last4", 1, False),
                               ("last2", 3, False), ("last2", 3, True)]:
-        net = AlexNetDuel(cfg)
-        h, w = net.input
-        if cut is not None:
-            net.freeze(cut)
-        target = AlexNetDuel(cfg)
-        target.load_state_dict(net.state_dict())
-        params = [p for p in net.parameters() if p.requires_grad]
-        opt = torch.optim.Adam(params, lr=cfg["rl"]["lr"],
-                               betas=(cfg["rl"]["adam_beta1"], cfg["rl"]["adam_beta2"]))
-        frames = lambda: torch.randint(0, 256, (n, 3, h, w), dtype=torch.uint8)
-        if cached:
-            with torch.no_grad():
-                s, s2 = net.trunk(standardize(frames()), cut), net.trunk(standardize(frames()), cut)
-        else:
-            s, s2 = frames(), frames()
-        batch = (s, s2, torch.arange(n) % net.actions, torch.arange(n) * 0.1,
-                 (torch.arange(n) % 3 != 0).float(), torch.ones(n))
-        for _ in range(3):
-            step_fn(cfg, net, target, opt, batch, cut or 0, cached)
-        t = time.perf_counter()
-        for _ in range(args.steps):
-            step_fn(cfg, net, target, opt, batch, cut or 0, cached)
-        ms = (time.perf_counter() - t) * 1e3 / args.steps
+        ms = torch_ms(cfg, cut, cached, n, args.steps)
         path = "cached" if cached else "full"
         print(f"train_step {name}/{path}: {ms:.2f} ms")
 

@@ -8,7 +8,7 @@ use std::time::Instant;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use navrl::config::Config;
-use navrl::model::{device_for, AlexNetDuel, TrainType, FC_LEVELS};
+use navrl::model::{conv2d_relu, device_for, max_pool2d, AlexNetDuel, TrainType, FC_LEVELS};
 use navrl::rl::Learner;
 
 /// Mean milliseconds of `f` over `n` runs after one warm-up.
@@ -73,8 +73,8 @@ fn main() -> anyhow::Result<()> {
     };
     let plain_net = net.valid();
     for (i, (conv, c)) in net.convs.iter().zip(&spec.convs).enumerate() {
-        let f = |t: Tensor<4>| relu(conv.forward(t));
-        let g = |t: Tensor<4>| relu(plain_net.convs[i].forward(t));
+        let f = |t: Tensor<4>| conv2d_relu(conv, t);
+        let g = |t: Tensor<4>| conv2d_relu(&plain_net.convs[i], t);
         let t = time_op(&x, i > 0, &g, &f);
         x = f(x.detach());
         row(
@@ -86,7 +86,7 @@ fn main() -> anyhow::Result<()> {
             let pool = burn::nn::pool::MaxPool2dConfig::new([3, 3])
                 .with_strides([2, 2])
                 .init();
-            let f = |t: Tensor<4>| pool.forward(t);
+            let f = |t: Tensor<4>| max_pool2d(&pool, t);
             let t = time_op(&x, true, &f, &f);
             x = f(x.detach());
             row(&format!("pool{}", i + 1), format!("{:?}", x.dims()), t);

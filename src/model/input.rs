@@ -8,22 +8,24 @@ use burn::prelude::*;
 pub fn standardize_into(frame: &[u8], out: &mut [f32]) {
     let n = frame.len();
     let hw = n / 3;
-    let (mut sum, mut sq) = (0f64, 0f64);
-    for &b in frame {
-        let x = b as f64 / 255.0;
-        sum += x;
-        sq += x * x;
-    }
-    let mean = sum / n as f64;
-    let std = (sq / n as f64 - mean * mean)
+    // Integer sums are exact (and vectorise); a frame of 2^32 bytes would be 16 GB.
+    let (sum, sq) = frame.iter().fold((0u64, 0u64), |(s, q), &b| {
+        (s + b as u64, q + (b as u64) * (b as u64))
+    });
+    let mean = sum as f64 / (255.0 * n as f64);
+    let std = (sq as f64 / (255.0 * 255.0 * n as f64) - mean * mean)
         .max(0.0)
         .sqrt()
         .max(1.0 / (n as f64).sqrt());
-    let (mean, inv) = (mean as f32, (1.0 / std) as f32);
-    for (p, px) in frame.chunks_exact(3).enumerate() {
-        for c in 0..3 {
-            out[c * hw + p] = (px[c] as f32 / 255.0 - mean) * inv;
-        }
+    // (b / 255 - mean) / std as one multiply-add per value
+    let scale = (1.0 / (255.0 * std)) as f32;
+    let shift = (-mean / std) as f32;
+    let (r, rest) = out[..n].split_at_mut(hw);
+    let (g, b) = rest.split_at_mut(hw);
+    for (((px, r), g), b) in frame.chunks_exact(3).zip(r).zip(g).zip(b) {
+        *r = px[0] as f32 * scale + shift;
+        *g = px[1] as f32 * scale + shift;
+        *b = px[2] as f32 * scale + shift;
     }
 }
 

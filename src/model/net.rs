@@ -13,6 +13,7 @@ use burn::tensor::activation::relu;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
+use super::kernels::{conv2d_relu, max_pool2d};
 use super::spec::NetSpec;
 use super::train_type::TrainType;
 use super::train_type::FC_LEVELS;
@@ -98,9 +99,9 @@ impl AlexNetDuel {
     pub fn trunk(&self, x: Tensor<4>, cut: usize) -> Tensor<2> {
         let mut x = x;
         for (conv, &pool) in self.convs.iter().zip(&self.pools) {
-            x = relu(conv.forward(x));
+            x = conv2d_relu(conv, x);
             if pool {
-                x = self.pool.forward(x);
+                x = max_pool2d(&self.pool, x);
             }
         }
         let flat: Tensor<2> = x.flatten(1, 3);

@@ -214,8 +214,18 @@ impl Learner {
     /// Double-DQN targets: r + gamma * Q_target(s', argmax_a' Q_online(s', a')), r at a crash.
     pub fn targets(&self, batch: &Batch) -> Result<Vec<f32>> {
         let n = batch.len();
-        let q_online = to_vec(self.forward_states(&self.inference, batch, true, &self.dev))?;
-        let q_target = to_vec(self.forward_states(&self.target, batch, true, &self.dev))?;
+        // s' enters both networks: standardise its frames once.
+        let (q_online, q_target) = match self.cut {
+            Some(_) => (
+                self.forward_states(&self.inference, batch, true, &self.dev),
+                self.forward_states(&self.target, batch, true, &self.dev),
+            ),
+            None => {
+                let x = self.frames(batch, true, &self.dev);
+                (self.inference.forward(x.clone()), self.target.forward(x))
+            }
+        };
+        let (q_online, q_target) = (to_vec(q_online)?, to_vec(q_target)?);
         let a = self.spec.actions;
         Ok((0..n)
             .map(|i| {

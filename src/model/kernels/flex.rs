@@ -1,0 +1,253 @@
+//! navrl's convolution (with its ReLU) and max-pool as a burn backend extension on Flex
+//! (burn's pure-Rust CPU backend), with their own backward passes under autodiff. Flex's
+//! kernels for the network's shapes ran at a fraction of the core's speed (conv1's three input
+//! channels took a per-tap path, a 3x3 pool cost as much as a convolution).
+
+use std::borrow::Cow;
+use std::sync::Arc;
+
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::NodeId;
+use burn::backend::flex::FlexTensor;
+use burn::backend::ops::{ActivationOps, ConvOptions, ModuleOps};
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{backend_extension, Autodiff, Backend, DType, Flex, TensorMetadata};
+use burn::tensor::TensorData;
+
+use super::conv::{self, Geometry};
+use super::pool::{self, PoolGeometry};
+
+/// Stride and zero padding, per axis (height, width), and whether a ReLU follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ConvParams {
+    pub stride: [usize; 2],
+    pub pad: [usize; 2],
+    pub relu: bool,
+}
+
+impl ConvParams {
+    fn options(self) -> ConvOptions<2> {
+        ConvOptions::new(self.stride, self.pad, [1, 1], 1)
+    }
+}
+
+#[backend_extension(Flex, Autodiff)]
+pub trait FastConv: Backend {
+    /// conv(x, weight) + bias over NCHW, with dilation 1 and one group, then the ReLU if
+    /// `params.relu`.
+    fn navrl_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        params: ConvParams,
+    ) -> FloatTensor<Self>;
+
+    /// Max over `kernel` x `kernel` windows every `stride` pixels, no padding.
+    fn navrl_max_pool2d(x: FloatTensor<Self>, kernel: usize, stride: usize) -> FloatTensor<Self>;
+}
+
+fn dims4(t: &FlexTensor) -> [usize; 4] {
+    t.shape().dims::<4>()
+}
+
+/// The f32 elements in row-major order, copied only when the layout is not already that.
+/// Callers check the dtype first ([`geometry`]).
+fn f32s(t: &FlexTensor) -> Cow<'_, [f32]> {
+    match t.as_slice::<f32>() {
+        Some(s) => Cow::Borrowed(s),
+        None => Cow::Owned(
+            t.to_contiguous()
+                .into_data()
+                .try_into_vec::<f32>()
+                .expect("an f32 tensor (dtype checked by geometry)"),
+        ),
+    }
+}
+
+fn tensor(values: Vec<f32>, shape: Vec<usize>) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(values, shape))
+}
+
+/// The geometry when the kernels take this case (f32 throughout, shapes that fit).
+fn geometry(x: &FlexTensor, weight: &FlexTensor, p: ConvParams) -> Option<Geometry> {
+    if x.dtype() != DType::F32 || weight.dtype() != DType::F32 {
+        return None;
+    }
+    Geometry::new(dims4(x), dims4(weight), p.stride, p.pad)
+}
+
+/// The ReLU the kernels do not fuse, for the cases they do not take.
+fn flex_relu(y: FlexTensor, relu: bool) -> FlexTensor {
+    if relu {
+        Flex::relu(y)
+    } else {
+        y
+    }
+}
+
+fn flex_pool(x: FlexTensor, kernel: usize, stride: usize) -> FlexTensor {
+    Flex::max_pool2d(x, [kernel, kernel], [stride, stride], [0, 0], [1, 1], false)
+}
+
+fn pool_geometry(x: &FlexTensor, kernel: usize, stride: usize) -> Option<PoolGeometry> {
+    (x.dtype() == DType::F32)
+        .then(|| PoolGeometry::new(dims4(x), kernel, stride))
+        .flatten()
+        .filter(|g| g.batch * g.channels * g.h * g.w <= u32::MAX as usize)
+}
+
+impl FastConv for Flex {
+    fn navrl_conv2d(
+        x: FlexTensor,
+        weight: FlexTensor,
+        bias: FlexTensor,
+        params: ConvParams,
+    ) -> FlexTensor {
+        let Some(g) = geometry(&x, &weight, params) else {
+            let y = Flex::conv2d(x, weight, Some(bias), params.options());
+            return flex_relu(y, params.relu);
+        };
+        let y = conv::forward(&g, &f32s(&x), &f32s(&weight), &f32s(&bias), params.relu);
+        tensor(y, vec![g.batch, g.c_out, g.oh, g.ow])
+    }
+
+    fn navrl_max_pool2d(x: FlexTensor, kernel: usize, stride: usize) -> FlexTensor {
+        let Some(g) = pool_geometry(&x, kernel, stride) else {
+            return flex_pool(x, kernel, stride);
+        };
+        let (y, _) = pool::forward(&g, &f32s(&x), false);
+        tensor(y, vec![g.batch, g.channels, g.oh, g.ow])
+    }
+}
+
+#[derive(Debug)]
+struct NavrlConv2d;
+
+impl Backward<Flex, 3> for NavrlConv2d {
+    /// x, weight, the shape, and the output when a ReLU was fused (its mask).
+    type State = (NodeId, NodeId, Geometry, Option<FlexTensor>);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_w, node_b] = ops.parents;
+        let mut grad: FlexTensor = grads.consume::<Flex>(&ops.node);
+        let (x_state, w_state, g, y) = ops.state;
+        if let Some(y) = y {
+            grad = Flex::relu_backward(y, grad);
+        }
+        let dy = f32s(&grad);
+        if let Some(node) = node_x {
+            let weight: FlexTensor = checkpointer.retrieve_node_output(w_state);
+            let dx = conv::backward_x(&g, &f32s(&weight), &dy);
+            grads.register::<Flex>(node.id, tensor(dx, vec![g.batch, g.c_in, g.h, g.w]));
+        }
+        if node_w.is_some() || node_b.is_some() {
+            let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
+            let (dw, db) = conv::backward_weight(&g, &f32s(&x), &dy);
+            if let Some(node) = node_w {
+                grads.register::<Flex>(node.id, tensor(dw, vec![g.c_out, g.c_in, g.kh, g.kw]));
+            }
+            if let Some(node) = node_b {
+                grads.register::<Flex>(node.id, tensor(db, vec![g.c_out]));
+            }
+        }
+    }
+}
+
+#[derive(Debug)]
+struct NavrlMaxPool2d;
+
+/// Where each maximum came from: flat input indices, one per output.
+#[derive(Clone, Debug)]
+struct PoolState {
+    geometry: PoolGeometry,
+    indices: Arc<[u32]>,
+}
+
+impl Backward<Flex, 1> for NavrlMaxPool2d {
+    type State = PoolState;
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 1>,
+        grads: &mut Gradients,
+        _checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x] = ops.parents;
+        let grad: FlexTensor = grads.consume::<Flex>(&ops.node);
+        if let Some(node) = node_x {
+            let g = ops.state.geometry;
+            let dx = pool::backward(&g, &ops.state.indices, &f32s(&grad));
+            grads.register::<Flex>(node.id, tensor(dx, vec![g.batch, g.channels, g.h, g.w]));
+        }
+    }
+}
+
+impl<C: CheckpointStrategy> FastConv for Autodiff<Flex, C> {
+    fn navrl_conv2d(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        params: ConvParams,
+    ) -> FloatTensor<Self> {
+        let Some(g) = geometry(x.primitive(), weight.primitive(), params) else {
+            // Burn's convolution, with its own backward, for what the kernels do not take.
+            let y = Self::conv2d(x, weight, Some(bias), params.options());
+            return if params.relu { Self::relu(y) } else { y };
+        };
+        match NavrlConv2d
+            .prepare::<C>([x.node(), weight.node(), bias.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(mut prep) => {
+                let x_state = prep.checkpoint(&x);
+                let w_state = prep.checkpoint(&weight);
+                let y = Flex::navrl_conv2d(
+                    x.into_primitive(),
+                    weight.into_primitive(),
+                    bias.into_primitive(),
+                    params,
+                );
+                let mask = params.relu.then(|| y.clone());
+                prep.finish((x_state, w_state, g, mask), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(Flex::navrl_conv2d(
+                x.into_primitive(),
+                weight.into_primitive(),
+                bias.into_primitive(),
+                params,
+            )),
+        }
+    }
+
+    fn navrl_max_pool2d(x: FloatTensor<Self>, kernel: usize, stride: usize) -> FloatTensor<Self> {
+        let Some(g) = pool_geometry(x.primitive(), kernel, stride) else {
+            return Self::max_pool2d(x, [kernel, kernel], [stride, stride], [0, 0], [1, 1], false);
+        };
+        match NavrlMaxPool2d
+            .prepare::<C>([x.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let (y, indices) = pool::forward(&g, &f32s(&x.into_primitive()), true);
+                let state = PoolState {
+                    geometry: g,
+                    indices: indices.unwrap_or_default().into(),
+                };
+                prep.finish(state, tensor(y, vec![g.batch, g.channels, g.oh, g.ow]))
+            }
+            OpsKind::UnTracked(prep) => {
+                prep.finish(Flex::navrl_max_pool2d(x.into_primitive(), kernel, stride))
+            }
+        }
+    }
+}

@@ -1,0 +1,108 @@
+//! How many cores the kernels may use, the fan-out over them, and per-thread scratch.
+//!
+//! A process-wide setting rather than an argument: the kernels are reached through burn's
+//! backend dispatch, which carries tensors, not configuration.
+
+use std::cell::RefCell;
+use std::sync::{Arc, Mutex};
+
+use rayon::prelude::*;
+
+/// The pool and the thread count it was built for (0 = every core).
+static POOL: Mutex<Option<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
+static THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Caps the threads of the kernels (`0` = every core). Results do not depend on it: the work
+/// is cut by shape, not by thread count.
+pub fn set_threads(n: usize) {
+    THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The threads the kernels use now.
+pub fn threads() -> usize {
+    match THREADS.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => std::env::var("NAVRL_KERNEL_THREADS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        n => n,
+    }
+}
+
+fn pool(n: usize) -> Option<Arc<rayon::ThreadPool>> {
+    let mut slot = POOL.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((built, p)) = slot.as_ref() {
+        if *built == n {
+            return Some(p.clone());
+        }
+    }
+    let p = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .thread_name(|i| format!("navrl-kernel-{i}"))
+        .build()
+        .map_err(|e| tracing::warn!("no kernel threads ({e}); running on one core"))
+        .ok()?;
+    let p = Arc::new(p);
+    *slot = Some((n, p.clone()));
+    Some(p)
+}
+
+/// Runs `f` on every item, over up to [`threads`] threads.
+pub fn for_each<I: Send>(items: Vec<I>, f: impl Fn(I) + Sync + Send) {
+    let t = threads().min(items.len());
+    match (t > 1).then(|| pool(threads())).flatten() {
+        Some(p) => p.install(|| items.into_par_iter().with_max_len(1).for_each(f)),
+        None => items.into_iter().for_each(f),
+    }
+}
+
+thread_local! {
+    static SCRATCH: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` with `N` scratch buffers of the given lengths, kept per thread between calls.
+/// Their contents are stale: every user overwrites what it reads.
+pub fn with_scratch<const N: usize, R>(lens: [usize; N], f: impl FnOnce([&mut [f32]; N]) -> R) -> R {
+    let mut bufs = SCRATCH.with(|s| std::mem::take(&mut *s.borrow_mut()));
+    bufs.resize_with(bufs.len().max(N), Vec::new);
+    for (b, &len) in bufs.iter_mut().zip(&lens) {
+        if b.len() < len {
+            b.resize(len, 0.0);
+        }
+    }
+    let out = {
+        let mut it = bufs.iter_mut();
+        let views: [&mut [f32]; N] =
+            std::array::from_fn(|i| &mut it.next().expect("N buffers")[..lens[i]]);
+        f(views)
+    };
+    SCRATCH.with(|s| *s.borrow_mut() = bufs);
+    out
+}
+
+/// Most images in a chunk, so a batch of 32 still splits across cores.
+const MAX_CHUNK: usize = 8;
+
+/// A batch cut into `(first image, images)` chunks of about `target_bytes` of scratch each
+/// (`bytes_per_image` apiece), at most [`MAX_CHUNK`] images: a function of the shape alone.
+pub fn batch_chunks(batch: usize, bytes_per_image: usize, target_bytes: usize) -> Vec<(usize, usize)> {
+    let c = (target_bytes / bytes_per_image.max(1)).clamp(1, MAX_CHUNK.min(batch.max(1)));
+    (0..batch).step_by(c).map(|b| (b, c.min(batch - b))).collect()
+}
+
+/// Pairs each chunk with its own part of `buf` (`per_image` elements an image), so threads
+/// write disjoint slices.
+pub fn per_chunk<'a, T>(
+    buf: &'a mut [T],
+    chunks: &[(usize, usize)],
+    per_image: usize,
+) -> Vec<((usize, usize), &'a mut [T])> {
+    let mut rest = buf;
+    let mut out = Vec::with_capacity(chunks.len());
+    for &(b0, images) in chunks {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(images * per_image);
+        out.push(((b0, images), head));
+        rest = tail;
+    }
+    out
+}
