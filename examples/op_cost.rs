@@ -8,7 +8,9 @@ use std::time::Instant;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use navrl::config::Config;
-use navrl::model::{conv2d_relu, device_for, max_pool2d, AlexNetDuel, TrainType, FC_LEVELS};
+use navrl::model::{
+    conv2d_relu, device_for, linear, max_pool2d, AlexNetDuel, TrainType, FC_LEVELS,
+};
 use navrl::rl::Learner;
 
 /// Mean milliseconds of `f` over `n` runs after one warm-up.
@@ -98,7 +100,7 @@ fn main() -> anyhow::Result<()> {
         let (la, lv) = (&net.adv[l], &net.val[l]);
         let last = l + 1 == FC_LEVELS;
         let f = |(a, v): (Tensor<2>, Tensor<2>)| {
-            let (a, v) = (la.forward(a), lv.forward(v));
+            let (a, v) = (linear(la, a), linear(lv, v));
             if last {
                 (a, v)
             } else {
@@ -108,7 +110,7 @@ fn main() -> anyhow::Result<()> {
         let plain = (streams.0.clone().inner(), streams.1.clone().inner());
         let (pa, pv) = (&plain_net.adv[l], &plain_net.val[l]);
         let fwd = ms(n, || {
-            let (a, v) = (pa.forward(plain.0.clone()), pv.forward(plain.1.clone()));
+            let (a, v) = (linear(pa, plain.0.clone()), linear(pv, plain.1.clone()));
             sync(&a);
             sync(&v);
         });

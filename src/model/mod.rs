@@ -3,19 +3,22 @@
 //! Knows nothing of the simulator.
 
 mod checkpoint;
-mod kernels;
 mod config;
 mod device;
 mod input;
+mod kernels;
 mod net;
 mod spec;
 mod train_type;
 
 pub use checkpoint::{load, load_conv_weights, read_header, save, CheckpointHeader};
 pub use config::{Backend, ModelConfig};
-pub use kernels::{conv2d_relu, max_pool2d, set_threads as set_kernel_threads, threads as kernel_threads};
 pub use device::device_for;
 pub use input::{frames_to_tensor, standardize_into};
+pub use kernels::{
+    conv2d_relu, linear, max_pool2d, on_flex, par_for_each, set_threads as set_kernel_threads,
+    threads as kernel_threads,
+};
 pub use net::{seeded_linear, AlexNetDuel};
 pub use spec::{ConvSpec, LayerRow, NetSpec};
 pub use train_type::{TrainType, FC_LEVELS};

@@ -13,7 +13,7 @@ use burn::tensor::activation::relu;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::kernels::{conv2d_relu, max_pool2d};
+use super::kernels::{conv2d_relu, linear, max_pool2d};
 use super::spec::NetSpec;
 use super::train_type::TrainType;
 use super::train_type::FC_LEVELS;
@@ -110,8 +110,8 @@ impl AlexNetDuel {
         }
         let (mut a, mut v) = (flat.clone(), flat);
         for l in 0..cut {
-            a = relu(self.adv[l].forward(a));
-            v = relu(self.val[l].forward(v));
+            a = relu(linear(&self.adv[l], a));
+            v = relu(linear(&self.val[l], v));
         }
         Tensor::cat(vec![a, v], 1)
     }
@@ -125,8 +125,8 @@ impl AlexNetDuel {
             (features.clone().narrow(1, 0, w), features.narrow(1, w, w))
         };
         for l in cut..FC_LEVELS {
-            a = self.adv[l].forward(a);
-            v = self.val[l].forward(v);
+            a = linear(&self.adv[l], a);
+            v = linear(&self.val[l], v);
             if l + 1 < FC_LEVELS {
                 a = relu(a);
                 v = relu(v);

@@ -5,7 +5,9 @@
 //! asks of them. The head is used in training only and is not part of the Q-network.
 
 use burn::nn::Linear;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
+
+use super::adam::FusedAdam;
 use burn::prelude::*;
 use burn::tensor::Gradients;
 use rand::rngs::StdRng;
@@ -35,11 +37,7 @@ impl AuxDepth {
         let mut rng = StdRng::seed_from_u64(seed ^ 0xDE97A);
         AuxDepth {
             head: seeded_linear(&mut rng, features, grid * grid, ad),
-            optim: AdamConfig::new()
-                .with_beta_1(betas.0)
-                .with_beta_2(betas.1)
-                .with_epsilon(1e-8)
-                .init(),
+            optim: FusedAdam::init(betas.0, betas.1, 1e-8),
             grid,
             weight,
         }

@@ -7,9 +7,10 @@
 //! network on the frames.
 
 use anyhow::{anyhow, Result};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 
+use super::adam::FusedAdam;
 use super::aux_depth::AuxDepth;
 use super::replay::Batch;
 use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
@@ -70,11 +71,7 @@ impl Learner {
         let online = model.to_device(&dev).train().freeze_for(train_type);
         let inference = online.valid();
         let target = inference.clone();
-        let optim = AdamConfig::new()
-            .with_beta_1(cfg.adam_beta1)
-            .with_beta_2(cfg.adam_beta2)
-            .with_epsilon(1e-8)
-            .init();
+        let optim = FusedAdam::init(cfg.adam_beta1, cfg.adam_beta2, 1e-8);
         let cut = if cfg.cache_frozen {
             train_type.frozen_fc_levels()
         } else {

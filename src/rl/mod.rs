@@ -1,6 +1,7 @@
 //! Reinforcement learning: prioritized replay over a frame store, the Double-DQN learner,
 //! exploration schedules and the training loop over the `env::Environment` trait.
 
+mod adam;
 mod aux_depth;
 mod config;
 mod ddqn;
@@ -9,6 +10,7 @@ mod schedule;
 mod sum_tree;
 mod trainer;
 
+pub use adam::FusedAdam;
 pub use config::{EpsilonKind, Reduction, RlConfig};
 pub use ddqn::{argmax, Evaluation, Learner, TrainStats};
 pub use replay::{Batch, FrameId, Replay, ReplayConfig, Transition};

@@ -249,18 +249,21 @@ pub fn backward_x(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
     let work = per_chunk(&mut dx, &g.chunks(), per_image);
     for_each(work, |((b0, images), dx)| {
         let cn = images * n;
-        with_scratch([g.c_out * cn, k * cn, images * per_image], |[grad, dcol, dxt]| {
-            gather_grad(g, dy, b0, images, grad);
-            matmul(
-                dcol,
-                Mat::rows(grad, g.c_out, cn).t(),
-                Mat::rows(weight, g.c_out, k),
-                false,
-            );
-            dxt.fill(0.0);
-            row2im(g, dcol, images, dxt);
-            from_channels_last(g, dxt, images, dx);
-        });
+        with_scratch(
+            [g.c_out * cn, k * cn, images * per_image],
+            |[grad, dcol, dxt]| {
+                gather_grad(g, dy, b0, images, grad);
+                matmul(
+                    dcol,
+                    Mat::rows(grad, g.c_out, cn).t(),
+                    Mat::rows(weight, g.c_out, k),
+                    false,
+                );
+                dxt.fill(0.0);
+                row2im(g, dcol, images, dxt);
+                from_channels_last(g, dxt, images, dx);
+            },
+        );
     });
     dx
 }
@@ -281,7 +284,12 @@ pub fn backward_weight(g: &Geometry, x: &[f32], dy: &[f32]) -> (Vec<f32>, Vec<f3
             im2row(g, xt, images, col);
             gather_grad(g, dy, b0, images, grad);
             let (dw, db) = out.split_at_mut(g.c_out * k);
-            matmul(dw, Mat::rows(grad, g.c_out, cn), Mat::rows(col, cn, k), false);
+            matmul(
+                dw,
+                Mat::rows(grad, g.c_out, cn),
+                Mat::rows(col, cn, k),
+                false,
+            );
             for (o, d) in db.iter_mut().enumerate() {
                 *d = grad[o * cn..][..cn].iter().sum();
             }
@@ -318,8 +326,8 @@ mod tests {
                                     {
                                         continue;
                                     }
-                                    let xi = ((bi * g.c_in + c) * g.h + iy as usize) * g.w
-                                        + ix as usize;
+                                    let xi =
+                                        ((bi * g.c_in + c) * g.h + iy as usize) * g.w + ix as usize;
                                     s += x[xi] * w[((o * g.c_in + c) * g.kh + ki) * g.kw + kj];
                                 }
                             }
@@ -365,7 +373,10 @@ mod tests {
             let rhs = dot(&backward_x(&g, &ws, &dy), &xs);
             assert!((lhs - rhs).abs() < 1e-3 * lhs.abs().max(1.0), "{g:?}: dx");
             let (dw, db) = backward_weight(&g, &xs, &dy);
-            assert!((lhs - dot(&dw, &ws)).abs() < 1e-3 * lhs.abs().max(1.0), "{g:?}: dw");
+            assert!(
+                (lhs - dot(&dw, &ws)).abs() < 1e-3 * lhs.abs().max(1.0),
+                "{g:?}: dw"
+            );
             for o in 0..w[0] {
                 let sum: f32 = (0..g.batch)
                     .map(|b| dy[(b * w[0] + o) * g.n()..][..g.n()].iter().sum::<f32>())

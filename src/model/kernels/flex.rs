@@ -12,12 +12,13 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::autodiff::NodeId;
 use burn::backend::flex::FlexTensor;
-use burn::backend::ops::{ActivationOps, ConvOptions, ModuleOps};
+use burn::backend::ops::{ActivationOps, ConvOptions, FloatTensorOps, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{backend_extension, Autodiff, Backend, DType, Flex, TensorMetadata};
 use burn::tensor::TensorData;
 
 use super::conv::{self, Geometry};
+use super::linear;
 use super::pool::{self, PoolGeometry};
 
 /// Stride and zero padding, per axis (height, width), and whether a ReLU follows.
@@ -47,6 +48,21 @@ pub trait FastConv: Backend {
 
     /// Max over `kernel` x `kernel` windows every `stride` pixels, no padding.
     fn navrl_max_pool2d(x: FloatTensor<Self>, kernel: usize, stride: usize) -> FloatTensor<Self>;
+
+    /// x [m, k] · weight [k, n] + bias [n].
+    fn navrl_linear(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
+}
+
+/// (m, k, n) of a linear layer when the kernel takes it: f32, rank 2, shapes that agree.
+fn linear_dims(x: &FlexTensor, weight: &FlexTensor, bias: &FlexTensor) -> Option<[usize; 3]> {
+    let f32s = [x, weight, bias].iter().all(|t| t.dtype() == DType::F32);
+    let (xs, ws, bs) = (x.shape(), weight.shape(), bias.shape());
+    (f32s && xs.rank() == 2 && ws.rank() == 2 && bs.rank() == 1 && xs[1] == ws[0] && bs[0] == ws[1])
+        .then(|| [xs[0], xs[1], ws[1]])
 }
 
 fn dims4(t: &FlexTensor) -> [usize; 4] {
@@ -121,6 +137,17 @@ impl FastConv for Flex {
         let (y, _) = pool::forward(&g, &f32s(&x), false);
         tensor(y, vec![g.batch, g.channels, g.oh, g.ow])
     }
+
+    fn navrl_linear(x: FlexTensor, weight: FlexTensor, bias: FlexTensor) -> FlexTensor {
+        let Some([m, k, n]) = linear_dims(&x, &weight, &bias) else {
+            let y = Flex::float_matmul(x, weight);
+            return Flex::float_add(y, bias);
+        };
+        tensor(
+            linear::forward(&f32s(&x), &f32s(&weight), &f32s(&bias), m, k, n),
+            vec![m, n],
+        )
+    }
 }
 
 #[derive(Debug)]
@@ -190,6 +217,41 @@ impl Backward<Flex, 1> for NavrlMaxPool2d {
     }
 }
 
+#[derive(Debug)]
+struct NavrlLinear;
+
+impl Backward<Flex, 3> for NavrlLinear {
+    /// x, weight, and (m, k, n).
+    type State = (NodeId, NodeId, [usize; 3]);
+
+    fn backward(
+        self,
+        ops: Ops<Self::State, 3>,
+        grads: &mut Gradients,
+        checkpointer: &mut Checkpointer,
+    ) {
+        let [node_x, node_w, node_b] = ops.parents;
+        let grad: FlexTensor = grads.consume::<Flex>(&ops.node);
+        let (x_state, w_state, [m, k, n]) = ops.state;
+        let dy = f32s(&grad);
+        if let Some(node) = node_x {
+            let weight: FlexTensor = checkpointer.retrieve_node_output(w_state);
+            let dx = linear::backward_x(&f32s(&weight), &dy, m, k, n);
+            grads.register::<Flex>(node.id, tensor(dx, vec![m, k]));
+        }
+        if node_w.is_some() || node_b.is_some() {
+            let x: FlexTensor = checkpointer.retrieve_node_output(x_state);
+            let (dw, db) = linear::backward_weight(&f32s(&x), &dy, m, k, n);
+            if let Some(node) = node_w {
+                grads.register::<Flex>(node.id, tensor(dw, vec![k, n]));
+            }
+            if let Some(node) = node_b {
+                grads.register::<Flex>(node.id, tensor(db, vec![n]));
+            }
+        }
+    }
+}
+
 impl<C: CheckpointStrategy> FastConv for Autodiff<Flex, C> {
     fn navrl_conv2d(
         x: FloatTensor<Self>,
@@ -248,6 +310,38 @@ impl<C: CheckpointStrategy> FastConv for Autodiff<Flex, C> {
             OpsKind::UnTracked(prep) => {
                 prep.finish(Flex::navrl_max_pool2d(x.into_primitive(), kernel, stride))
             }
+        }
+    }
+
+    fn navrl_linear(
+        x: FloatTensor<Self>,
+        weight: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        let Some(dims) = linear_dims(x.primitive(), weight.primitive(), bias.primitive()) else {
+            let y = Self::float_matmul(x, weight);
+            return Self::float_add(y, bias);
+        };
+        match NavrlLinear
+            .prepare::<C>([x.node(), weight.node(), bias.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(mut prep) => {
+                let x_state = prep.checkpoint(&x);
+                let w_state = prep.checkpoint(&weight);
+                let y = Flex::navrl_linear(
+                    x.into_primitive(),
+                    weight.into_primitive(),
+                    bias.into_primitive(),
+                );
+                prep.finish((x_state, w_state, dims), y)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(Flex::navrl_linear(
+                x.into_primitive(),
+                weight.into_primitive(),
+                bias.into_primitive(),
+            )),
         }
     }
 }

@@ -51,8 +51,14 @@ pub fn matmul(dst: &mut [f32], lhs: Mat, rhs: Mat, accumulate: bool) {
     let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
     assert_eq!(rhs.rows, k, "matmul: inner dimensions differ");
     assert!(span(m, n, n, 1) <= dst.len(), "matmul: dst too short");
-    assert!(span(m, k, lhs.rs, lhs.cs) <= lhs.data.len(), "matmul: lhs too short");
-    assert!(span(k, n, rhs.rs, rhs.cs) <= rhs.data.len(), "matmul: rhs too short");
+    assert!(
+        span(m, k, lhs.rs, lhs.cs) <= lhs.data.len(),
+        "matmul: lhs too short"
+    );
+    assert!(
+        span(k, n, rhs.rs, rhs.cs) <= rhs.data.len(),
+        "matmul: rhs too short"
+    );
     if m == 0 || n == 0 {
         return;
     }
@@ -133,7 +139,17 @@ mod tests {
     fn a_view_past_its_slice_is_refused() {
         let a = vec![1.0; 6];
         let mut out = vec![0.0; 4];
-        matmul(&mut out, Mat::rows(&a, 2, 3), Mat::rows(&a, 3, 2).t().t(), false);
-        matmul(&mut out, Mat::rows(&a, 2, 3), Mat::rows(&a[..5], 3, 2), false);
+        matmul(
+            &mut out,
+            Mat::rows(&a, 2, 3),
+            Mat::rows(&a, 3, 2).t().t(),
+            false,
+        );
+        matmul(
+            &mut out,
+            Mat::rows(&a, 2, 3),
+            Mat::rows(&a[..5], 3, 2),
+            false,
+        );
     }
 }

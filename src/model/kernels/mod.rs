@@ -1,25 +1,39 @@
-//! The network's convolutions and max-pools on the default CPU backend: im2row + gemm and
-//! a pool that keeps its argmax, spread over the cores, behind a burn backend extension with
-//! their own backward passes. Other backends (libtorch, CUDA) keep burn's ops.
+//! The network's convolutions, max-pools and fully connected layers on the default CPU
+//! backend: im2row + gemm, a pool that keeps its argmax, blocked gemms, spread over the
+//! cores, behind a burn backend extension with their own backward passes. Other backends (libtorch, CUDA) keep burn's ops.
 
+mod conv;
 #[cfg(feature = "flex")]
 mod flex;
-mod conv;
 mod gemm;
+mod linear;
 mod pool;
 mod threads;
 
 use burn::nn::conv::Conv2d;
 use burn::nn::pool::MaxPool2d;
-use burn::nn::PaddingConfig2d;
+use burn::nn::{Linear, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
-pub use threads::{set_threads, threads};
+pub use threads::{for_each as par_for_each, set_threads, threads};
+
+/// Whether `device` is Flex (with or without autodiff): where navrl's CPU kernels run.
+pub fn on_flex(device: &Device) -> bool {
+    #[cfg(feature = "flex")]
+    {
+        device.clone().inner() == Device::flex()
+    }
+    #[cfg(not(feature = "flex"))]
+    {
+        let _ = device;
+        false
+    }
+}
 
 /// Whether a tensor lives on Flex (with or without autodiff), where these kernels run.
 #[cfg(feature = "flex")]
-fn on_flex(x: &burn::backend::DispatchTensor) -> bool {
+fn tensor_on_flex(x: &burn::backend::DispatchTensor) -> bool {
     use burn::backend::DispatchTensorKind;
     match &x.kind {
         DispatchTensorKind::Flex(_) => true,
@@ -36,7 +50,7 @@ pub fn conv2d_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     if let (Some(params), Some(bias)) = (flex_params(conv), &conv.bias) {
         use burn::backend::Dispatch;
         let x = x.into_dispatch();
-        if !on_flex(&x) {
+        if !tensor_on_flex(&x) {
             return relu(conv.forward(Tensor::from_dispatch(x)));
         }
         let y = <Dispatch as flex::FastConv>::navrl_conv2d(
@@ -61,13 +75,32 @@ pub fn max_pool2d(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
         if square && matches!(pool.padding, PaddingConfig2d::Valid) && !pool.ceil_mode {
             use burn::backend::Dispatch;
             let x = x.into_dispatch();
-            if !on_flex(&x) {
+            if !tensor_on_flex(&x) {
                 return pool.forward(Tensor::from_dispatch(x));
             }
             return Tensor::from_dispatch(<Dispatch as flex::FastConv>::navrl_max_pool2d(x, k, s));
         }
     }
     pool.forward(x)
+}
+
+/// `layer.forward(x)` for a batch of feature rows, through navrl's kernel on Flex.
+pub fn linear(layer: &Linear, x: Tensor<2>) -> Tensor<2> {
+    #[cfg(feature = "flex")]
+    if let Some(bias) = &layer.bias {
+        use burn::backend::Dispatch;
+        let x = x.into_dispatch();
+        if !tensor_on_flex(&x) {
+            return layer.forward(Tensor::from_dispatch(x));
+        }
+        let y = <Dispatch as flex::FastConv>::navrl_linear(
+            x,
+            layer.weight.val().into_dispatch(),
+            bias.val().into_dispatch(),
+        );
+        return Tensor::from_dispatch(y);
+    }
+    layer.forward(x)
 }
 
 #[cfg(feature = "flex")]

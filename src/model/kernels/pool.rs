@@ -58,39 +58,50 @@ pub fn forward(g: &PoolGeometry, x: &[f32], indices: bool) -> (Vec<f32>, Option<
     let chunks = g.chunks();
     let ys = per_chunk(&mut y, &chunks, per_image);
     let is = per_chunk(&mut idx, &chunks, if indices { per_image } else { 0 });
-    for_each(ys.into_iter().zip(is).collect(), |(((b0, images), ys), (_, is))| {
-        for p in 0..images * g.channels {
-            let base = (b0 * g.channels + p) * plane;
-            let src = &x[base..][..plane];
-            for oy in 0..g.oh {
-                for ox in 0..g.ow {
-                    let (mut best, mut at) = (f32::NEG_INFINITY, 0);
-                    for ky in 0..g.kernel {
-                        let row = (oy * g.stride + ky) * g.w + ox * g.stride;
-                        for (kx, &v) in src[row..][..g.kernel].iter().enumerate() {
-                            if v > best {
-                                (best, at) = (v, row + kx);
+    for_each(
+        ys.into_iter().zip(is).collect(),
+        |(((b0, images), ys), (_, is))| {
+            for p in 0..images * g.channels {
+                let base = (b0 * g.channels + p) * plane;
+                let src = &x[base..][..plane];
+                for oy in 0..g.oh {
+                    for ox in 0..g.ow {
+                        let (mut best, mut at) = (f32::NEG_INFINITY, 0);
+                        for ky in 0..g.kernel {
+                            let row = (oy * g.stride + ky) * g.w + ox * g.stride;
+                            for (kx, &v) in src[row..][..g.kernel].iter().enumerate() {
+                                if v > best {
+                                    (best, at) = (v, row + kx);
+                                }
                             }
                         }
-                    }
-                    let o = p * out_plane + oy * g.ow + ox;
-                    ys[o] = best;
-                    if indices {
-                        is[o] = (base + at) as u32;
+                        let o = p * out_plane + oy * g.ow + ox;
+                        ys[o] = best;
+                        if indices {
+                            is[o] = (base + at) as u32;
+                        }
                     }
                 }
             }
-        }
-    });
+        },
+    );
     (y, indices.then_some(idx))
 }
 
 /// The input's gradient: each output's gradient added at the input its maximum came from.
 pub fn backward(g: &PoolGeometry, indices: &[u32], dy: &[f32]) -> Vec<f32> {
-    let mut dx = vec![0.0; g.batch * g.channels * g.h * g.w];
-    for (&i, &d) in indices.iter().zip(dy) {
-        dx[i as usize] += d;
-    }
+    let (per_in, per_out) = (g.channels * g.h * g.w, g.channels * g.oh * g.ow);
+    let mut dx = vec![0.0; g.batch * per_in];
+    let chunks = g.chunks();
+    let work = per_chunk(&mut dx, &chunks, per_in);
+    // A maximum stays inside its own image, so each chunk scatters into its own slice.
+    for_each(work, |((b0, images), dx)| {
+        let outs = b0 * per_out..(b0 + images) * per_out;
+        let base = b0 * per_in;
+        for (&i, &d) in indices[outs.clone()].iter().zip(&dy[outs]) {
+            dx[i as usize - base] += d;
+        }
+    });
     dx
 }
 

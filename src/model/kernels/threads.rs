@@ -62,7 +62,10 @@ thread_local! {
 
 /// Runs `f` with `N` scratch buffers of the given lengths, kept per thread between calls.
 /// Their contents are stale: every user overwrites what it reads.
-pub fn with_scratch<const N: usize, R>(lens: [usize; N], f: impl FnOnce([&mut [f32]; N]) -> R) -> R {
+pub fn with_scratch<const N: usize, R>(
+    lens: [usize; N],
+    f: impl FnOnce([&mut [f32]; N]) -> R,
+) -> R {
     let mut bufs = SCRATCH.with(|s| std::mem::take(&mut *s.borrow_mut()));
     bufs.resize_with(bufs.len().max(N), Vec::new);
     for (b, &len) in bufs.iter_mut().zip(&lens) {
@@ -85,9 +88,16 @@ const MAX_CHUNK: usize = 8;
 
 /// A batch cut into `(first image, images)` chunks of about `target_bytes` of scratch each
 /// (`bytes_per_image` apiece), at most [`MAX_CHUNK`] images: a function of the shape alone.
-pub fn batch_chunks(batch: usize, bytes_per_image: usize, target_bytes: usize) -> Vec<(usize, usize)> {
+pub fn batch_chunks(
+    batch: usize,
+    bytes_per_image: usize,
+    target_bytes: usize,
+) -> Vec<(usize, usize)> {
     let c = (target_bytes / bytes_per_image.max(1)).clamp(1, MAX_CHUNK.min(batch.max(1)));
-    (0..batch).step_by(c).map(|b| (b, c.min(batch - b))).collect()
+    (0..batch)
+        .step_by(c)
+        .map(|b| (b, c.min(batch - b)))
+        .collect()
 }
 
 /// Pairs each chunk with its own part of `buf` (`per_image` elements an image), so threads

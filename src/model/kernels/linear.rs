@@ -1,0 +1,127 @@
+//! A fully connected layer y = x·W + b (x [m][k], W [k][n] as burn stores it) and its
+//! gradients, each a gemm cut into blocks of the large dimension so the cores share the
+//! weight matrix instead of each streaming all of it. Every output element comes from one
+//! block, so results do not depend on the thread count.
+
+use super::gemm::{matmul, Mat};
+use super::threads::for_each;
+
+/// Rows of a block: about an eighth of the dimension, at least 64.
+fn block(dim: usize) -> usize {
+    dim.div_ceil(8).max(64)
+}
+
+/// `rows` x `cols` row-major `src` transposed into `dst`.
+fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
+    for r in 0..rows {
+        for c in 0..cols {
+            dst[c * rows + r] = src[r * cols + c];
+        }
+    }
+}
+
+/// y [m][n] = x [m][k] · w [k][n] + b [n].
+pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
+    // yᵀ by blocks of its rows (columns of W), then one small transpose.
+    let mut yt = vec![0.0; n * m];
+    let bn = block(n);
+    let work: Vec<_> = yt.chunks_mut(bn * m).enumerate().collect();
+    for_each(work, |(j, dst)| {
+        let (j0, rows) = (j * bn, dst.len() / m);
+        let lhs = Mat {
+            data: &w[j0..],
+            rows,
+            cols: k,
+            rs: 1,
+            cs: n,
+        };
+        matmul(dst, lhs, Mat::rows(x, m, k).t(), false);
+    });
+    let mut y = vec![0.0; m * n];
+    transpose(&yt, n, m, &mut y);
+    for row in y.chunks_mut(n) {
+        for (v, b) in row.iter_mut().zip(b) {
+            *v += b;
+        }
+    }
+    y
+}
+
+/// dx [m][k] = dy [m][n] · wᵀ.
+pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
+    let mut dxt = vec![0.0; k * m];
+    let bk = block(k);
+    let work: Vec<_> = dxt.chunks_mut(bk * m).enumerate().collect();
+    for_each(work, |(i, dst)| {
+        let (r0, rows) = (i * bk, dst.len() / m);
+        matmul(
+            dst,
+            Mat::rows(&w[r0 * n..], rows, n),
+            Mat::rows(dy, m, n).t(),
+            false,
+        );
+    });
+    let mut dx = vec![0.0; m * k];
+    transpose(&dxt, k, m, &mut dx);
+    dx
+}
+
+/// dw [k][n] = xᵀ · dy and db [n] = the column sums of dy.
+pub fn backward_weight(
+    x: &[f32],
+    dy: &[f32],
+    m: usize,
+    k: usize,
+    n: usize,
+) -> (Vec<f32>, Vec<f32>) {
+    let mut dw = vec![0.0; k * n];
+    let bk = block(k);
+    let work: Vec<_> = dw.chunks_mut(bk * n).enumerate().collect();
+    for_each(work, |(i, dst)| {
+        let (r0, rows) = (i * bk, dst.len() / n);
+        let lhs = Mat {
+            data: &x[r0..],
+            rows,
+            cols: m,
+            rs: 1,
+            cs: k,
+        };
+        matmul(dst, lhs, Mat::rows(dy, m, n), false);
+    });
+    let mut db = vec![0.0; n];
+    for row in dy.chunks(n) {
+        for (d, v) in db.iter_mut().zip(row) {
+            *d += v;
+        }
+    }
+    (dw, db)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn products_and_adjoints_match_the_definition() {
+        let (m, k, n) = (5, 300, 70);
+        let x: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.31).sin()).collect();
+        let w: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.17).cos()).collect();
+        let b: Vec<f32> = (0..n).map(|i| i as f32 * 0.01).collect();
+        let y = forward(&x, &w, &b, m, k, n);
+        for r in 0..m {
+            for c in 0..n {
+                let want: f32 = (0..k).map(|i| x[r * k + i] * w[i * n + c]).sum::<f32>() + b[c];
+                assert!((y[r * n + c] - want).abs() < 1e-3, "y[{r}][{c}]");
+            }
+        }
+        let dy: Vec<f32> = (0..m * n).map(|i| (i as f32 * 0.7).sin()).collect();
+        let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f32>();
+        let zero = vec![0.0; n];
+        let lhs = dot(&dy, &forward(&x, &w, &zero, m, k, n));
+        let dx = backward_x(&w, &dy, m, k, n);
+        let (dw, db) = backward_weight(&x, &dy, m, k, n);
+        assert!((lhs - dot(&dx, &x)).abs() < 1e-2 * lhs.abs().max(1.0));
+        assert!((lhs - dot(&dw, &w)).abs() < 1e-2 * lhs.abs().max(1.0));
+        assert!((db.iter().sum::<f32>() - dy.iter().sum::<f32>()).abs() < 1e-3);
+    }
+}
