@@ -9,7 +9,7 @@ use burn::prelude::*;
 use burn::tensor::activation::relu;
 use navrl::config::Config;
 use navrl::model::{
-    conv2d_relu, device_for, linear, max_pool2d, AlexNetDuel, TrainType, FC_LEVELS,
+    conv2d_relu, device_of, linear, max_pool2d, AlexNetDuel, TrainType, FC_LEVELS,
 };
 use navrl::rl::Learner;
 
@@ -33,7 +33,7 @@ fn main() -> anyhow::Result<()> {
     let overrides: Vec<String> = std::env::args().skip(2).collect();
     let cfg = Config::load(&preset, &overrides)?;
     let spec = cfg.net_spec()?;
-    let dev = device_for(cfg.model.backend)?;
+    let dev = device_of(&cfg.model)?;
     let ad = dev.clone().autodiff();
     let b = cfg.rl.batch;
     let n = 10;

@@ -4,7 +4,7 @@
 use std::time::Instant;
 
 use navrl::config::Config;
-use navrl::model::{device_for, AlexNetDuel, TrainType};
+use navrl::model::{device_of, AlexNetDuel, TrainType};
 use navrl::rl::{Batch, Learner};
 
 fn main() -> anyhow::Result<()> {
@@ -12,7 +12,7 @@ fn main() -> anyhow::Result<()> {
     let overrides: Vec<String> = std::env::args().skip(2).collect();
     let cfg = Config::load(&preset, &overrides)?;
     let spec = cfg.net_spec()?;
-    let dev = device_for(cfg.model.backend)?;
+    let dev = device_of(&cfg.model)?;
     let fb = 3 * spec.input[0] * spec.input[1];
     for tt in [TrainType::E2e, TrainType::Last(2)] {
         let learner0 = Learner::new(

@@ -73,7 +73,7 @@ pub fn fly_from(
     let k = starts.len();
     env.place_drones(starts)?;
     let (w, h) = env.frame_size();
-    let device = crate::model::device_for(cfg.model.backend)?;
+    let device = crate::model::device_of(&cfg.model)?;
     let mut rng = StdRng::seed_from_u64(cfg.seed ^ 0x5AFE);
     let mut distance = vec![0.0f32; k];
     let mut done = vec![false; k];

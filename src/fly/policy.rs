@@ -34,7 +34,7 @@ impl TelloPolicy {
             );
         }
         let spec = cfg.net_spec()?;
-        let device = model::device_for(cfg.model.backend)?;
+        let device = model::device_of(&cfg.model)?;
         let (net, _) = model::load(checkpoint, &spec, &device)?;
         let mut rl = cfg.rl.clone();
         rl.wait_before_train = cfg.finetune.wait_before_train;

@@ -19,6 +19,9 @@ pub struct ModelConfig {
     /// Optional safetensors file of convolution weights loaded over the random initialisation.
     #[serde(default)]
     pub conv_weights: Option<PathBuf>,
+    /// Cores the flex kernels may use (0: all). Results do not depend on it.
+    #[serde(default)]
+    pub threads: usize,
 }
 
 /// The burn backend a run computes on; each but flex is a cargo feature.

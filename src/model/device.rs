@@ -3,7 +3,7 @@
 use anyhow::{bail, Result};
 use burn::prelude::Device;
 
-use super::config::Backend;
+use super::config::{Backend, ModelConfig};
 
 /// The device of a backend: flex (pure-Rust CPU, default), tch (libtorch CPU, feature `tch`),
 /// cuda (feature `cuda`).
@@ -22,4 +22,10 @@ pub fn device_for(backend: Backend) -> Result<Device> {
             bail!("backend \"{other}\" is not compiled in: rebuild with `--features {other}`")
         }
     }
+}
+
+/// The device of a `[model]` section, with the CPU kernels' thread count applied.
+pub fn device_of(model: &ModelConfig) -> Result<Device> {
+    super::kernels::set_threads(model.threads);
+    device_for(model.backend)
 }

@@ -13,7 +13,7 @@ mod train_type;
 
 pub use checkpoint::{load, load_conv_weights, read_header, save, CheckpointHeader};
 pub use config::{Backend, ModelConfig};
-pub use device::device_for;
+pub use device::{device_for, device_of};
 pub use input::{frames_to_tensor, standardize_into};
 pub use kernels::{
     conv2d_relu, linear, max_pool2d, on_flex, par_for_each, set_threads as set_kernel_threads,

@@ -118,7 +118,7 @@ fn build_trainer(
     prior: Option<&RunState>,
     env: &SimEnv,
 ) -> Result<Trainer> {
-    let device = model::device_for(cfg.model.backend)?;
+    let device = model::device_of(&cfg.model)?;
     let model = match prior {
         Some(_) => model::load(&dir.weights(), spec, &device)?.0,
         None => initial_model(cfg, spec, &phase.init, &device)?,

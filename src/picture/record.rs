@@ -34,7 +34,7 @@ pub fn record_flight(
         .with_context(|| format!("{env_name} has no start {start}"))?;
     env.place_drone(0, pose)?;
     let (w, h) = env.frame_size();
-    let device = crate::model::device_for(cfg.model.backend)?;
+    let device = crate::model::device_of(&cfg.model)?;
     let n = env.num_actions();
     let (rows, cols) = if n == 3 {
         (1, 3)

@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
-use crate::model::{device_for, AlexNetDuel, TrainType};
+use crate::model::{device_of, AlexNetDuel, TrainType};
 use crate::rl::{Batch, Learner};
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -61,7 +61,7 @@ fn rapl_uj() -> Option<u64> {
 /// with the frames) and a replay-like batch for it.
 fn case_learner(cfg: &Config, tt: TrainType, cached: bool) -> Result<(Learner, Batch)> {
     let spec = cfg.net_spec()?;
-    let dev = device_for(cfg.model.backend)?;
+    let dev = device_of(&cfg.model)?;
     let mut rl = cfg.rl.clone();
     rl.cache_frozen = cached;
     let net = AlexNetDuel::init(&spec, cfg.seed, &dev);

@@ -11,7 +11,7 @@ use crate::model::{self, AlexNetDuel, CheckpointHeader, NetSpec, TrainType};
 
 pub fn load_model(cfg: &Config, path: &Path) -> Result<(AlexNetDuel, CheckpointHeader)> {
     let spec = cfg.net_spec()?;
-    let device = model::device_for(cfg.model.backend)?;
+    let device = model::device_of(&cfg.model)?;
     model::load(path, &spec, &device)
 }
 
