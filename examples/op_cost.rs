@@ -8,9 +8,7 @@ use std::time::Instant;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use navrl::config::Config;
-use navrl::model::{
-    conv2d_relu, device_of, linear, max_pool2d, AlexNetDuel, TrainType, FC_LEVELS,
-};
+use navrl::model::{conv2d_relu, device_of, linear, max_pool2d, AlexNetDuel, TrainType, FC_LEVELS};
 use navrl::rl::Learner;
 
 /// Mean milliseconds of `f` over `n` runs after one warm-up.

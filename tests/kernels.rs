@@ -80,7 +80,11 @@ fn convolution_with_relu_matches_burn_forward_and_backward() {
 #[test]
 fn max_pool_matches_burn_forward_and_backward() {
     let dev = device();
-    for (shape, k, s) in [([2, 3, 15, 15], 3, 2), ([1, 4, 8, 9], 3, 2), ([3, 2, 7, 6], 2, 2)] {
+    for (shape, k, s) in [
+        ([2, 3, 15, 15], 3, 2),
+        ([1, 4, 8, 9], 3, 2),
+        ([3, 2, 7, 6], 2, 2),
+    ] {
         let pool: MaxPool2d = MaxPool2dConfig::new([k, k]).with_strides([s, s]).init();
         let x = Tensor::<4>::random(shape, Distribution::Default, &dev).require_grad();
         let (ours, theirs) = (max_pool2d(&pool, x.clone()), pool.forward(x.clone()));
@@ -140,4 +144,40 @@ fn without_autodiff_the_kernels_give_the_same_outputs() {
     let plain = conv2d_relu(&conv.valid(), x.inner());
     assert_eq!(plain.device(), dev);
     assert_eq!(values(tracked), values(plain));
+}
+
+#[test]
+fn results_do_not_depend_on_the_number_of_threads() {
+    let dev = device();
+    let conv = Conv2d {
+        weight: param([6, 3, 5, 5], &dev),
+        bias: Some(param([6], &dev)),
+        stride: [2, 2],
+        kernel_size: [5, 5],
+        dilation: [1, 1],
+        groups: 1,
+        padding: PaddingConfig2d::Explicit(1, 1, 1, 1),
+    };
+    let layer = Linear {
+        weight: param([6 * 14 * 14, 7], &dev),
+        bias: Some(param([7], &dev)),
+    };
+    let x = Tensor::<4>::random([17, 3, 29, 29], Distribution::Default, &dev).require_grad();
+    let run = |threads: usize| {
+        navrl::model::set_kernel_threads(threads);
+        let y = linear(&layer, conv2d_relu(&conv, x.clone()).flatten(1, 3));
+        let g = y.clone().sum().backward();
+        let w = conv.weight.val();
+        (
+            values(y),
+            values(x.grad(&g).expect("grad")),
+            values(w.grad(&g).expect("grad")),
+            values(layer.weight.val().grad(&g).expect("grad")),
+        )
+    };
+    let one = run(1);
+    let (two, three) = (run(2), run(3));
+    navrl::model::set_kernel_threads(0);
+    assert!(one == two, "1 and 2 threads differ");
+    assert!(one == three, "1 and 3 threads differ");
 }

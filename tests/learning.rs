@@ -68,10 +68,10 @@ fn last2_freezes_everything_but_fc9_and_fc10_and_keeps_no_optimizer_state_for_it
         )
         .unwrap();
         l.train_step(&l.synthetic_batch(8, 2).unwrap()).unwrap();
-        l.optimizer_state_tensors()
+        l.optimizer_state_tensors().unwrap()
     };
     // fc9 and fc10 of two streams: 4 layers x (weight + bias).
-    let last2 = learner.optimizer_state_tensors();
+    let last2 = learner.optimizer_state_tensors().unwrap();
     assert!(
         last2 < e2e,
         "last2 keeps {last2} optimizer tensors, e2e {e2e}"
@@ -369,4 +369,59 @@ fn the_auxiliary_depth_loss_trains_the_convolutions_and_stays_out_of_the_network
         Ok(_) => panic!("a lastK learner must refuse the depth loss"),
         Err(e) => assert!(e.to_string().contains("frozen"), "{e}"),
     }
+}
+
+#[test]
+fn overlapped_training_keeps_the_step_ratio_and_a_seed_fixes_the_run() {
+    const STEPS: u64 = 240;
+    let run = |overlap: bool| {
+        let cfg = tiny(&[
+            "actions.kind=tello",
+            "rl.wait_before_train=40",
+            "rl.target_every=50",
+            "rl.train_every=2",
+            &format!("rl.overlap={overlap}"),
+        ]);
+        let spec = cfg.net_spec().unwrap();
+        let dev = device();
+        let mut env = Chain::new();
+        let learner = Learner::new(
+            AlexNetDuel::init(&spec, 5, &dev),
+            spec,
+            TrainType::E2e,
+            &cfg.rl,
+            &dev,
+        )
+        .unwrap();
+        let mut trainer = Trainer::new(learner, &cfg.rl, &env, 5).unwrap();
+        let (mut reports, mut seen_in_flight) = (0, false);
+        for _ in 0..STEPS {
+            let r = trainer.step(&mut env).unwrap();
+            reports += r.loss.is_some() as u64;
+            seen_in_flight |= trainer.learner.in_flight();
+        }
+        trainer.settle().unwrap();
+        assert!(!trainer.learner.in_flight());
+        let updates = trainer.learner.updates;
+        (
+            updates,
+            reports,
+            seen_in_flight,
+            params(trainer.learner.model()),
+        )
+    };
+    let (serial, serial_reports, serial_bg, _) = run(false);
+    let (a, a_reports, a_bg, wa) = run(true);
+    let (b, _, _, wb) = run(true);
+    assert!(
+        !serial_bg,
+        "the serial learner never trains in the background"
+    );
+    assert!(a_bg, "overlap must train in the background");
+    assert!(serial > 50, "only {serial} updates in {STEPS} steps");
+    assert_eq!(a, serial, "overlap changes the number of training steps");
+    assert_eq!(b, a);
+    // The overlapped loop reports each step one turn late: the last is reported by settle.
+    assert_eq!(a_reports + 1, serial_reports);
+    assert!(wa == wb, "two overlapped runs with one seed differ");
 }

@@ -83,7 +83,7 @@ pub fn finetune_from_flights(cfg: &Config, a: &FromFlightsArgs) -> Result<FromFl
         first_loss.get_or_insert(loss);
         last_loss = Some(loss);
         if i.is_multiple_of(cfg.rl.target_every.max(1)) {
-            trainer.learner.sync_target();
+            trainer.learner.sync_target()?;
         }
     }
     let weights = a.out.join("weights.safetensors");

@@ -79,7 +79,17 @@ pub struct PhaseLoop<'h, E, L, S> {
 }
 
 impl<E: Environment, L, S> PhaseLoop<'_, E, L, S> {
+    /// Runs to a stop; a training step still in the background is finished before the
+    /// caller's final evaluation and save.
     pub fn run(&mut self, trainer: &mut Trainer, env: &mut E, ledger: &mut L) -> Result<S> {
+        let stop = self.run_steps(trainer, env, ledger);
+        let settled = trainer.settle();
+        let stop = stop?;
+        settled?;
+        Ok(stop)
+    }
+
+    fn run_steps(&mut self, trainer: &mut Trainer, env: &mut E, ledger: &mut L) -> Result<S> {
         loop {
             for rule in self.stops.iter_mut() {
                 if let Some(s) = rule.before(trainer, env, ledger) {

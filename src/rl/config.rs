@@ -20,6 +20,12 @@ pub struct RlConfig {
     /// Replay capacity in transitions.
     pub buffer: usize,
     pub train_every: u64,
+    /// Train in the background while the drones fly: each step trains on a batch sampled at
+    /// its turn and its weights take over at the next one (acting lags one update). The
+    /// ratio of environment steps to training steps is unchanged, and a seed still fixes
+    /// the run.
+    #[serde(default)]
+    pub overlap: bool,
     /// Steps of purely random flight before training starts.
     pub wait_before_train: u64,
     /// The target network is copied from the online one every this many steps.

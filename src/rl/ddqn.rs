@@ -1,59 +1,51 @@
 //! The Double-DQN learner: online and target AlexNetDuel, Huber loss weighted by importance
-//! weights, Adam on the trainable parameters only.
+//! weights, Adam on the trainable parameters only (the step itself is in `step`).
 //!
 //! For lastK with caching, states enter as the frozen trunk's features and only the head runs
 //! forward and backward — for the online and the target network alike, since their frozen
 //! parts are the same weights. Without caching (the paper's path) every step runs the whole
 //! network on the frames.
+//!
+//! A step may run in the background ([`Learner::start_train`] / [`Learner::finish_train`]):
+//! acting keeps the weights from before it until it is finished, at a point the caller
+//! chooses, so a run stays the same for a seed however the threads are scheduled.
 
-use anyhow::{anyhow, Result};
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use std::thread::JoinHandle;
+
+use anyhow::{anyhow, bail, Result};
 use burn::prelude::*;
 
 use super::adam::FusedAdam;
 use super::aux_depth::AuxDepth;
 use super::replay::Batch;
+pub use super::step::TrainStats;
+use super::step::{to_vec, StepContext, Trainable};
 use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
-use crate::rl::{Reduction, RlConfig};
+use crate::rl::RlConfig;
 
-pub struct Learner {
-    spec: NetSpec,
-    train_type: TrainType,
-    /// Some(cut) when states are cached trunk features at that cut.
-    cut: Option<usize>,
-    online: AlexNetDuel,
-    /// The online network without autodiff, for acting and for Double DQN's argmax.
-    inference: AlexNetDuel,
-    target: AlexNetDuel,
-    optim: ModuleOptimizer,
-    ad: Device,
-    dev: Device,
-    cfg: RlConfig,
-    /// The auxiliary depth loss, when this learner trains with one (see `aux_depth`).
-    aux: Option<AuxDepth>,
-    pub updates: u64,
+type Flight = JoinHandle<(Box<Trainable>, Batch, Result<TrainStats>)>;
+
+/// Where the trainable state is: here, or with a step on its thread.
+enum Slot {
+    Ready(Box<Trainable>),
+    InFlight(Flight),
+    /// A step's thread panicked and took the state with it.
+    Lost,
 }
 
-/// What one training step reports.
-#[derive(Debug, Clone)]
-pub struct TrainStats {
-    pub loss: f32,
-    /// The auxiliary depth loss (unweighted), when trained with one.
-    pub aux_loss: Option<f32>,
-    /// |TD error| per sample, for the priorities.
-    pub td_abs: Vec<f32>,
+pub struct Learner {
+    ctx: StepContext,
+    train_type: TrainType,
+    slot: Slot,
+    /// Cells per side of the auxiliary depth map, when training with one.
+    aux_grid: Option<usize>,
+    pub updates: u64,
 }
 
 /// Q-values of a batch of frames, with their trunk features when cached.
 pub struct Evaluation {
     pub q: Vec<f32>,
     pub features: Vec<f32>,
-}
-
-fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
-    t.into_data()
-        .try_to_vec::<f32>()
-        .map_err(|e| anyhow!("reading a tensor: {e:?}"))
 }
 
 impl Learner {
@@ -77,18 +69,25 @@ impl Learner {
         } else {
             None
         };
+        let feature_dim = cut.and_then(|_| spec.feature_dim(train_type)).unwrap_or(0);
         Ok(Learner {
-            spec,
+            ctx: StepContext {
+                spec,
+                cfg: cfg.clone(),
+                cut,
+                feature_dim,
+                inference,
+                target,
+                ad,
+                dev,
+            },
             train_type,
-            cut,
-            online,
-            inference,
-            target,
-            optim,
-            ad,
-            dev,
-            cfg: cfg.clone(),
-            aux: None,
+            slot: Slot::Ready(Box::new(Trainable {
+                online,
+                optim,
+                aux: None,
+            })),
+            aux_grid: None,
             updates: 0,
         })
     }
@@ -98,26 +97,28 @@ impl Learner {
     /// convolutions train: e2e.
     pub fn with_aux_depth(mut self, grid: usize, weight: f32, seed: u64) -> Result<Self> {
         if self.train_type != TrainType::E2e {
-            anyhow::bail!(
+            bail!(
                 "the auxiliary depth loss shapes the convolutions, which {} keeps frozen",
                 self.train_type
             );
         }
-        let betas = (self.cfg.adam_beta1, self.cfg.adam_beta2);
-        self.aux = Some(AuxDepth::new(
-            self.spec.flat(),
+        let c = &self.ctx;
+        let aux = AuxDepth::new(
+            c.spec.flat(),
             grid,
             weight,
             seed,
-            betas,
-            &self.ad,
-        ));
+            (c.cfg.adam_beta1, c.cfg.adam_beta2),
+            &c.ad,
+        );
+        self.ready_mut()?.aux = Some(aux);
+        self.aux_grid = Some(grid);
         Ok(self)
     }
 
     /// Cells per side of the auxiliary depth map each stored frame needs (None: no aux loss).
     pub fn aux_grid(&self) -> Option<usize> {
-        self.aux.as_ref().map(|a| a.grid)
+        self.aux_grid
     }
 
     pub fn train_type(&self) -> TrainType {
@@ -125,171 +126,116 @@ impl Learner {
     }
 
     pub fn spec(&self) -> &NetSpec {
-        &self.spec
+        &self.ctx.spec
     }
 
     pub fn device(&self) -> &Device {
-        &self.dev
+        &self.ctx.dev
     }
 
     /// Width of the cached features per frame (0 without caching).
     pub fn feature_dim(&self) -> usize {
-        self.cut
-            .and_then(|_| self.spec.feature_dim(self.train_type))
-            .unwrap_or(0)
+        self.ctx.feature_dim
     }
 
-    /// The current online weights, without autodiff.
+    /// The online weights without autodiff: with a step in flight, those from before it.
     pub fn model(&self) -> &AlexNetDuel {
-        &self.inference
+        &self.ctx.inference
     }
 
     /// Number of tensors the optimizer keeps state for (frozen parameters have none).
-    pub fn optimizer_state_tensors(&self) -> usize {
-        self.optim.to_record().len()
+    pub fn optimizer_state_tensors(&self) -> Result<usize> {
+        match &self.slot {
+            Slot::Ready(t) => Ok(t.optim.to_record().len()),
+            _ => bail!("a training step is in flight"),
+        }
+    }
+
+    fn ready_mut(&mut self) -> Result<&mut Trainable> {
+        match &mut self.slot {
+            Slot::Ready(t) => Ok(t),
+            Slot::InFlight(_) => bail!("a training step is in flight: finish it first"),
+            Slot::Lost => bail!("a training step failed and lost the learner's state"),
+        }
     }
 
     /// Q-values (and cached trunk features) of frames: one pass serves both acting and storing.
     pub fn evaluate(&self, frames: &[&[u8]]) -> Result<Evaluation> {
-        let [h, w] = self.spec.input;
-        let x = frames_to_tensor(frames, w, h, &self.dev);
-        match self.cut {
+        let c = &self.ctx;
+        let [h, w] = c.spec.input;
+        let x = frames_to_tensor(frames, w, h, &c.dev);
+        match c.cut {
             Some(cut) => {
-                let f = self.inference.trunk(x, cut);
-                let q = self.inference.head(f.clone(), cut);
+                let f = c.inference.trunk(x, cut);
+                let q = c.inference.head(f.clone(), cut);
                 Ok(Evaluation {
                     q: to_vec(q)?,
                     features: to_vec(f)?,
                 })
             }
             None => Ok(Evaluation {
-                q: to_vec(self.inference.forward(x))?,
+                q: to_vec(c.inference.forward(x))?,
                 features: vec![],
             }),
         }
     }
 
-    /// Q-values of a batch's states (s' when `next`) on `model`: from cached features when
-    /// caching, else a full forward pass over the frames.
-    fn forward_states(
-        &self,
-        model: &AlexNetDuel,
-        batch: &Batch,
-        next: bool,
-        device: &Device,
-    ) -> Tensor<2> {
-        let n = batch.len();
-        match self.cut {
-            Some(cut) => {
-                let d = self.feature_dim();
-                let src = if next {
-                    &batch.next_features
-                } else {
-                    &batch.features
-                };
-                model.head(
-                    Tensor::from_data(TensorData::new(src.clone(), [n, d]), device),
-                    cut,
-                )
-            }
-            None => model.forward(self.frames(batch, next, device)),
-        }
-    }
-
-    /// A batch's state frames (s' when `next`) as network input on `device`.
-    fn frames(&self, batch: &Batch, next: bool, device: &Device) -> Tensor<4> {
-        let [h, w] = self.spec.input;
-        let src = if next {
-            &batch.next_states
-        } else {
-            &batch.states
-        };
-        let frames: Vec<&[u8]> = src.chunks_exact(3 * h * w).collect();
-        frames_to_tensor(&frames, w, h, device)
-    }
-
     /// Double-DQN targets: r + gamma * Q_target(s', argmax_a' Q_online(s', a')), r at a crash.
     pub fn targets(&self, batch: &Batch) -> Result<Vec<f32>> {
-        let n = batch.len();
-        // s' enters both networks: standardise its frames once.
-        let (q_online, q_target) = match self.cut {
-            Some(_) => (
-                self.forward_states(&self.inference, batch, true, &self.dev),
-                self.forward_states(&self.target, batch, true, &self.dev),
-            ),
-            None => {
-                let x = self.frames(batch, true, &self.dev);
-                (self.inference.forward(x.clone()), self.target.forward(x))
-            }
-        };
-        let (q_online, q_target) = (to_vec(q_online)?, to_vec(q_target)?);
-        let a = self.spec.actions;
-        Ok((0..n)
-            .map(|i| {
-                let row = &q_online[i * a..(i + 1) * a];
-                let best = argmax(row);
-                batch.rewards[i] + self.cfg.gamma * batch.not_done[i] * q_target[i * a + best]
-            })
-            .collect())
+        self.ctx.targets(batch)
     }
 
-    /// One gradient step on a batch; returns the loss and |TD| per sample.
+    /// One gradient step on a batch, here and now; returns the loss and |TD| per sample.
     pub fn train_step(&mut self, batch: &Batch) -> Result<TrainStats> {
-        let n = batch.len();
-        let y = self.targets(batch)?;
-        let (q, aux_loss) = match &self.aux {
-            Some(aux) => {
-                let flat = self.online.trunk(self.frames(batch, false, &self.ad), 0);
-                let aux_loss = aux.loss(flat.clone(), &batch.aux, &self.ad);
-                (self.online.head(flat, 0), Some((aux_loss, aux.weight)))
-            }
-            None => (
-                self.forward_states(&self.online, batch, false, &self.ad),
-                None,
-            ),
-        };
-        let actions: Vec<i64> = batch.actions.iter().map(|&a| a as i64).collect();
-        let idx = Tensor::<2, Int>::from_data(TensorData::new(actions, [n, 1]), &self.ad);
-        let q_a: Tensor<1> = q.gather(1, idx).reshape([n]);
-        let y_t = Tensor::<1>::from_data(TensorData::new(y.clone(), [n]), &self.ad);
-        let q_vals = to_vec(q_a.clone())?;
-        let td_abs: Vec<f32> = q_vals.iter().zip(&y).map(|(q, y)| (q - y).abs()).collect();
-        let mut td = q_a - y_t;
-        if self.cfg.td_clip > 0.0 {
-            td = td.clamp(-self.cfg.td_clip, self.cfg.td_clip);
-        }
-        let d = self.cfg.huber_delta;
-        let abs = td.abs();
-        let quad = abs.clone().clamp_max(d);
-        let huber = quad.clone().powi_scalar(2).mul_scalar(0.5) + (abs - quad).mul_scalar(d);
-        let w = Tensor::<1>::from_data(TensorData::new(batch.weights.clone(), [n]), &self.ad);
-        let weighted = huber * w;
-        let loss = match self.cfg.reduction {
-            Reduction::Sum => weighted.sum(),
-            Reduction::Mean => weighted.mean(),
-        };
-        let loss_value = to_vec(loss.clone())?[0];
-        let (loss, aux_value) = match aux_loss {
-            Some((l, weight)) => {
-                let v = to_vec(l.clone())?[0];
-                (loss + l.mul_scalar(weight), Some(v))
-            }
-            None => (loss, None),
-        };
-        let mut grads = loss.backward();
-        if let Some(aux) = &mut self.aux {
-            aux.step(self.cfg.lr, &mut grads);
-        }
-        let grads = GradientsParams::from_grads(grads, &self.online);
-        let online = std::mem::replace(&mut self.online, self.inference.clone());
-        self.online = self.optim.step(self.cfg.lr, online, grads);
-        self.inference = self.online.valid();
+        let ctx = self.ctx.clone();
+        let t = self.ready_mut()?;
+        let stats = ctx.train(t, batch)?;
+        self.ctx.inference = t.online.valid();
         self.updates += 1;
-        Ok(TrainStats {
-            loss: loss_value,
-            aux_loss: aux_value,
-            td_abs,
-        })
+        Ok(stats)
+    }
+
+    /// Starts a gradient step on `batch` on a thread of its own. Acting keeps the current
+    /// weights until [`finish_train`](Self::finish_train).
+    pub fn start_train(&mut self, batch: Batch) -> Result<()> {
+        let slot = std::mem::replace(&mut self.slot, Slot::Lost);
+        let Slot::Ready(mut t) = slot else {
+            self.slot = slot;
+            bail!("a training step is already in flight");
+        };
+        let ctx = self.ctx.clone();
+        let flight = std::thread::Builder::new()
+            .name("navrl-learner".into())
+            .spawn(move || {
+                let stats = ctx.train(&mut t, &batch);
+                (t, batch, stats)
+            })
+            .map_err(|e| anyhow!("starting the training thread: {e}"))?;
+        self.slot = Slot::InFlight(flight);
+        Ok(())
+    }
+
+    /// Waits for the step in flight, if any, and takes its weights; returns its report and
+    /// the batch it trained on (for the priorities).
+    pub fn finish_train(&mut self) -> Result<Option<(TrainStats, Batch)>> {
+        if !matches!(self.slot, Slot::InFlight(_)) {
+            return Ok(None);
+        }
+        let Slot::InFlight(flight) = std::mem::replace(&mut self.slot, Slot::Lost) else {
+            unreachable!("checked above")
+        };
+        let (t, batch, stats) = flight
+            .join()
+            .map_err(|_| anyhow!("the training thread panicked"))?;
+        self.ctx.inference = t.online.valid();
+        self.slot = Slot::Ready(t);
+        self.updates += 1;
+        Ok(Some((stats?, batch)))
+    }
+
+    /// Whether a step is running on its thread.
+    pub fn in_flight(&self) -> bool {
+        matches!(self.slot, Slot::InFlight(_))
     }
 
     /// A replay-like batch of `n` random frames (and their trunk features when caching), for
@@ -297,7 +243,7 @@ impl Learner {
     pub fn synthetic_batch(&self, n: usize, seed: u64) -> Result<Batch> {
         use rand::{Rng, SeedableRng};
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-        let fb = 3 * self.spec.input[0] * self.spec.input[1];
+        let fb = 3 * self.ctx.spec.input[0] * self.ctx.spec.input[1];
         let mut b = Batch {
             states: (0..n * fb).map(|_| rng.random()).collect(),
             next_states: (0..n * fb).map(|_| rng.random()).collect(),
@@ -314,15 +260,17 @@ impl Learner {
         }
         b.slots = (0..n).collect();
         b.weights = vec![1.0; n];
-        b.actions = (0..n).map(|i| (i % self.spec.actions) as u16).collect();
+        b.actions = (0..n).map(|i| (i % self.ctx.spec.actions) as u16).collect();
         b.rewards = (0..n).map(|i| i as f32 * 0.1).collect();
         b.not_done = (0..n).map(|i| (i % 3 != 0) as u8 as f32).collect();
         Ok(b)
     }
 
-    /// Copies the online network into the target network.
-    pub fn sync_target(&mut self) {
-        self.target = self.inference.clone();
+    /// Copies the online network into the target network (finish a step in flight first).
+    pub fn sync_target(&mut self) -> Result<()> {
+        self.ready_mut()?;
+        self.ctx.target = self.ctx.inference.clone();
+        Ok(())
     }
 }
 

@@ -7,6 +7,7 @@ mod config;
 mod ddqn;
 mod replay;
 mod schedule;
+mod step;
 mod sum_tree;
 mod trainer;
 

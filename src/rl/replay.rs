@@ -25,6 +25,9 @@ pub struct Transition {
 #[derive(Debug, Default, Clone)]
 pub struct Batch {
     pub slots: Vec<usize>,
+    /// Each slot's write stamp when sampled: a priority update skips a slot rewritten since
+    /// (a step trained in the background while the drones kept storing).
+    pub stamps: Vec<u64>,
     pub weights: Vec<f32>,
     pub actions: Vec<u16>,
     pub rewards: Vec<f32>,
@@ -109,6 +112,9 @@ pub struct Replay {
     /// Frames of pinned transitions, copied out of the ring so they outlive it.
     pinned_frames: Vec<u8>,
     transitions: Vec<Transition>,
+    /// Per slot, the number of writes to the replay when it was last written.
+    written: Vec<u64>,
+    writes: u64,
     /// Transitions an operator supplied: never overwritten (SPEC section 8).
     pinned: usize,
     next_slot: usize,
@@ -130,6 +136,8 @@ impl Replay {
             next_frame: 0,
             pinned_frames: vec![],
             transitions: Vec::with_capacity(cfg.capacity),
+            written: Vec::with_capacity(cfg.capacity),
+            writes: 0,
             pinned: 0,
             next_slot: 0,
             len: 0,
@@ -252,6 +260,12 @@ impl Replay {
             self.transitions[s] = t;
             s
         };
+        self.writes += 1;
+        if slot == self.written.len() {
+            self.written.push(self.writes);
+        } else {
+            self.written[slot] = self.writes;
+        }
         let slot = if pin { self.pin(slot) } else { slot };
         self.tree.set(slot, self.max_priority);
         slot
@@ -261,6 +275,7 @@ impl Replay {
     fn pin(&mut self, slot: usize) -> usize {
         let target = self.pinned;
         self.transitions.swap(target, slot);
+        self.written.swap(target, slot);
         let p = self.tree.get(target);
         self.tree.set(
             slot,
@@ -305,9 +320,13 @@ impl Replay {
         self.tree.get(slot)
     }
 
-    /// Sets priorities from |TD| errors: p = (|td| + eps)^alpha.
-    pub fn update_priorities(&mut self, slots: &[usize], td_abs: &[f32]) {
-        for (&s, &td) in slots.iter().zip(td_abs) {
+    /// Sets priorities from |TD| errors: p = (|td| + eps)^alpha, skipping slots rewritten since
+    /// they were sampled (their stamp moved on).
+    pub fn update_priorities(&mut self, slots: &[usize], stamps: &[u64], td_abs: &[f32]) {
+        for ((&s, &stamp), &td) in slots.iter().zip(stamps).zip(td_abs) {
+            if self.written.get(s) != Some(&stamp) {
+                continue;
+            }
             let p = ((td.abs() + self.cfg.eps) as f64).powf(self.cfg.alpha as f64);
             self.max_priority = self.max_priority.max(p);
             self.tree.set(s, p);
@@ -325,6 +344,7 @@ impl Replay {
         let max_w = (len * p_min).powf(-beta as f64);
         let (fb, d, ad) = (self.cfg.frame_bytes, self.cfg.feature_dim, self.cfg.aux_dim);
         out.slots.clear();
+        out.stamps.clear();
         out.weights.clear();
         out.actions.clear();
         out.rewards.clear();
@@ -340,6 +360,7 @@ impl Replay {
             let t = self.transitions[slot];
             let p = self.tree.get(slot) / total;
             out.slots.push(slot);
+            out.stamps.push(self.written[slot]);
             out.weights
                 .push(((len * p).powf(-beta as f64) / max_w) as f32);
             out.actions.push(t.action);
@@ -409,7 +430,8 @@ mod tests {
             .iter()
             .map(|p| (p - 0.01) as f32)
             .collect();
-        r.update_priorities(&[0, 1, 2, 3], &td);
+        let stamps = r.written.clone();
+        r.update_priorities(&[0, 1, 2, 3], &stamps, &td);
         let ps: Vec<f64> = (1..=4).map(|p| (p as f64).powf(0.6)).collect();
         let total: f64 = ps.iter().sum();
         let mut b = Batch::default();
@@ -453,7 +475,8 @@ mod tests {
     fn new_transitions_enter_at_max_priority_and_pinned_ones_survive() {
         let mut r = replay(4);
         fill(&mut r, 2);
-        r.update_priorities(&[0], &[5.0]);
+        let stamp = r.written[0];
+        r.update_priorities(&[0], &[stamp], &[5.0]);
         let f = r.add_frame(&[9, 9], Some(&[9.0]), Some(&[9.0, 8.0]));
         let s = r.push_pinned(Transition {
             state: f,
@@ -476,5 +499,19 @@ mod tests {
             "nor its depth target"
         );
         assert_eq!(r.len(), 4);
+    }
+
+    #[test]
+    fn a_slot_rewritten_since_sampling_keeps_its_new_priority() {
+        let mut r = replay(4);
+        fill(&mut r, 4);
+        let old = r.written[0];
+        fill(&mut r, 1); // the ring wraps: slot 0 holds a new transition
+        let fresh = r.tree.get(0);
+        r.update_priorities(&[0], &[old], &[100.0]);
+        assert_eq!(r.tree.get(0), fresh, "the stale update is skipped");
+        let now = r.written[0];
+        r.update_priorities(&[0], &[now], &[100.0]);
+        assert!(r.tree.get(0) > fresh);
     }
 }

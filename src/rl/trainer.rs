@@ -61,6 +61,8 @@ pub struct Trainer {
     running: Vec<Vec<Running>>,
     context: usize,
     batch: Batch,
+    /// A background step's report not yet handed out (settled at a target sync).
+    unreported: Option<TrainStats>,
     /// Learning is off (pure evaluation) when false.
     pub learn: bool,
 }
@@ -106,6 +108,7 @@ impl Trainer {
             running: vec![],
             context: 0,
             batch: Batch::default(),
+            unreported: None,
             learn: true,
         };
         t.observe(env)?;
@@ -212,12 +215,19 @@ impl Trainer {
             && self.replay.len() >= self.cfg.batch
         {
             if self.step.is_multiple_of(self.cfg.train_every) {
-                let stats = self.train_once()?;
-                report.loss = Some(stats.loss);
-                report.aux_loss = stats.aux_loss;
+                let stats = if self.cfg.overlap {
+                    self.train_behind()?
+                } else {
+                    Some(self.train_once()?)
+                };
+                if let Some(stats) = stats {
+                    report.loss = Some(stats.loss);
+                    report.aux_loss = stats.aux_loss;
+                }
             }
             if self.step.is_multiple_of(self.cfg.target_every) {
-                self.learner.sync_target();
+                self.settle()?;
+                self.learner.sync_target()?;
             }
         }
         Ok(report)
@@ -296,14 +306,44 @@ impl Trainer {
         Ok(report)
     }
 
-    /// One PER mini-batch update.
+    /// One PER mini-batch update, here and now.
     pub fn train_once(&mut self) -> Result<TrainStats> {
+        self.settle()?;
         let beta = per_beta(self.step, self.cfg.per_beta0, self.cfg.per_beta_steps);
         self.replay
             .sample(self.cfg.batch, beta, &mut self.rng, &mut self.batch);
         let stats = self.learner.train_step(&self.batch)?;
+        let b = &self.batch;
         self.replay
-            .update_priorities(&self.batch.slots, &stats.td_abs);
+            .update_priorities(&b.slots, &b.stamps, &stats.td_abs);
         Ok(stats)
+    }
+
+    /// The overlapped update: finishes the step in flight (its weights take over, its
+    /// priorities are written) and starts the next on a batch sampled now. Returns the
+    /// finished step's report.
+    fn train_behind(&mut self) -> Result<Option<TrainStats>> {
+        self.settle()?;
+        let done = self.unreported.take();
+        let beta = per_beta(self.step, self.cfg.per_beta0, self.cfg.per_beta_steps);
+        let mut batch = std::mem::take(&mut self.batch);
+        self.replay
+            .sample(self.cfg.batch, beta, &mut self.rng, &mut batch);
+        self.learner.start_train(batch)?;
+        Ok(done)
+    }
+
+    /// Finishes a training step running in the background, if any: its weights take over
+    /// and its priorities are written (its report goes out with the next turn's). Whoever
+    /// reads or saves the weights as final calls this first.
+    pub fn settle(&mut self) -> Result<()> {
+        let Some((stats, batch)) = self.learner.finish_train()? else {
+            return Ok(());
+        };
+        self.replay
+            .update_priorities(&batch.slots, &batch.stamps, &stats.td_abs);
+        self.batch = batch;
+        self.unreported = Some(stats);
+        Ok(())
     }
 }
