@@ -147,11 +147,12 @@ fn without_autodiff_the_kernels_give_the_same_outputs() {
 }
 
 #[test]
+/// Large enough (over 2M multiply-adds a convolution) that the kernels fork.
 fn results_do_not_depend_on_the_number_of_threads() {
     let dev = device();
     let conv = Conv2d {
-        weight: param([6, 3, 5, 5], &dev),
-        bias: Some(param([6], &dev)),
+        weight: param([16, 3, 5, 5], &dev),
+        bias: Some(param([16], &dev)),
         stride: [2, 2],
         kernel_size: [5, 5],
         dilation: [1, 1],
@@ -159,7 +160,7 @@ fn results_do_not_depend_on_the_number_of_threads() {
         padding: PaddingConfig2d::Explicit(1, 1, 1, 1),
     };
     let layer = Linear {
-        weight: param([6 * 14 * 14, 7], &dev),
+        weight: param([16 * 14 * 14, 7], &dev),
         bias: Some(param([7], &dev)),
     };
     let x = Tensor::<4>::random([17, 3, 29, 29], Distribution::Default, &dev).require_grad();

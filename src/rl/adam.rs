@@ -14,6 +14,22 @@ use crate::model::{on_flex, par_for_each};
 /// never depend on the thread count (they would not anyway: every element is independent).
 const CHUNK: usize = 1 << 16;
 
+/// Below these the moments and gradients count as zero, so that no operation meets or makes a
+/// subnormal float: x86 takes a microcode assist of about a hundred cycles for each, and the
+/// first moment of a unit whose gradient stopped decays through that range for about 150
+/// steps (b1 = 0.9), which made this loop a third of a meta run's time. What it drops moves a
+/// weight by less than 1e-22 * lr (the update divides by at least eps).
+const TINY_MOMENT: f32 = 1e-30;
+const TINY_GRAD: f32 = 1e-15;
+
+fn flush(x: f32, tiny: f32) -> f32 {
+    if x.abs() < tiny {
+        0.0
+    } else {
+        x
+    }
+}
+
 #[derive(Clone)]
 pub struct FusedAdam {
     beta_1: f32,
@@ -83,10 +99,11 @@ impl Optimizer for FusedAdam {
             .zip(m2.chunks_mut(CHUNK))
             .zip(g.chunks(CHUNK))
             .collect();
-        par_for_each(work, |(((p, m1), m2), g)| {
+        par_for_each(work, 8 * n, |(((p, m1), m2), g)| {
             for (((p, m1), m2), &g) in p.iter_mut().zip(m1).zip(m2).zip(g) {
-                *m1 = *m1 * b1 + g * (1.0 - b1);
-                *m2 = *m2 * b2 + g * g * (1.0 - b2);
+                let g = flush(g, TINY_GRAD);
+                *m1 = flush(*m1, TINY_MOMENT) * b1 + g * (1.0 - b1);
+                *m2 = flush(*m2, TINY_MOMENT) * b2 + g * g * (1.0 - b2);
                 *p -= (*m1 * factor) / (m2.sqrt() + eps) * lr;
             }
         });
@@ -141,5 +158,39 @@ mod tests {
             assert!((x - y).abs() <= 1e-6 * y.abs().max(1.0), "{x} vs {y}");
         }
         assert_eq!(ours.1.to_record().len(), theirs.1.to_record().len());
+    }
+
+    #[test]
+    fn moments_of_a_silent_gradient_reach_zero_without_passing_through_subnormals() {
+        let dev = Device::flex();
+        let adam = FusedAdam {
+            beta_1: 0.9,
+            beta_2: 0.999,
+            epsilon: 1e-8,
+            fallback: AdamConfig::new().build(),
+        };
+        let t = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [4]), &dev);
+        let mut p = t(vec![0.5; 4]);
+        let mut state = None;
+        let mut m1_seen = vec![];
+        for step in 0..1200 {
+            let g = match step {
+                0 => vec![1e-3, -2e-2, 1e-16, 3.0],
+                _ => vec![0.0, 0.0, 0.0, 1e-3],
+            };
+            let (np, ns) = adam.step(1e-3, p, t(g), state);
+            p = np;
+            let s = ns.expect("a state");
+            let m1 = f32s(s.momentum.moment_1.clone()).expect("f32");
+            let m2 = f32s(s.momentum.moment_2.clone()).expect("f32");
+            assert!(
+                m1.iter().chain(&m2).all(|v| !v.is_subnormal()),
+                "step {step}: {m1:?} {m2:?}"
+            );
+            m1_seen = m1;
+            state = Some(s);
+        }
+        assert_eq!(&m1_seen[..3], &[0.0; 3], "silent moments end at zero");
+        assert!(m1_seen[3] > 0.0, "a live gradient keeps its moment");
     }
 }

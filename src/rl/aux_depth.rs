@@ -9,11 +9,28 @@ use burn::optim::{GradientsParams, ModuleOptimizer};
 
 use super::adam::FusedAdam;
 use burn::prelude::*;
-use burn::tensor::Gradients;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
 use crate::model::seeded_linear;
+
+/// The auxiliary loss's shape and weight.
+#[derive(Debug, Clone, Copy)]
+pub struct AuxLoss {
+    pub cells: usize,
+    /// Factor on the mean squared error, added to the Q-loss.
+    pub weight: f32,
+}
+
+impl AuxLoss {
+    /// Mean squared error of `head`'s depth maps of `flat` [n, features] against `targets`
+    /// (n maps, row-major).
+    pub fn mse(&self, head: &Linear, flat: Tensor<2>, targets: &[f32], ad: &Device) -> Tensor<1> {
+        let n = flat.dims()[0];
+        let y = Tensor::<2>::from_data(TensorData::new(targets.to_vec(), [n, self.cells]), ad);
+        (head.forward(flat) - y).powi_scalar(2).mean()
+    }
+}
 
 pub struct AuxDepth {
     head: Linear,
@@ -47,18 +64,26 @@ impl AuxDepth {
         self.grid * self.grid
     }
 
-    /// Mean squared error of the predicted depth maps of `flat` [n, features] against
-    /// `targets` (n maps, row-major).
-    pub fn loss(&self, flat: Tensor<2>, targets: &[f32], ad: &Device) -> Tensor<1> {
-        let n = flat.dims()[0];
-        let y = Tensor::<2>::from_data(TensorData::new(targets.to_vec(), [n, self.cells()]), ad);
-        (self.head.forward(flat) - y).powi_scalar(2).mean()
+    /// The head as its own autodiff copy (same parameter ids), for one share of a batch.
+    pub fn fork(&self, ad: &Device) -> Linear {
+        self.head.clone().fork(ad)
     }
 
-    /// One Adam step of the head on its share of a backward pass.
-    pub fn step(&mut self, lr: f64, grads: &mut Gradients) {
-        let g = GradientsParams::from_module(grads, &self.head);
+    /// What a share of a batch needs to compute the loss (plain data, for other threads).
+    pub fn spec(&self) -> AuxLoss {
+        AuxLoss {
+            cells: self.cells(),
+            weight: self.weight,
+        }
+    }
+
+    /// One Adam step of the head.
+    pub fn step(&mut self, lr: f64, grads: GradientsParams) {
         let head = self.head.clone();
-        self.head = self.optim.step(lr, head, g);
+        self.head = self.optim.step(lr, head, grads);
+    }
+
+    pub fn head(&self) -> &Linear {
+        &self.head
     }
 }

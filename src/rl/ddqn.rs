@@ -19,7 +19,7 @@ use super::adam::FusedAdam;
 use super::aux_depth::AuxDepth;
 use super::replay::Batch;
 pub use super::step::TrainStats;
-use super::step::{to_vec, StepContext, Trainable};
+use super::step::{shares_for, to_vec, StepContext, Trainable};
 use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
 use crate::rl::RlConfig;
 
@@ -70,6 +70,7 @@ impl Learner {
             None
         };
         let feature_dim = cut.and_then(|_| spec.feature_dim(train_type)).unwrap_or(0);
+        let shares = shares_for(&spec, train_type, cut.is_some());
         Ok(Learner {
             ctx: StepContext {
                 spec,
@@ -80,6 +81,7 @@ impl Learner {
                 target,
                 ad,
                 dev,
+                shares,
             },
             train_type,
             slot: Slot::Ready(Box::new(Trainable {
@@ -278,4 +280,78 @@ pub fn argmax(row: &[f32]) -> usize {
     row.iter()
         .enumerate()
         .fold(0, |best, (i, &v)| if v > row[best] { i } else { best })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{device_for, Backend};
+
+    fn weights(m: &AlexNetDuel) -> Vec<f32> {
+        let mut out = vec![];
+        for c in &m.convs {
+            out.extend(c.weight.val().into_data().iter::<f32>());
+        }
+        for (a, v) in m.adv.iter().zip(&m.val) {
+            out.extend(a.weight.val().into_data().iter::<f32>());
+            out.extend(v.weight.val().into_data().iter::<f32>());
+        }
+        out
+    }
+
+    /// A step cut into shares is the step on the whole batch: the same loss, |TD| and new
+    /// weights up to float rounding, with and without the auxiliary loss.
+    #[test]
+    fn a_step_in_shares_is_the_step_on_the_whole_batch() {
+        let cfg = crate::config::Config::load("tiny", &[]).unwrap();
+        let spec = cfg.net_spec().unwrap();
+        let dev = device_for(Backend::Flex).unwrap();
+        for aux in [false, true] {
+            let run = |k: usize| {
+                let mut l = Learner::new(
+                    AlexNetDuel::init(&spec, 3, &dev),
+                    spec.clone(),
+                    TrainType::E2e,
+                    &cfg.rl,
+                    &dev,
+                )
+                .unwrap();
+                if aux {
+                    l = l.with_aux_depth(3, 0.5, 9).unwrap();
+                }
+                let batch = l.synthetic_batch(20, 4).unwrap();
+                let mut stats = vec![];
+                for _ in 0..2 {
+                    let ctx = l.ctx.clone();
+                    let t = l.ready_mut().unwrap();
+                    stats.push(ctx.train_in(t, &batch, k).unwrap());
+                    l.ctx.inference = t.online.valid();
+                }
+                (stats, weights(l.model()))
+            };
+            let (whole, w1) = run(1);
+            let (shared, w3) = run(3);
+            let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * a.abs().max(b.abs()).max(1e-3);
+            for (a, b) in whole.iter().zip(&shared) {
+                assert!(close(a.loss, b.loss), "loss {} vs {}", a.loss, b.loss);
+                assert_eq!(a.aux_loss.is_some(), aux);
+                if let (Some(x), Some(y)) = (a.aux_loss, b.aux_loss) {
+                    assert!(close(x, y), "aux loss {x} vs {y}");
+                }
+                assert_eq!(a.td_abs.len(), 20);
+                assert!(a.td_abs.iter().zip(&b.td_abs).all(|(x, y)| close(*x, *y)));
+            }
+            assert_ne!(
+                w1,
+                weights(&AlexNetDuel::init(&spec, 3, &dev)),
+                "weights moved"
+            );
+            let worst = w1
+                .iter()
+                .zip(&w3)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            assert!(worst < 1e-5, "weights differ by {worst}");
+        }
+    }
 }

@@ -43,10 +43,30 @@ pub struct Batch {
 
 impl Batch {
     pub fn len(&self) -> usize {
-        self.slots.len()
+        self.actions.len()
     }
     pub fn is_empty(&self) -> bool {
-        self.slots.is_empty()
+        self.actions.is_empty()
+    }
+
+    /// Samples `range` as a batch of their own (what training reads; no slots or stamps).
+    pub fn rows(&self, range: std::ops::Range<usize>) -> Batch {
+        let n = self.len().max(1);
+        let cut = |v: &[u8]| v[range.start * v.len() / n..range.end * v.len() / n].to_vec();
+        let cut_f = |v: &[f32]| v[range.start * v.len() / n..range.end * v.len() / n].to_vec();
+        Batch {
+            slots: vec![],
+            stamps: vec![],
+            weights: self.weights[range.clone()].to_vec(),
+            actions: self.actions[range.clone()].to_vec(),
+            rewards: self.rewards[range.clone()].to_vec(),
+            not_done: self.not_done[range.clone()].to_vec(),
+            states: cut(&self.states),
+            next_states: cut(&self.next_states),
+            features: cut_f(&self.features),
+            next_features: cut_f(&self.next_features),
+            aux: cut_f(&self.aux),
+        }
     }
 }
 

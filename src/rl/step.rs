@@ -7,9 +7,12 @@ use anyhow::{anyhow, Result};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 
-use super::aux_depth::AuxDepth;
+use burn::module::{ModuleVisitor, Param};
+use burn::nn::Linear;
+
+use super::aux_depth::{AuxDepth, AuxLoss};
 use super::replay::Batch;
-use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec};
+use crate::model::{frames_to_tensor, kernels_inline, AlexNetDuel, NetSpec, TrainType};
 use crate::rl::{argmax, Reduction, RlConfig};
 
 /// What one training step reports.
@@ -44,7 +47,27 @@ pub(super) struct StepContext {
     pub target: AlexNetDuel,
     pub ad: Device,
     pub dev: Device,
+    /// Shares a batch is cut into, each trained on its own thread with the kernels inline
+    /// (see [`shares_for`]).
+    pub shares: usize,
 }
+
+/// Shares for a network: two where the whole network trains on frames and its trainable
+/// weights are few. At the cpu preset's sizes the fork-join of every small op costs more
+/// than it gains and a share per core does not (e2e 12-14 ms against 20-22); but every share
+/// writes a whole gradient and the shares' gradients are summed, which for the paper
+/// preset's 58M weights costs more than it saves (2.6 s against 1.8 s). A cached head is too
+/// small to share.
+pub fn shares_for(spec: &NetSpec, train_type: TrainType, cached: bool) -> usize {
+    if !cached && spec.trainable_params(train_type) <= MAX_SHARED_WEIGHTS {
+        2
+    } else {
+        1
+    }
+}
+
+/// Most trainable weights a network may have for its batch to be cut into shares.
+const MAX_SHARED_WEIGHTS: usize = 4_000_000;
 
 pub(super) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
     t.into_data()
@@ -117,19 +140,91 @@ impl StepContext {
             .collect())
     }
 
-    /// One gradient step on a batch; returns the loss and |TD| per sample.
+    /// How many shares a batch of `n` is cut into: [`StepContext::shares`] when each gets
+    /// at least [`MIN_SHARE`] rows. The count depends on the network and the batch alone, so
+    /// a seed fixes the step whatever the number of threads.
+    fn shares(&self, n: usize) -> usize {
+        if n >= self.shares * MIN_SHARE {
+            self.shares
+        } else {
+            1
+        }
+    }
+
+    /// One gradient step on a batch; returns the loss and |TD| per sample. The loss is the
+    /// sum of the shares' losses (each scaled to the whole batch), its gradient the sum of
+    /// theirs, added in share order.
     pub fn train(&self, t: &mut Trainable, batch: &Batch) -> Result<TrainStats> {
+        self.train_in(t, batch, self.shares(batch.len()))
+    }
+
+    /// [`train`](Self::train) with the batch cut into `k` shares.
+    pub fn train_in(&self, t: &mut Trainable, batch: &Batch, k: usize) -> Result<TrainStats> {
         let n = batch.len();
-        let y = self.targets(batch)?;
-        let (q, aux_loss) = match &t.aux {
-            Some(aux) => {
-                let flat = t.online.trunk(self.frames(batch, false, &self.ad), 0);
-                let aux_loss = aux.loss(flat.clone(), &batch.aux, &self.ad);
-                (t.online.head(flat, 0), Some((aux_loss, aux.weight)))
-            }
-            None => (self.forward_states(&t.online, batch, false, &self.ad), None),
+        let aux = t.aux.as_ref().map(|a| a.spec());
+        let shares = if k == 1 {
+            let head = t.aux.as_ref().map(|a| a.head());
+            vec![self.share(&t.online, aux.zip(head), batch, n)]
+        } else {
+            let work: Vec<_> = (0..k)
+                .map(|i| {
+                    let part = batch.rows(i * n / k..(i + 1) * n / k);
+                    let online = t.online.clone().fork(&self.ad);
+                    let head = t.aux.as_ref().map(|a| a.fork(&self.ad));
+                    (part, online, head)
+                })
+                .collect();
+            let one = |(part, online, head): (Batch, AlexNetDuel, Option<Linear>)| {
+                self.share(&online, aux.zip(head.as_ref()), &part, n)
+            };
+            in_parallel(work, one)
         };
-        let actions: Vec<i64> = batch.actions.iter().map(|&a| a as i64).collect();
+        let mut shares = shares.into_iter().collect::<Result<Vec<_>>>()?;
+        let loss = shares.iter().map(|s| s.loss).sum();
+        let aux_loss = aux.map(|_| shares.iter().filter_map(|s| s.aux_loss).sum());
+        let td_abs = shares
+            .iter()
+            .flat_map(|s| s.td_abs.iter().copied())
+            .collect();
+        if let Some(a) = &mut t.aux {
+            let g = shares.iter_mut().filter_map(|s| s.aux.take()).collect();
+            let g = sum_grads(a.head(), g);
+            a.step(self.cfg.lr, g);
+        }
+        let g = shares.into_iter().map(|s| s.online).collect();
+        let grads = sum_grads(&t.online, g);
+        let online = std::mem::replace(&mut t.online, self.inference.clone());
+        t.online = t.optim.step(self.cfg.lr, online, grads);
+        Ok(TrainStats {
+            loss,
+            aux_loss,
+            td_abs,
+        })
+    }
+
+    /// What the rows of `part` contribute to the step on a batch of `total`: the loss of
+    /// those rows scaled to the batch, and its gradients with respect to `online` (and the
+    /// auxiliary `head`).
+    fn share(
+        &self,
+        online: &AlexNetDuel,
+        aux: Option<(AuxLoss, &Linear)>,
+        part: &Batch,
+        total: usize,
+    ) -> Result<Share> {
+        let n = part.len();
+        let y = self.targets(part)?;
+        let (q, aux_loss) = match aux {
+            Some((spec, head)) => {
+                let flat = online.trunk(self.frames(part, false, &self.ad), 0);
+                let l = spec
+                    .mse(head, flat.clone(), &part.aux, &self.ad)
+                    .mul_scalar(n as f32 / total as f32);
+                (online.head(flat, 0), Some((l, spec.weight)))
+            }
+            None => (self.forward_states(online, part, false, &self.ad), None),
+        };
+        let actions: Vec<i64> = part.actions.iter().map(|&a| a as i64).collect();
         let idx = Tensor::<2, Int>::from_data(TensorData::new(actions, [n, 1]), &self.ad);
         let q_a: Tensor<1> = q.gather(1, idx).reshape([n]);
         let y_t = Tensor::<1>::from_data(TensorData::new(y.clone(), [n]), &self.ad);
@@ -143,11 +238,11 @@ impl StepContext {
         let abs = td.abs();
         let quad = abs.clone().clamp_max(d);
         let huber = quad.clone().powi_scalar(2).mul_scalar(0.5) + (abs - quad).mul_scalar(d);
-        let w = Tensor::<1>::from_data(TensorData::new(batch.weights.clone(), [n]), &self.ad);
-        let weighted = huber * w;
+        let w = Tensor::<1>::from_data(TensorData::new(part.weights.clone(), [n]), &self.ad);
+        let weighted = (huber * w).sum();
         let loss = match self.cfg.reduction {
-            Reduction::Sum => weighted.sum(),
-            Reduction::Mean => weighted.mean(),
+            Reduction::Sum => weighted,
+            Reduction::Mean => weighted.div_scalar(total as f32),
         };
         let loss_value = to_vec(loss.clone())?[0];
         let (loss, aux_value) = match aux_loss {
@@ -158,16 +253,85 @@ impl StepContext {
             None => (loss, None),
         };
         let mut grads = loss.backward();
-        if let Some(aux) = &mut t.aux {
-            aux.step(self.cfg.lr, &mut grads);
-        }
-        let grads = GradientsParams::from_grads(grads, &t.online);
-        let online = std::mem::replace(&mut t.online, self.inference.clone());
-        t.online = t.optim.step(self.cfg.lr, online, grads);
-        Ok(TrainStats {
+        let aux_grads = aux.map(|(_, head)| GradientsParams::from_module(&mut grads, head));
+        Ok(Share {
+            online: GradientsParams::from_grads(grads, online),
+            aux: aux_grads,
             loss: loss_value,
             aux_loss: aux_value,
             td_abs,
         })
     }
+}
+
+/// Fewest rows worth a share of their own.
+const MIN_SHARE: usize = 8;
+
+/// What one share of a batch contributes to a step.
+struct Share {
+    online: GradientsParams,
+    aux: Option<GradientsParams>,
+    loss: f32,
+    aux_loss: Option<f32>,
+    td_abs: Vec<f32>,
+}
+
+/// `f` of every item, in item order: one item per thread with the kernels inline when the
+/// threads are no more than the items, else the kernels spread each item over the cores.
+fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -> Vec<R> {
+    let threads = crate::model::kernel_threads();
+    if threads < 2 {
+        return items.into_iter().map(f).collect();
+    }
+    let inline = threads <= items.len();
+    let run = |item: I| {
+        if inline {
+            kernels_inline(|| f(item))
+        } else {
+            f(item)
+        }
+    };
+    std::thread::scope(|s| {
+        let mut items = items.into_iter();
+        let first = items.next();
+        let others: Vec<_> = items.map(|item| s.spawn(|| run(item))).collect();
+        let mut out: Vec<R> = first.into_iter().map(&run).collect();
+        for h in others {
+            match h.join() {
+                Ok(r) => out.push(r),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+        out
+    })
+}
+
+/// The gradients of `module`'s parameters summed over `parts`, in order.
+fn sum_grads<M: Module>(module: &M, parts: Vec<GradientsParams>) -> GradientsParams {
+    struct Sum {
+        parts: Vec<GradientsParams>,
+        out: GradientsParams,
+    }
+    impl ModuleVisitor for Sum {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let mut acc: Option<Tensor<D>> = None;
+            for p in &mut self.parts {
+                if let Some(g) = p.remove::<D>(param.id) {
+                    acc = Some(match acc {
+                        Some(a) => a + g,
+                        None => g,
+                    });
+                }
+            }
+            if let Some(a) = acc {
+                self.out.register(param.id, a);
+            }
+        }
+    }
+    let mut sum = Sum {
+        parts,
+        out: GradientsParams::new(),
+    };
+    module.visit(&mut sum);
+    sum.out
 }

@@ -214,7 +214,7 @@ pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: &[f32], relu: bool
     let weight = &weight_channels_last(g, weight);
     let mut y = vec![0.0; g.out_len()];
     let work = per_chunk(&mut y, &g.chunks(), g.c_out * n);
-    for_each(work, |((b0, images), out)| {
+    for_each(work, g.batch * g.c_out * n * k, |((b0, images), out)| {
         let cn = images * n;
         with_scratch([images * per_x, k * cn, g.c_out * cn], |[xt, col, prod]| {
             to_channels_last(g, x, b0, images, xt);
@@ -247,7 +247,7 @@ pub fn backward_x(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
     let weight = &weight_channels_last(g, weight);
     let mut dx = vec![0.0; g.batch * per_image];
     let work = per_chunk(&mut dx, &g.chunks(), per_image);
-    for_each(work, |((b0, images), dx)| {
+    for_each(work, g.batch * g.c_out * n * k, |((b0, images), dx)| {
         let cn = images * n;
         with_scratch(
             [g.c_out * cn, k * cn, images * per_image],
@@ -277,7 +277,7 @@ pub fn backward_weight(g: &Geometry, x: &[f32], dy: &[f32]) -> (Vec<f32>, Vec<f3
     let mut partials = vec![0.0; chunks.len() * part];
     let work: Vec<_> = chunks.into_iter().zip(partials.chunks_mut(part)).collect();
     let per_x = g.c_in * g.h * g.w;
-    for_each(work, |((b0, images), out)| {
+    for_each(work, g.batch * g.c_out * n * k, |((b0, images), out)| {
         let cn = images * n;
         with_scratch([images * per_x, k * cn, g.c_out * cn], |[xt, col, grad]| {
             to_channels_last(g, x, b0, images, xt);

@@ -26,7 +26,7 @@ pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) ->
     let mut yt = vec![0.0; n * m];
     let bn = block(n);
     let work: Vec<_> = yt.chunks_mut(bn * m).enumerate().collect();
-    for_each(work, |(j, dst)| {
+    for_each(work, m * k * n, |(j, dst)| {
         let (j0, rows) = (j * bn, dst.len() / m);
         let lhs = Mat {
             data: &w[j0..],
@@ -52,7 +52,7 @@ pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f3
     let mut dxt = vec![0.0; k * m];
     let bk = block(k);
     let work: Vec<_> = dxt.chunks_mut(bk * m).enumerate().collect();
-    for_each(work, |(i, dst)| {
+    for_each(work, m * k * n, |(i, dst)| {
         let (r0, rows) = (i * bk, dst.len() / m);
         matmul(
             dst,
@@ -77,7 +77,7 @@ pub fn backward_weight(
     let mut dw = vec![0.0; k * n];
     let bk = block(k);
     let work: Vec<_> = dw.chunks_mut(bk * n).enumerate().collect();
-    for_each(work, |(i, dst)| {
+    for_each(work, m * k * n, |(i, dst)| {
         let (r0, rows) = (i * bk, dst.len() / n);
         let lhs = Mat {
             data: &x[r0..],

@@ -60,6 +60,7 @@ pub fn forward(g: &PoolGeometry, x: &[f32], indices: bool) -> (Vec<f32>, Option<
     let is = per_chunk(&mut idx, &chunks, if indices { per_image } else { 0 });
     for_each(
         ys.into_iter().zip(is).collect(),
+        g.out_len() * g.kernel * g.kernel,
         |(((b0, images), ys), (_, is))| {
             for p in 0..images * g.channels {
                 let base = (b0 * g.channels + p) * plane;
@@ -95,7 +96,7 @@ pub fn backward(g: &PoolGeometry, indices: &[u32], dy: &[f32]) -> Vec<f32> {
     let chunks = g.chunks();
     let work = per_chunk(&mut dx, &chunks, per_in);
     // A maximum stays inside its own image, so each chunk scatters into its own slice.
-    for_each(work, |((b0, images), dx)| {
+    for_each(work, dy.len(), |((b0, images), dx)| {
         let outs = b0 * per_out..(b0 + images) * per_out;
         let base = b0 * per_in;
         for (&i, &d) in indices[outs.clone()].iter().zip(&dy[outs]) {

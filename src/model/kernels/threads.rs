@@ -3,7 +3,7 @@
 //! A process-wide setting rather than an argument: the kernels are reached through burn's
 //! backend dispatch, which carries tensors, not configuration.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
@@ -44,9 +44,32 @@ fn pool(n: usize) -> Option<Arc<rayon::ThreadPool>> {
     Some(p)
 }
 
-/// Runs `f` on every item, over up to [`threads`] threads.
-pub fn for_each<I: Send>(items: Vec<I>, f: impl Fn(I) + Sync + Send) {
-    let t = threads().min(items.len());
+thread_local! {
+    static INLINE: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Runs `f` with the kernels on the calling thread only: for a caller that already spreads
+/// coarser work over the cores (a share of a batch per thread), where a fork-join per op
+/// would only add wake-ups.
+pub fn inline<R>(f: impl FnOnce() -> R) -> R {
+    let before = INLINE.replace(true);
+    let out = f();
+    INLINE.set(before);
+    out
+}
+
+/// Work (multiply-adds, or element operations) below which a fork-join costs more than it
+/// saves: waking a sleeping thread here takes tens of microseconds.
+const PARALLEL_WORK: usize = 1 << 21;
+
+/// Runs `f` on every item, over up to [`threads`] threads when the items' total `work` is
+/// worth it.
+pub fn for_each<I: Send>(items: Vec<I>, work: usize, f: impl Fn(I) + Sync + Send) {
+    let t = if INLINE.get() || work < PARALLEL_WORK {
+        1
+    } else {
+        threads().min(items.len())
+    };
     match (t > 1).then(|| pool(threads())).flatten() {
         Some(p) => p.install(|| items.into_par_iter().with_max_len(1).for_each(f)),
         None => items.into_iter().for_each(f),
