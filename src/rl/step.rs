@@ -56,7 +56,7 @@ pub(super) struct StepContext {
 /// weights are few. At the cpu preset's sizes the fork-join of every small op costs more
 /// than it gains and a share per core does not (e2e 12-14 ms against 20-22); but every share
 /// writes a whole gradient and the shares' gradients are summed, which for the paper
-/// preset's 58M weights costs more than it saves (2.6 s against 1.8 s). A cached head is too
+/// preset's 49M weights costs more than it saves (2.6 s against 1.8 s). A cached head is too
 /// small to share.
 pub fn shares_for(spec: &NetSpec, train_type: TrainType, cached: bool) -> usize {
     if !cached && spec.trainable_params(train_type) <= MAX_SHARED_WEIGHTS {
