@@ -8,7 +8,7 @@ use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Linear, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use burn::tensor::Distribution;
+use burn::tensor::{Distribution, Gradients};
 use navrl::model::{conv2d_relu, linear, max_pool2d};
 
 fn device() -> Device {
@@ -32,6 +32,15 @@ fn close(what: &str, ours: Vec<f32>, theirs: Vec<f32>) {
 
 fn param<const D: usize>(shape: [usize; D], dev: &Device) -> Param<Tensor<D>> {
     Param::from_tensor(Tensor::random(shape, Distribution::Uniform(-0.5, 0.5), dev))
+}
+
+/// `t`'s gradient in both backward passes, compared.
+fn same_grad<const D: usize>(what: &str, t: &Tensor<D>, ours: &Gradients, theirs: &Gradients) {
+    close(
+        what,
+        values(t.grad(ours).expect("a gradient")),
+        values(t.grad(theirs).expect("a gradient")),
+    );
 }
 
 /// A weighted sum of `y`, so every output element gets its own gradient.
@@ -65,15 +74,10 @@ fn convolution_with_relu_matches_burn_forward_and_backward() {
         assert_eq!(ours.dims(), theirs.dims(), "{x_shape:?}");
         let seed = Tensor::random(ours.dims(), Distribution::Default, &dev);
         close("y", values(ours.clone()), values(theirs.clone()));
-        let g_ours = loss(ours, &seed).backward();
-        let g_theirs = loss(theirs, &seed).backward();
-        let grad = |t: &Tensor<4>, g| values(t.grad(g).expect("a gradient"));
-        close("dx", grad(&x, &g_ours), grad(&x, &g_theirs));
-        let w = conv.weight.val();
-        close("dw", grad(&w, &g_ours), grad(&w, &g_theirs));
-        let b = conv.bias.as_ref().expect("bias").val();
-        let bgrad = |g| values(b.grad(g).expect("a gradient"));
-        close("db", bgrad(&g_ours), bgrad(&g_theirs));
+        let (g1, g2) = (loss(ours, &seed).backward(), loss(theirs, &seed).backward());
+        same_grad("dx", &x, &g1, &g2);
+        same_grad("dw", &conv.weight.val(), &g1, &g2);
+        same_grad("db", &conv.bias.as_ref().expect("bias").val(), &g1, &g2);
     }
 }
 
@@ -91,11 +95,7 @@ fn max_pool_matches_burn_forward_and_backward() {
         let seed = Tensor::random(ours.dims(), Distribution::Default, &dev);
         close("y", values(ours.clone()), values(theirs.clone()));
         let (g1, g2) = (loss(ours, &seed).backward(), loss(theirs, &seed).backward());
-        close(
-            "dx",
-            values(x.grad(&g1).expect("grad")),
-            values(x.grad(&g2).expect("grad")),
-        );
+        same_grad("dx", &x, &g1, &g2);
     }
 }
 
@@ -112,17 +112,9 @@ fn fully_connected_matches_burn_forward_and_backward() {
         let seed = Tensor::random([m, n], Distribution::Default, &dev);
         close("y", values(ours.clone()), values(theirs.clone()));
         let (g1, g2) = (loss(ours, &seed).backward(), loss(theirs, &seed).backward());
-        close(
-            "dx",
-            values(x.grad(&g1).expect("grad")),
-            values(x.grad(&g2).expect("grad")),
-        );
-        let w = layer.weight.val();
-        close(
-            "dw",
-            values(w.grad(&g1).expect("grad")),
-            values(w.grad(&g2).expect("grad")),
-        );
+        same_grad("dx", &x, &g1, &g2);
+        same_grad("dw", &layer.weight.val(), &g1, &g2);
+        same_grad("db", &layer.bias.as_ref().expect("bias").val(), &g1, &g2);
     }
 }
 
@@ -146,8 +138,8 @@ fn without_autodiff_the_kernels_give_the_same_outputs() {
     assert_eq!(values(tracked), values(plain));
 }
 
-#[test]
 /// Large enough (over 2M multiply-adds a convolution) that the kernels fork.
+#[test]
 fn results_do_not_depend_on_the_number_of_threads() {
     let dev = device();
     let conv = Conv2d {

@@ -8,6 +8,7 @@ use burn::optim::{
 };
 use burn::prelude::*;
 
+use super::step::to_vec;
 use crate::model::{on_flex, par_for_each};
 
 /// Elements a thread takes at a time; a function of nothing but this constant, so results
@@ -56,10 +57,6 @@ impl FusedAdam {
     }
 }
 
-fn f32s<const D: usize>(t: Tensor<D>) -> Option<Vec<f32>> {
-    t.into_data().try_into_vec::<f32>().ok()
-}
-
 impl Optimizer for FusedAdam {
     type State<const D: usize> = AdamState<D>;
 
@@ -79,12 +76,13 @@ impl Optimizer for FusedAdam {
         let (time, m1, m2) = match state {
             Some(s) => (
                 s.momentum.time + 1,
-                f32s(s.momentum.moment_1),
-                f32s(s.momentum.moment_2),
+                to_vec(s.momentum.moment_1).ok(),
+                to_vec(s.momentum.moment_2).ok(),
             ),
             None => (1, Some(vec![0.0; n]), Some(vec![0.0; n])),
         };
-        let (Some(mut p), Some(g), Some(mut m1), Some(mut m2)) = (f32s(tensor), f32s(grad), m1, m2)
+        let (Some(mut p), Some(g), Some(mut m1), Some(mut m2)) =
+            (to_vec(tensor).ok(), to_vec(grad).ok(), m1, m2)
         else {
             unreachable!("f32 tensors on the CPU backend read back as f32")
         };
@@ -181,8 +179,8 @@ mod tests {
             let (np, ns) = adam.step(1e-3, p, t(g), state);
             p = np;
             let s = ns.expect("a state");
-            let m1 = f32s(s.momentum.moment_1.clone()).expect("f32");
-            let m2 = f32s(s.momentum.moment_2.clone()).expect("f32");
+            let m1 = to_vec(s.momentum.moment_1.clone()).expect("f32");
+            let m2 = to_vec(s.momentum.moment_2.clone()).expect("f32");
             assert!(
                 m1.iter().chain(&m2).all(|v| !v.is_subnormal()),
                 "step {step}: {m1:?} {m2:?}"

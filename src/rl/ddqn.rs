@@ -19,7 +19,7 @@ use super::adam::FusedAdam;
 use super::aux_depth::AuxDepth;
 use super::replay::Batch;
 pub use super::step::TrainStats;
-use super::step::{shares_for, to_vec, StepContext, Trainable};
+use super::step::{to_vec, StepContext, Trainable};
 use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
 use crate::rl::RlConfig;
 
@@ -31,6 +31,18 @@ enum Slot {
     InFlight(Flight),
     /// A step's thread panicked and took the state with it.
     Lost,
+}
+
+impl Slot {
+    /// The trainable state, when no step holds it (a method of the slot alone, so that the
+    /// step context beside it can be read meanwhile).
+    fn ready(&mut self) -> Result<&mut Trainable> {
+        match self {
+            Slot::Ready(t) => Ok(t),
+            Slot::InFlight(_) => bail!("a training step is in flight: finish it first"),
+            Slot::Lost => bail!("a training step failed and lost the learner's state"),
+        }
+    }
 }
 
 pub struct Learner {
@@ -70,7 +82,6 @@ impl Learner {
             None
         };
         let feature_dim = cut.and_then(|_| spec.feature_dim(train_type)).unwrap_or(0);
-        let shares = shares_for(&spec, train_type, cut.is_some());
         Ok(Learner {
             ctx: StepContext {
                 spec,
@@ -81,7 +92,6 @@ impl Learner {
                 target,
                 ad,
                 dev,
-                shares,
             },
             train_type,
             slot: Slot::Ready(Box::new(Trainable {
@@ -113,7 +123,7 @@ impl Learner {
             (c.cfg.adam_beta1, c.cfg.adam_beta2),
             &c.ad,
         );
-        self.ready_mut()?.aux = Some(aux);
+        self.slot.ready()?.aux = Some(aux);
         self.aux_grid = Some(grid);
         Ok(self)
     }
@@ -153,14 +163,6 @@ impl Learner {
         }
     }
 
-    fn ready_mut(&mut self) -> Result<&mut Trainable> {
-        match &mut self.slot {
-            Slot::Ready(t) => Ok(t),
-            Slot::InFlight(_) => bail!("a training step is in flight: finish it first"),
-            Slot::Lost => bail!("a training step failed and lost the learner's state"),
-        }
-    }
-
     /// Q-values (and cached trunk features) of frames: one pass serves both acting and storing.
     pub fn evaluate(&self, frames: &[&[u8]]) -> Result<Evaluation> {
         let c = &self.ctx;
@@ -189,9 +191,8 @@ impl Learner {
 
     /// One gradient step on a batch, here and now; returns the loss and |TD| per sample.
     pub fn train_step(&mut self, batch: &Batch) -> Result<TrainStats> {
-        let ctx = self.ctx.clone();
-        let t = self.ready_mut()?;
-        let stats = ctx.train(t, batch)?;
+        let t = self.slot.ready()?;
+        let stats = self.ctx.train(t, batch)?;
         self.ctx.inference = t.online.valid();
         self.updates += 1;
         Ok(stats)
@@ -270,7 +271,7 @@ impl Learner {
 
     /// Copies the online network into the target network (finish a step in flight first).
     pub fn sync_target(&mut self) -> Result<()> {
-        self.ready_mut()?;
+        self.slot.ready()?;
         self.ctx.target = self.ctx.inference.clone();
         Ok(())
     }
@@ -322,9 +323,8 @@ mod tests {
                 let batch = l.synthetic_batch(20, 4).unwrap();
                 let mut stats = vec![];
                 for _ in 0..2 {
-                    let ctx = l.ctx.clone();
-                    let t = l.ready_mut().unwrap();
-                    stats.push(ctx.train_in(t, &batch, k).unwrap());
+                    let t = l.slot.ready().unwrap();
+                    stats.push(l.ctx.train_in(t, &batch, k).unwrap());
                     l.ctx.inference = t.online.valid();
                 }
                 (stats, weights(l.model()))

@@ -52,20 +52,22 @@ impl Batch {
     /// Samples `range` as a batch of their own (what training reads; no slots or stamps).
     pub fn rows(&self, range: std::ops::Range<usize>) -> Batch {
         let n = self.len().max(1);
-        let cut = |v: &[u8]| v[range.start * v.len() / n..range.end * v.len() / n].to_vec();
-        let cut_f = |v: &[f32]| v[range.start * v.len() / n..range.end * v.len() / n].to_vec();
+        // Every per-sample column holds the same number of values per sample.
+        fn cut<T: Clone>(v: &[T], r: &std::ops::Range<usize>, n: usize) -> Vec<T> {
+            v[r.start * v.len() / n..r.end * v.len() / n].to_vec()
+        }
         Batch {
             slots: vec![],
             stamps: vec![],
-            weights: self.weights[range.clone()].to_vec(),
-            actions: self.actions[range.clone()].to_vec(),
-            rewards: self.rewards[range.clone()].to_vec(),
-            not_done: self.not_done[range.clone()].to_vec(),
-            states: cut(&self.states),
-            next_states: cut(&self.next_states),
-            features: cut_f(&self.features),
-            next_features: cut_f(&self.next_features),
-            aux: cut_f(&self.aux),
+            weights: cut(&self.weights, &range, n),
+            actions: cut(&self.actions, &range, n),
+            rewards: cut(&self.rewards, &range, n),
+            not_done: cut(&self.not_done, &range, n),
+            states: cut(&self.states, &range, n),
+            next_states: cut(&self.next_states, &range, n),
+            features: cut(&self.features, &range, n),
+            next_features: cut(&self.next_features, &range, n),
+            aux: cut(&self.aux, &range, n),
         }
     }
 }
@@ -132,7 +134,7 @@ pub struct Replay {
     /// Frames of pinned transitions, copied out of the ring so they outlive it.
     pinned_frames: Vec<u8>,
     transitions: Vec<Transition>,
-    /// Per slot, the number of writes to the replay when it was last written.
+    /// Per slot, the number of writes to the replay when it was last written (0: never).
     written: Vec<u64>,
     writes: u64,
     /// Transitions an operator supplied: never overwritten (SPEC section 8).
@@ -156,7 +158,7 @@ impl Replay {
             next_frame: 0,
             pinned_frames: vec![],
             transitions: Vec::with_capacity(cfg.capacity),
-            written: Vec::with_capacity(cfg.capacity),
+            written: vec![0; cfg.capacity],
             writes: 0,
             pinned: 0,
             next_slot: 0,
@@ -281,11 +283,7 @@ impl Replay {
             s
         };
         self.writes += 1;
-        if slot == self.written.len() {
-            self.written.push(self.writes);
-        } else {
-            self.written[slot] = self.writes;
-        }
+        self.written[slot] = self.writes;
         let slot = if pin { self.pin(slot) } else { slot };
         self.tree.set(slot, self.max_priority);
         slot

@@ -12,7 +12,7 @@ use burn::nn::Linear;
 
 use super::aux_depth::{AuxDepth, AuxLoss};
 use super::replay::Batch;
-use crate::model::{frames_to_tensor, kernels_inline, AlexNetDuel, NetSpec, TrainType};
+use crate::model::{frames_to_tensor, kernels_inline, AlexNetDuel, NetSpec};
 use crate::rl::{argmax, Reduction, RlConfig};
 
 /// What one training step reports.
@@ -47,31 +47,12 @@ pub(super) struct StepContext {
     pub target: AlexNetDuel,
     pub ad: Device,
     pub dev: Device,
-    /// Shares a batch is cut into, each trained on its own thread with the kernels inline
-    /// (see [`shares_for`]).
-    pub shares: usize,
 }
 
-/// Shares for a network: two where the whole network trains on frames and its trainable
-/// weights are few. At the cpu preset's sizes the fork-join of every small op costs more
-/// than it gains and a share per core does not (e2e 12-14 ms against 20-22); but every share
-/// writes a whole gradient and the shares' gradients are summed, which for the paper
-/// preset's 49M weights costs more than it saves (2.6 s against 1.8 s). A cached head is too
-/// small to share.
-pub fn shares_for(spec: &NetSpec, train_type: TrainType, cached: bool) -> usize {
-    if !cached && spec.trainable_params(train_type) <= MAX_SHARED_WEIGHTS {
-        2
-    } else {
-        1
-    }
-}
-
-/// Most trainable weights a network may have for its batch to be cut into shares.
-const MAX_SHARED_WEIGHTS: usize = 4_000_000;
-
+/// A tensor's f32 values, moved out of its data rather than copied where the bytes allow.
 pub(super) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
     t.into_data()
-        .try_to_vec::<f32>()
+        .try_into_vec::<f32>()
         .map_err(|e| anyhow!("reading a tensor: {e:?}"))
 }
 
@@ -140,12 +121,16 @@ impl StepContext {
             .collect())
     }
 
-    /// How many shares a batch of `n` is cut into: [`StepContext::shares`] when each gets
-    /// at least [`MIN_SHARE`] rows. The count depends on the network and the batch alone, so
-    /// a seed fixes the step whatever the number of threads.
+    /// How many shares a batch of `n` is cut into, each trained on its own thread with the
+    /// kernels inline: two when the whole network runs on frames and each share gets at
+    /// least [`MIN_SHARE`] rows. At the cpu preset's sizes the fork-join of every small op
+    /// costs more than it gains and a share per core does not (e2e 12-14 ms against 19-22);
+    /// at the paper preset's the two are even (2.56-2.97 s against 2.72-2.83 s). A cached
+    /// head is too small to share. The count depends on the batch alone, so a seed fixes the
+    /// step whatever the number of threads.
     fn shares(&self, n: usize) -> usize {
-        if n >= self.shares * MIN_SHARE {
-            self.shares
+        if self.cut.is_none() && n >= 2 * MIN_SHARE {
+            2
         } else {
             1
         }

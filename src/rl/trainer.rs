@@ -309,9 +309,7 @@ impl Trainer {
     /// One PER mini-batch update, here and now.
     pub fn train_once(&mut self) -> Result<TrainStats> {
         self.settle()?;
-        let beta = per_beta(self.step, self.cfg.per_beta0, self.cfg.per_beta_steps);
-        self.replay
-            .sample(self.cfg.batch, beta, &mut self.rng, &mut self.batch);
+        self.sample_batch();
         let stats = self.learner.train_step(&self.batch)?;
         let b = &self.batch;
         self.replay
@@ -325,12 +323,16 @@ impl Trainer {
     fn train_behind(&mut self) -> Result<Option<TrainStats>> {
         self.settle()?;
         let done = self.unreported.take();
-        let beta = per_beta(self.step, self.cfg.per_beta0, self.cfg.per_beta_steps);
-        let mut batch = std::mem::take(&mut self.batch);
-        self.replay
-            .sample(self.cfg.batch, beta, &mut self.rng, &mut batch);
-        self.learner.start_train(batch)?;
+        self.sample_batch();
+        self.learner.start_train(std::mem::take(&mut self.batch))?;
         Ok(done)
+    }
+
+    /// A PER batch into `self.batch`, with this step's importance-sampling exponent.
+    fn sample_batch(&mut self) {
+        let beta = per_beta(self.step, self.cfg.per_beta0, self.cfg.per_beta_steps);
+        self.replay
+            .sample(self.cfg.batch, beta, &mut self.rng, &mut self.batch);
     }
 
     /// Finishes a training step running in the background, if any: its weights take over

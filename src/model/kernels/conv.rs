@@ -7,6 +7,7 @@
 //! in chunk order, so a result is the same bit for bit whatever the thread count.
 
 use super::gemm::{matmul, Mat};
+use super::layout::transpose_each;
 use super::threads::{batch_chunks, for_each, per_chunk, with_scratch};
 
 /// Bytes of im2row buffer a chunk aims for: large enough that gemm sees long rows, small
@@ -73,6 +74,11 @@ impl Geometry {
         self.batch * self.c_out * self.n()
     }
 
+    /// Multiply-adds of the forward pass (and of each gradient).
+    fn macs(&self) -> usize {
+        self.out_len() * self.k()
+    }
+
     /// The batch as `(first image, images)` chunks, from the shape alone.
     fn chunks(&self) -> Vec<(usize, usize)> {
         batch_chunks(self.batch, self.k() * self.n() * 4, COL_BYTES)
@@ -91,43 +97,27 @@ fn taps(o: usize, stride: usize, pad: usize, kernel: usize, size: usize) -> (usi
 /// A chunk's images from NCHW `x` to channels-last [images][h][w][c_in] in `xt`, so that a
 /// kernel row over all channels is one contiguous run.
 fn to_channels_last(g: &Geometry, x: &[f32], b0: usize, images: usize, xt: &mut [f32]) {
-    let (c, plane) = (g.c_in, g.h * g.w);
-    for i in 0..images {
-        let src = &x[(b0 + i) * c * plane..][..c * plane];
-        let dst = &mut xt[i * c * plane..][..c * plane];
-        for ch in 0..c {
-            for (p, v) in src[ch * plane..][..plane].iter().enumerate() {
-                dst[p * c + ch] = *v;
-            }
-        }
-    }
+    let per = g.c_in * g.h * g.w;
+    transpose_each(
+        &x[b0 * per..][..images * per],
+        images,
+        g.c_in,
+        g.h * g.w,
+        xt,
+    );
 }
 
 /// The weight [c_out][c_in][kh][kw] in im2row's column order [c_out][kh][kw][c_in].
-pub fn weight_channels_last(g: &Geometry, w: &[f32]) -> Vec<f32> {
-    let (c, taps) = (g.c_in, g.kh * g.kw);
+fn weight_channels_last(g: &Geometry, w: &[f32]) -> Vec<f32> {
     let mut out = vec![0.0; w.len()];
-    for o in 0..g.c_out {
-        for ch in 0..c {
-            for t in 0..taps {
-                out[(o * taps + t) * c + ch] = w[(o * c + ch) * taps + t];
-            }
-        }
-    }
+    transpose_each(w, g.c_out, g.c_in, g.kh * g.kw, &mut out);
     out
 }
 
 /// The inverse of [`weight_channels_last`].
 fn weight_from_channels_last(g: &Geometry, wt: &[f32]) -> Vec<f32> {
-    let (c, taps) = (g.c_in, g.kh * g.kw);
     let mut out = vec![0.0; wt.len()];
-    for o in 0..g.c_out {
-        for ch in 0..c {
-            for t in 0..taps {
-                out[(o * c + ch) * taps + t] = wt[(o * taps + t) * c + ch];
-            }
-        }
-    }
+    transpose_each(wt, g.c_out, g.kh * g.kw, g.c_in, &mut out);
     out
 }
 
@@ -185,16 +175,7 @@ fn row2im(g: &Geometry, col: &[f32], images: usize, dxt: &mut [f32]) {
 
 /// The adjoint of [`to_channels_last`]: `dxt` back to NCHW in `dx`.
 fn from_channels_last(g: &Geometry, dxt: &[f32], images: usize, dx: &mut [f32]) {
-    let (c, plane) = (g.c_in, g.h * g.w);
-    for i in 0..images {
-        let src = &dxt[i * c * plane..][..c * plane];
-        let dst = &mut dx[i * c * plane..][..c * plane];
-        for ch in 0..c {
-            for (p, v) in dst[ch * plane..][..plane].iter_mut().enumerate() {
-                *v = src[p * c + ch];
-            }
-        }
-    }
+    transpose_each(dxt, images, g.h * g.w, g.c_in, dx);
 }
 
 /// The output gradient of a chunk regrouped as [c_out][images * n] into `out`, pixels in
@@ -214,7 +195,7 @@ pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: &[f32], relu: bool
     let weight = &weight_channels_last(g, weight);
     let mut y = vec![0.0; g.out_len()];
     let work = per_chunk(&mut y, &g.chunks(), g.c_out * n);
-    for_each(work, g.batch * g.c_out * n * k, |((b0, images), out)| {
+    for_each(work, g.macs(), |((b0, images), out)| {
         let cn = images * n;
         with_scratch([images * per_x, k * cn, g.c_out * cn], |[xt, col, prod]| {
             to_channels_last(g, x, b0, images, xt);
@@ -223,7 +204,6 @@ pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: &[f32], relu: bool
                 prod,
                 Mat::rows(weight, g.c_out, k),
                 Mat::rows(col, cn, k).t(),
-                false,
             );
             let floor = if relu { 0.0 } else { f32::NEG_INFINITY };
             for i in 0..images {
@@ -247,7 +227,7 @@ pub fn backward_x(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
     let weight = &weight_channels_last(g, weight);
     let mut dx = vec![0.0; g.batch * per_image];
     let work = per_chunk(&mut dx, &g.chunks(), per_image);
-    for_each(work, g.batch * g.c_out * n * k, |((b0, images), dx)| {
+    for_each(work, g.macs(), |((b0, images), dx)| {
         let cn = images * n;
         with_scratch(
             [g.c_out * cn, k * cn, images * per_image],
@@ -257,7 +237,6 @@ pub fn backward_x(g: &Geometry, weight: &[f32], dy: &[f32]) -> Vec<f32> {
                     dcol,
                     Mat::rows(grad, g.c_out, cn).t(),
                     Mat::rows(weight, g.c_out, k),
-                    false,
                 );
                 dxt.fill(0.0);
                 row2im(g, dcol, images, dxt);
@@ -277,19 +256,14 @@ pub fn backward_weight(g: &Geometry, x: &[f32], dy: &[f32]) -> (Vec<f32>, Vec<f3
     let mut partials = vec![0.0; chunks.len() * part];
     let work: Vec<_> = chunks.into_iter().zip(partials.chunks_mut(part)).collect();
     let per_x = g.c_in * g.h * g.w;
-    for_each(work, g.batch * g.c_out * n * k, |((b0, images), out)| {
+    for_each(work, g.macs(), |((b0, images), out)| {
         let cn = images * n;
         with_scratch([images * per_x, k * cn, g.c_out * cn], |[xt, col, grad]| {
             to_channels_last(g, x, b0, images, xt);
             im2row(g, xt, images, col);
             gather_grad(g, dy, b0, images, grad);
             let (dw, db) = out.split_at_mut(g.c_out * k);
-            matmul(
-                dw,
-                Mat::rows(grad, g.c_out, cn),
-                Mat::rows(col, cn, k),
-                false,
-            );
+            matmul(dw, Mat::rows(grad, g.c_out, cn), Mat::rows(col, cn, k));
             for (o, d) in db.iter_mut().enumerate() {
                 *d = grad[o * cn..][..cn].iter().sum();
             }

@@ -252,6 +252,35 @@ impl Backward<Flex, 3> for NavrlLinear {
     }
 }
 
+/// An op on (x, weight, bias) under autodiff whose backward reads x and the weight: both
+/// checkpointed when the op is tracked, `forward` run once on the inner tensors either way,
+/// the backward's state made from the checkpoints and the output.
+fn with_weight<C: CheckpointStrategy, O: Backward<Flex, 3>>(
+    op: O,
+    [x, weight, bias]: [FloatTensor<Autodiff<Flex, C>>; 3],
+    forward: impl FnOnce(FlexTensor, FlexTensor, FlexTensor) -> FlexTensor,
+    state: impl FnOnce(NodeId, NodeId, &FlexTensor) -> O::State,
+) -> FloatTensor<Autodiff<Flex, C>> {
+    let prep = op.prepare::<C>([x.node(), weight.node(), bias.node()]);
+    match prep.compute_bound().stateful() {
+        OpsKind::Tracked(mut prep) => {
+            let (x_state, w_state) = (prep.checkpoint(&x), prep.checkpoint(&weight));
+            let y = forward(
+                x.into_primitive(),
+                weight.into_primitive(),
+                bias.into_primitive(),
+            );
+            let state = state(x_state, w_state, &y);
+            prep.finish(state, y)
+        }
+        OpsKind::UnTracked(prep) => prep.finish(forward(
+            x.into_primitive(),
+            weight.into_primitive(),
+            bias.into_primitive(),
+        )),
+    }
+}
+
 impl<C: CheckpointStrategy> FastConv for Autodiff<Flex, C> {
     fn navrl_conv2d(
         x: FloatTensor<Self>,
@@ -264,30 +293,12 @@ impl<C: CheckpointStrategy> FastConv for Autodiff<Flex, C> {
             let y = Self::conv2d(x, weight, Some(bias), params.options());
             return if params.relu { Self::relu(y) } else { y };
         };
-        match NavrlConv2d
-            .prepare::<C>([x.node(), weight.node(), bias.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(mut prep) => {
-                let x_state = prep.checkpoint(&x);
-                let w_state = prep.checkpoint(&weight);
-                let y = Flex::navrl_conv2d(
-                    x.into_primitive(),
-                    weight.into_primitive(),
-                    bias.into_primitive(),
-                    params,
-                );
-                let mask = params.relu.then(|| y.clone());
-                prep.finish((x_state, w_state, g, mask), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(Flex::navrl_conv2d(
-                x.into_primitive(),
-                weight.into_primitive(),
-                bias.into_primitive(),
-                params,
-            )),
-        }
+        with_weight::<C, _>(
+            NavrlConv2d,
+            [x, weight, bias],
+            |x, w, b| Flex::navrl_conv2d(x, w, b, params),
+            |x, w, y| (x, w, g, params.relu.then(|| y.clone())),
+        )
     }
 
     fn navrl_max_pool2d(x: FloatTensor<Self>, kernel: usize, stride: usize) -> FloatTensor<Self> {
@@ -322,26 +333,11 @@ impl<C: CheckpointStrategy> FastConv for Autodiff<Flex, C> {
             let y = Self::float_matmul(x, weight);
             return Self::float_add(y, bias);
         };
-        match NavrlLinear
-            .prepare::<C>([x.node(), weight.node(), bias.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(mut prep) => {
-                let x_state = prep.checkpoint(&x);
-                let w_state = prep.checkpoint(&weight);
-                let y = Flex::navrl_linear(
-                    x.into_primitive(),
-                    weight.into_primitive(),
-                    bias.into_primitive(),
-                );
-                prep.finish((x_state, w_state, dims), y)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(Flex::navrl_linear(
-                x.into_primitive(),
-                weight.into_primitive(),
-                bias.into_primitive(),
-            )),
-        }
+        with_weight::<C, _>(
+            NavrlLinear,
+            [x, weight, bias],
+            Flex::navrl_linear,
+            |x, w, _| (x, w, dims),
+        )
     }
 }

@@ -14,11 +14,17 @@ pub struct Mat<'a> {
 impl<'a> Mat<'a> {
     /// A row-major `rows` x `cols` matrix.
     pub fn rows(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        Self::strided(data, rows, cols, cols)
+    }
+
+    /// `rows` x `cols` of a row-major matrix whose rows are `row_stride` apart: a block of
+    /// columns of a wider one.
+    pub fn strided(data: &'a [f32], rows: usize, cols: usize, row_stride: usize) -> Self {
         Mat {
             data,
             rows,
             cols,
-            rs: cols,
+            rs: row_stride,
             cs: 1,
         }
     }
@@ -44,10 +50,9 @@ fn span(rows: usize, cols: usize, rs: usize, cs: usize) -> usize {
     }
 }
 
-/// `dst = lhs · rhs` (or `dst += lhs · rhs` when `accumulate`), with `dst` row-major
-/// `lhs.rows` x `rhs.cols`. Single-threaded: navrl splits work across cores itself, by
-/// chunks whose results do not depend on the thread count.
-pub fn matmul(dst: &mut [f32], lhs: Mat, rhs: Mat, accumulate: bool) {
+/// `dst = lhs · rhs`, with `dst` row-major `lhs.rows` x `rhs.cols`. Single-threaded: navrl
+/// splits work across cores itself, by chunks whose results do not depend on the thread count.
+pub fn matmul(dst: &mut [f32], lhs: Mat, rhs: Mat) {
     let (m, k, n) = (lhs.rows, lhs.cols, rhs.cols);
     assert_eq!(rhs.rows, k, "matmul: inner dimensions differ");
     assert!(span(m, n, n, 1) <= dst.len(), "matmul: dst too short");
@@ -63,9 +68,7 @@ pub fn matmul(dst: &mut [f32], lhs: Mat, rhs: Mat, accumulate: bool) {
         return;
     }
     if k == 0 {
-        if !accumulate {
-            dst[..m * n].fill(0.0);
-        }
+        dst[..m * n].fill(0.0);
         return;
     }
     let stride = |s: usize| s as isize;
@@ -80,7 +83,7 @@ pub fn matmul(dst: &mut [f32], lhs: Mat, rhs: Mat, accumulate: bool) {
             dst.as_mut_ptr(),
             1,
             stride(n),
-            accumulate,
+            false,
             lhs.data.as_ptr(),
             stride(lhs.cs),
             stride(lhs.rs),
@@ -119,18 +122,18 @@ mod tests {
         let b: Vec<f32> = (0..20).map(|i| (i as f32).sin()).collect();
         let (ma, mb) = (Mat::rows(&a, 3, 4), Mat::rows(&b, 4, 5));
         let mut out = vec![9.0; 15];
-        matmul(&mut out, ma, mb, false);
+        matmul(&mut out, ma, mb);
         let want = naive(ma, mb);
         for (x, y) in out.iter().zip(&want) {
             assert!((x - y).abs() < 1e-5);
         }
-        // (bᵀ)ᵀ-style views: aᵀ is 4x3, times a 3x... take aᵀ · a (4x4), and accumulate twice.
-        let mut out = vec![0.0; 16];
-        matmul(&mut out, ma.t(), ma, false);
-        matmul(&mut out, ma.t(), ma, true);
-        let want = naive(ma.t(), ma);
-        for (x, y) in out.iter().zip(&want) {
-            assert!((x - 2.0 * y).abs() < 1e-4);
+        // A transposed view (aᵀ · a, 4x4) and a block of columns (b's middle three, 4x3).
+        for (l, r) in [(ma.t(), ma), (ma, Mat::strided(&b[1..], 4, 3, 5))] {
+            let mut out = vec![9.0; l.rows * r.cols];
+            matmul(&mut out, l, r);
+            for (x, y) in out.iter().zip(&naive(l, r)) {
+                assert!((x - y).abs() < 1e-4);
+            }
         }
     }
 
@@ -139,17 +142,7 @@ mod tests {
     fn a_view_past_its_slice_is_refused() {
         let a = vec![1.0; 6];
         let mut out = vec![0.0; 4];
-        matmul(
-            &mut out,
-            Mat::rows(&a, 2, 3),
-            Mat::rows(&a, 3, 2).t().t(),
-            false,
-        );
-        matmul(
-            &mut out,
-            Mat::rows(&a, 2, 3),
-            Mat::rows(&a[..5], 3, 2),
-            false,
-        );
+        matmul(&mut out, Mat::rows(&a, 2, 3), Mat::rows(&a, 3, 2).t().t());
+        matmul(&mut out, Mat::rows(&a, 2, 3), Mat::rows(&a[..5], 3, 2));
     }
 }

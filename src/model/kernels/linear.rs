@@ -4,20 +4,12 @@
 //! block, so results do not depend on the thread count.
 
 use super::gemm::{matmul, Mat};
+use super::layout::transpose;
 use super::threads::for_each;
 
 /// Rows of a block: about an eighth of the dimension, at least 64.
 fn block(dim: usize) -> usize {
     dim.div_ceil(8).max(64)
-}
-
-/// `rows` x `cols` row-major `src` transposed into `dst`.
-fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
-    for r in 0..rows {
-        for c in 0..cols {
-            dst[c * rows + r] = src[r * cols + c];
-        }
-    }
 }
 
 /// y [m][n] = x [m][k] · w [k][n] + b [n].
@@ -28,14 +20,8 @@ pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) ->
     let work: Vec<_> = yt.chunks_mut(bn * m).enumerate().collect();
     for_each(work, m * k * n, |(j, dst)| {
         let (j0, rows) = (j * bn, dst.len() / m);
-        let lhs = Mat {
-            data: &w[j0..],
-            rows,
-            cols: k,
-            rs: 1,
-            cs: n,
-        };
-        matmul(dst, lhs, Mat::rows(x, m, k).t(), false);
+        let lhs = Mat::strided(&w[j0..], k, rows, n).t();
+        matmul(dst, lhs, Mat::rows(x, m, k).t());
     });
     let mut y = vec![0.0; m * n];
     transpose(&yt, n, m, &mut y);
@@ -58,7 +44,6 @@ pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f3
             dst,
             Mat::rows(&w[r0 * n..], rows, n),
             Mat::rows(dy, m, n).t(),
-            false,
         );
     });
     let mut dx = vec![0.0; m * k];
@@ -79,14 +64,8 @@ pub fn backward_weight(
     let work: Vec<_> = dw.chunks_mut(bk * n).enumerate().collect();
     for_each(work, m * k * n, |(i, dst)| {
         let (r0, rows) = (i * bk, dst.len() / n);
-        let lhs = Mat {
-            data: &x[r0..],
-            rows,
-            cols: m,
-            rs: 1,
-            cs: k,
-        };
-        matmul(dst, lhs, Mat::rows(dy, m, n), false);
+        let lhs = Mat::strided(&x[r0..], m, rows, k).t();
+        matmul(dst, lhs, Mat::rows(dy, m, n));
     });
     let mut db = vec![0.0; n];
     for row in dy.chunks(n) {

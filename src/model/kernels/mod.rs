@@ -6,6 +6,7 @@ mod conv;
 #[cfg(feature = "flex")]
 mod flex;
 mod gemm;
+mod layout;
 mod linear;
 mod pool;
 mod threads;
