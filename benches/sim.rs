@@ -1,6 +1,8 @@
 //! Simulator throughput: views per second (RGB + depth at 227x227) for batches of 1 and 16,
-//! env steps per second (physics + render + reward) for 1 and 16 drones, world load time.
-//! `cargo bench --bench sim`; views/s = batch / time per iteration.
+//! env steps per second (physics + render + reward) for 1 and 16 drones, world load time; for
+//! the column renderer ("cpu") beside wgpu ("gpu", lavapipe without a GPU), and the column
+//! renderer at the cpu preset's 64x64 too. `cargo bench --bench sim`; views/s = batch / time
+//! per iteration. `benches/vizdoom_peer.py` pins one core and runs ViZDoom beside it.
 
 use std::sync::Arc;
 
@@ -10,19 +12,33 @@ use navrl::env::{Environment, SimEnvBuilder};
 use navrl::render::make_renderer;
 use navrl::sim::{DronePose, Library, TextureSet, World};
 
-fn cfg() -> Config {
-    Config::load("paper", &["camera.renderer=gpu".into()]).expect("paper preset")
+fn cfg(renderer: &str, size: u32) -> Config {
+    Config::load(
+        "paper",
+        &[
+            format!("camera.renderer={renderer}"),
+            format!("camera.width={size}"),
+            format!("camera.height={size}"),
+        ],
+    )
+    .expect("paper preset")
 }
 
 fn bench_render(c: &mut Criterion) {
-    let cfg = cfg();
+    for renderer in ["cpu", "gpu"] {
+        render_group(c, renderer);
+    }
+}
+
+fn render_group(c: &mut Criterion, renderer: &str) {
+    let cfg = cfg(renderer, 227);
     let lib = Library::load(&[] as &[&str]).unwrap();
     let tex = Arc::new(TextureSet::builtin().unwrap());
     let mut r = make_renderer(&cfg.camera, tex.clone()).expect("renderer");
     let spec = lib.get("condo").unwrap();
     let scene = r.add_scene(Arc::new(World::build(spec, &tex))).unwrap();
     let s = &spec.starts[0];
-    let mut g = c.benchmark_group("render_227");
+    let mut g = c.benchmark_group(format!("render_227_{renderer}"));
     for batch in [1usize, 16] {
         let poses: Vec<DronePose> = (0..batch)
             .map(|k| DronePose {
@@ -40,9 +56,15 @@ fn bench_render(c: &mut Criterion) {
 }
 
 fn bench_env(c: &mut Criterion) {
-    let cfg = cfg();
+    for (renderer, size) in [("cpu", 227), ("cpu", 64), ("gpu", 227)] {
+        env_group(c, renderer, size);
+    }
+}
+
+fn env_group(c: &mut Criterion, renderer: &str, size: u32) {
+    let cfg = cfg(renderer, size);
     let lib = Library::load(&[] as &[&str]).unwrap();
-    let mut g = c.benchmark_group("env_step_227");
+    let mut g = c.benchmark_group(format!("env_step_{size}_{renderer}"));
     for k in [1usize, 16] {
         let mut env = SimEnvBuilder::new(&cfg, &lib, &["condo"])
             .unwrap()

@@ -1,12 +1,11 @@
 //! Simulator, renderer and environment behaviour, end to end through the public API.
 
-use std::sync::Arc;
+mod common;
 
+use common::mismatch;
 use navrl::config::Config;
 
 use navrl::env::{Crash, Environment, SimEnvBuilder};
-use navrl::render::RendererKind;
-use navrl::render::{Camera, CpuRenderer, GpuRenderer, Renderer};
 use navrl::sim::{parse_env, Collision, Drone, DronePose, Library, TextureSet, Vec3, World};
 
 const CORRIDOR: &str = r#"name = "corridor"
@@ -244,69 +243,6 @@ fn world_switching_resumes_where_it_was_left() {
 }
 
 /// Fraction of pixels whose colours differ by more than `tol` in any channel.
-fn mismatch(a: &[u8], b: &[u8], tol: u8) -> f32 {
-    let bad = a
-        .chunks(3)
-        .zip(b.chunks(3))
-        .filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > tol))
-        .count();
-    bad as f32 / (a.len() / 3) as f32
-}
-
-#[test]
-fn gpu_and_cpu_images_agree() {
-    if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
-        eprintln!("NAVRL_SKIP_GPU set: skipping");
-        return;
-    }
-    let mut cfg = Config::load("tiny", &[]).unwrap();
-    cfg.camera.width = 96;
-    cfg.camera.height = 72;
-    cfg.camera.renderer = RendererKind::Gpu;
-    let cam = Camera::from_config(&cfg.camera);
-    let tex = Arc::new(TextureSet::builtin().unwrap());
-    let mut gpu = GpuRenderer::new(cam, tex.clone())
-        .expect("no wgpu adapter: install mesa-vulkan-drivers, or set NAVRL_SKIP_GPU=1");
-    let mut cpu = CpuRenderer::new(cam, tex.clone());
-    let lib = Library::load(&[] as &[&str]).unwrap();
-    for name in ["condo", "techno", "updown"] {
-        let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
-        let (sg, sc) = (
-            gpu.add_scene(world.clone()).unwrap(),
-            cpu.add_scene(world.clone()).unwrap(),
-        );
-        let spec = lib.get(name).unwrap();
-        let poses: Vec<DronePose> = spec
-            .starts
-            .iter()
-            .map(|s| DronePose {
-                pos: Vec3::new(s.x, s.y, 1.2),
-                yaw: s.yaw_deg.to_radians() + 0.3,
-            })
-            .collect();
-        let (mut fg, mut fc) = (vec![], vec![]);
-        gpu.render(sg, &poses, &mut fg).unwrap();
-        cpu.render(sc, &poses, &mut fc).unwrap();
-        for (g, c) in fg.iter().zip(&fc) {
-            // Colours: the same texel and shading; edges and texel borders may differ.
-            let m = mismatch(&g.rgb, &c.rgb, 2);
-            assert!(m < 0.03, "{name}: {:.1}% of pixels differ", m * 100.0);
-            let close = g
-                .depth
-                .iter()
-                .zip(&c.depth)
-                .filter(|(a, b)| (*a - *b).abs() <= 0.01 * b.max(0.1))
-                .count();
-            let share = close as f32 / g.depth.len() as f32;
-            assert!(
-                share > 0.97,
-                "{name}: only {:.1}% of depths within 1%",
-                share * 100.0
-            );
-        }
-    }
-}
-
 #[test]
 fn every_start_pose_is_safe_to_fly_from() {
     let cfg = cfg_cpu();

@@ -23,7 +23,9 @@ pub fn model(cfg: ConfigArgs) -> Result<()> {
 }
 
 pub fn render(a: RenderArgs) -> Result<()> {
-    for p in sim_tools::render_start(&a.cfg.load()?, &a.at.env, a.at.start, &a.out)? {
+    let (files, renderer) = sim_tools::render_start(&a.cfg.load()?, &a.at.env, a.at.start, &a.out)?;
+    println!("renderer: {renderer}");
+    for p in files {
         println!("wrote {}", p.display());
     }
     Ok(())

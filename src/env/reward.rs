@@ -13,8 +13,7 @@ pub fn centre_depth(
     scratch: &mut Vec<f32>,
 ) -> f32 {
     let max = cfg.max_depth_m;
-    let mean =
-        depth_m.iter().map(|d| d.min(max)).sum::<f32>() / (depth_m.len().max(1) as f32 * max);
+    let mean = clipped_sum(depth_m, max) / (depth_m.len().max(1) as f32 * max);
     let n = (mean * max / cfg.window_divisor_m).max(1.0);
     let (h, w) = (height as f32, width as f32);
     let (gh, gw) = (h / n, w / n);
@@ -40,6 +39,20 @@ pub fn centre_depth(
     let k = ((cfg.low_fraction * scratch.len() as f32).round() as usize).clamp(1, scratch.len());
     scratch.select_nth_unstable_by(k - 1, f32::total_cmp);
     scratch[..k].iter().sum::<f32>() / k as f32
+}
+
+/// The sum of `min(d, max)` in eight interleaved partial sums: a single running sum is one
+/// long chain of dependent adds, most of the reward's cost at 227x227.
+fn clipped_sum(depth_m: &[f32], max: f32) -> f32 {
+    let mut lanes = [0.0f32; 8];
+    let chunks = depth_m.chunks_exact(8);
+    let tail: f32 = chunks.remainder().iter().map(|d| d.min(max)).sum();
+    for c in chunks {
+        for (l, &d) in lanes.iter_mut().zip(c) {
+            *l += d.min(max);
+        }
+    }
+    lanes.iter().sum::<f32>() + tail
 }
 
 /// (reward, crashed): C itself while C stays above the threshold, else -1 and a crash.

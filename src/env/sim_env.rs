@@ -10,6 +10,7 @@ use std::sync::Arc;
 use anyhow::{bail, Result};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
 
 use super::actions::ActionSpace;
 use super::config::{EnvConfig, RewardConfig};
@@ -50,17 +51,29 @@ pub struct SimEnv {
     renderer: Box<dyn Renderer>,
     frames: Vec<Frame>,
     spare: Vec<Frame>,
+    /// Frames a smaller batch left over, kept with their buffers for the next larger one (a
+    /// renderer truncates `spare` to its batch, and a frame made anew costs a page-faulting
+    /// allocation per step).
+    reserve: Vec<Frame>,
     actions: ActionSpace,
     reward: RewardConfig,
     drone: Drone,
     scratch: Vec<f32>,
+    /// Per drone: what its reward reads with (a depth image on the input grid when the
+    /// sensor renders at stream size, and the centre window), and the C it found.
+    readers: Vec<RewardReader>,
     /// The network's input size (the renderer's, unless the sensor resizes).
     input: (u32, u32),
     sensor: Option<Sensor>,
     /// What each drone sees through the sensor.
     seen: Vec<Vec<u8>>,
-    /// A stream-size depth image on the input grid, for the reward.
+}
+
+#[derive(Default)]
+struct RewardReader {
     depth_in: Vec<f32>,
+    window: Vec<f32>,
+    c: f32,
 }
 
 /// Keeps the texture draws apart from the action noise of the same drone.
@@ -224,6 +237,7 @@ impl<'a> SimEnvBuilder<'a> {
                 })
                 .collect(),
             spare: vec![],
+            reserve: vec![],
             actions: ActionSpace::from_config(cfg.actions, cfg.camera),
             reward: cfg.reward.clone(),
             drone: Drone {
@@ -231,10 +245,10 @@ impl<'a> SimEnvBuilder<'a> {
                 stuck_m: cfg.drone.stuck_m,
             },
             scratch: vec![],
+            readers: vec![],
             input,
             sensor,
             seen: vec![vec![]; self.agents],
-            depth_in: vec![],
         };
         env.render_current()?;
         Ok(env)
@@ -265,6 +279,13 @@ impl SimEnv {
                 continue;
             }
             let poses: Vec<DronePose> = group.iter().map(|&i| p.agents[i].pose).collect();
+            while self.spare.len() > poses.len() {
+                self.reserve.extend(self.spare.pop());
+            }
+            while self.spare.len() < poses.len() {
+                let Some(f) = self.reserve.pop() else { break };
+                self.spare.push(f);
+            }
             self.renderer.render(scene, &poses, &mut self.spare)?;
             for (j, &i) in group.iter().enumerate() {
                 std::mem::swap(&mut self.frames[i], &mut self.spare[j]);
@@ -522,31 +543,33 @@ impl Environment for SimEnv {
         self.render_current()?;
         let rendered = (self.renderer.camera().width, self.renderer.camera().height);
         let (w, h) = self.input;
+        self.readers.resize_with(k, RewardReader::default);
+        let (frames, reward, input) = (&self.frames, &self.reward, self.input);
+        let read = |(i, r): (usize, &mut RewardReader)| {
+            if collided[i] {
+                return;
+            }
+            // The reward reads the network's grid whatever size the sensor renders at.
+            let depth = if rendered == input {
+                &frames[i].depth
+            } else {
+                resample_nearest(&frames[i].depth, rendered, input, &mut r.depth_in);
+                &r.depth_in
+            };
+            r.c = centre_depth(depth, w as usize, h as usize, reward, &mut r.window);
+        };
+        // Each drone's reward on its own, so many drones spread over the cores.
+        if k > 1 {
+            self.readers.par_iter_mut().enumerate().for_each(read);
+        } else {
+            self.readers.iter_mut().enumerate().for_each(read);
+        }
         let mut ended = vec![];
         for (i, step) in steps.iter_mut().enumerate() {
             if collided[i] {
                 continue;
             }
-            // The reward reads the network's grid whatever size the sensor renders at.
-            let depth = if rendered == self.input {
-                &self.frames[i].depth
-            } else {
-                resample_nearest(
-                    &self.frames[i].depth,
-                    rendered,
-                    self.input,
-                    &mut self.depth_in,
-                );
-                &self.depth_in
-            };
-            let c = centre_depth(
-                depth,
-                w as usize,
-                h as usize,
-                &self.reward,
-                &mut self.scratch,
-            );
-            let (reward, too_close) = depth_reward(c, &self.reward);
+            let (reward, too_close) = depth_reward(self.readers[i].c, &self.reward);
             step.reward = reward;
             if too_close {
                 step.done = true;

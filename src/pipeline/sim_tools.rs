@@ -9,7 +9,7 @@ use image::{Delay, RgbImage, RgbaImage};
 
 use crate::config::Config;
 use crate::env::{Crash, Environment, SimEnvBuilder};
-use crate::render::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map, Frame};
+use crate::render::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map, Choice, Frame};
 use crate::sim::{BlockKind, Library, Role, TextureSet, World};
 
 pub fn library(cfg: &Config) -> Result<Library> {
@@ -58,16 +58,19 @@ pub fn envs_table(cfg: &Config) -> Result<String> {
         tex.pool.len(),
         tex.unseen.len()
     )?;
+    let choice = Choice::new(cfg.camera.renderer)?;
+    writeln!(s, "renderer: {} ({})", choice.kind.name(), choice.why)?;
     Ok(s)
 }
 
-/// `navrl render`: RGB, depth and top-down map PNGs of one start pose.
+/// `navrl render`: RGB, depth and top-down map PNGs of one start pose, and which renderer
+/// drew them (and why).
 pub fn render_start(
     cfg: &Config,
     env: &str,
     start: usize,
     out: &Path,
-) -> Result<Vec<std::path::PathBuf>> {
+) -> Result<(Vec<std::path::PathBuf>, String)> {
     let lib = library(cfg)?;
     let mut sim = SimEnvBuilder::new(cfg, &lib, &[env])?.build()?;
     let starts = sim.starts().to_vec();
@@ -87,8 +90,7 @@ pub fn render_start(
     top_down_map(sim.world(), &starts, &[], 16.0)
         .save(&map)
         .with_context(|| format!("cannot write {}", map.display()))?;
-    tracing::info!(renderer = %sim.renderer_name(), "rendered {env} start {start}");
-    Ok(vec![rgb, depth, map])
+    Ok((vec![rgb, depth, map], sim.renderer_name()))
 }
 
 pub struct DriveReport {

@@ -61,6 +61,16 @@ impl Basis {
     }
 }
 
+/// The six outward normals of a box's faces: +x, -x, +y, -y, +z, -z (axis * 2, + 1 if negative).
+pub const AXIS_NORMALS: [Vec3; 6] = [
+    Vec3::X,
+    Vec3::NEG_X,
+    Vec3::Y,
+    Vec3::NEG_Y,
+    Vec3::Z,
+    Vec3::NEG_Z,
+];
+
 /// Lambert shading with an ambient term, the light tinted; both renderers use it.
 #[inline]
 pub fn shade(albedo: [u8; 4], normal: Vec3, light: &Light) -> [u8; 3] {

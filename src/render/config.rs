@@ -12,7 +12,8 @@ pub struct CameraConfig {
     pub fov_v_deg: f32,
     pub near_m: f32,
     pub far_m: f32,
-    /// Which renderer draws the camera: "gpu" (wgpu), "cpu" (ray caster) or "auto".
+    /// Which renderer draws the camera: "gpu" (wgpu), "cpu" (the column renderer), "raycast"
+    /// (the per-pixel oracle) or "auto" (gpu on a hardware adapter, else cpu).
     pub renderer: RendererKind,
 }
 
@@ -22,6 +23,19 @@ pub enum RendererKind {
     Auto,
     Gpu,
     Cpu,
+    Raycast,
+}
+
+impl RendererKind {
+    /// The name a config gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            RendererKind::Auto => "auto",
+            RendererKind::Gpu => "gpu",
+            RendererKind::Cpu => "cpu",
+            RendererKind::Raycast => "raycast",
+        }
+    }
 }
 
 impl CameraConfig {

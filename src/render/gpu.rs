@@ -86,28 +86,60 @@ fn padded_row(width: u32) -> u32 {
     (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT
 }
 
+/// The adapter wgpu draws on: Vulkan first (lavapipe without a GPU); GL only where no Vulkan
+/// adapter exists, so a machine with Vulkan does not log EGL probing errors.
+pub fn find_adapter() -> Result<wgpu::Adapter> {
+    [wgpu::Backends::VULKAN, wgpu::Backends::GL]
+        .into_iter()
+        .find_map(|backends| {
+            let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
+                backends,
+                ..wgpu::InstanceDescriptor::new_without_display_handle()
+            });
+            pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                force_fallback_adapter: false,
+                compatible_surface: None,
+                apply_limit_buckets: false,
+            }))
+            .ok()
+        })
+        .ok_or_else(|| {
+            anyhow!(
+                "no wgpu adapter found. Without a GPU install Mesa's software Vulkan driver \
+                 (apt-get install -y mesa-vulkan-drivers libvulkan1), or set camera.renderer = \"cpu\""
+            )
+        })
+}
+
+/// An adapter that rasterises on the CPU (lavapipe, llvmpipe, WARP, SwiftShader): the column
+/// renderer draws the same pictures faster there.
+pub fn is_software(info: &wgpu::AdapterInfo) -> bool {
+    let name = info.name.to_lowercase();
+    info.device_type == wgpu::DeviceType::Cpu
+        || [
+            "llvmpipe",
+            "lavapipe",
+            "softpipe",
+            "swiftshader",
+            "warp",
+            "microsoft basic render",
+        ]
+        .iter()
+        .any(|s| name.contains(s))
+}
+
 impl GpuRenderer {
     pub fn new(camera: Camera, textures: Arc<TextureSet>) -> Result<Self> {
-        // Vulkan first (lavapipe without a GPU); GL only where no Vulkan adapter exists, so a
-        // machine with Vulkan does not log EGL probing errors.
-        let adapter = [wgpu::Backends::VULKAN, wgpu::Backends::GL]
-            .into_iter()
-            .find_map(|backends| {
-                let instance = wgpu::Instance::new(wgpu::InstanceDescriptor { backends, ..wgpu::InstanceDescriptor::new_without_display_handle() });
-                pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-                    power_preference: wgpu::PowerPreference::HighPerformance,
-                    force_fallback_adapter: false,
-                    compatible_surface: None,
-                    apply_limit_buckets: false,
-                }))
-                .ok()
-            })
-            .ok_or_else(|| {
-                anyhow!(
-                    "no wgpu adapter found. Without a GPU install Mesa's software Vulkan driver \
-                     (apt-get install -y mesa-vulkan-drivers libvulkan1), or set camera.renderer = \"cpu\""
-                )
-            })?;
+        Self::on_adapter(find_adapter()?, camera, textures)
+    }
+
+    /// Draws on an adapter already found (`auto` probes it first to decide).
+    pub fn on_adapter(
+        adapter: wgpu::Adapter,
+        camera: Camera,
+        textures: Arc<TextureSet>,
+    ) -> Result<Self> {
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?})", info.name, info.backend);
         let zbuffer_depth = info.backend != wgpu::Backend::Gl;

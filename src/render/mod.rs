@@ -1,23 +1,27 @@
 //! Off-screen cameras: RGB and metric (planar) depth images of a world from drone poses.
 //!
-//! Two renderers draw the same images: [`GpuRenderer`] (wgpu, lavapipe without a GPU) and
-//! [`CpuRenderer`] (a ray caster over the same boxes), the fallback and the test oracle.
+//! Three renderers draw the same images: [`GpuRenderer`] (wgpu, for real GPUs: batches of
+//! views per submit), [`ColumnRenderer`] (one ray per image column through the plan grid, for
+//! CPUs) and [`RayCaster`] (one ray per pixel through every box), the test oracle.
 
 mod camera;
+mod column;
 mod config;
-mod cpu;
 mod gpu;
 mod image_out;
+mod plan_grid;
+mod raycast;
 
 use std::sync::Arc;
 
 use anyhow::Result;
 
-pub use camera::{face_uv, shade, Basis, Camera};
+pub use camera::{face_uv, shade, Basis, Camera, AXIS_NORMALS};
+pub use column::ColumnRenderer;
 pub use config::{CameraConfig, RendererKind};
-pub use cpu::CpuRenderer;
-pub use gpu::GpuRenderer;
+pub use gpu::{find_adapter, is_software, GpuRenderer};
 pub use image_out::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map};
+pub use raycast::RayCaster;
 
 use crate::sim::{DronePose, TextureSet, World};
 
@@ -43,18 +47,98 @@ pub trait Renderer: Send {
     fn name(&self) -> String;
 }
 
-/// The renderer a config asks for; "auto" falls back to the CPU when no adapter exists.
-pub fn make_renderer(cfg: &CameraConfig, textures: Arc<TextureSet>) -> Result<Box<dyn Renderer>> {
-    let cam = Camera::from_config(cfg);
-    match cfg.renderer {
-        RendererKind::Cpu => Ok(Box::new(CpuRenderer::new(cam, textures))),
-        RendererKind::Gpu => Ok(Box::new(GpuRenderer::new(cam, textures)?)),
-        RendererKind::Auto => match GpuRenderer::new(cam, textures.clone()) {
-            Ok(r) => Ok(Box::new(r)),
-            Err(e) => {
-                tracing::warn!("GPU renderer unavailable, using the CPU ray caster: {e:#}");
-                Ok(Box::new(CpuRenderer::new(cam, textures)))
-            }
-        },
+/// The renderer a config gets and why: `auto` draws with wgpu on a hardware adapter and with the
+/// column renderer on a software one (or none), which is faster there for the same picture.
+pub struct Choice {
+    pub kind: RendererKind,
+    pub why: String,
+    adapter: Option<wgpu::Adapter>,
+}
+
+impl Choice {
+    pub fn new(kind: RendererKind) -> Result<Choice> {
+        let asked = |why: &str| Choice {
+            kind,
+            why: why.into(),
+            adapter: None,
+        };
+        Ok(match kind {
+            RendererKind::Cpu => asked("camera.renderer = \"cpu\""),
+            RendererKind::Raycast => asked("camera.renderer = \"raycast\""),
+            RendererKind::Gpu => Choice {
+                adapter: Some(find_adapter()?),
+                ..asked("camera.renderer = \"gpu\"")
+            },
+            RendererKind::Auto => match find_adapter() {
+                Ok(a) => {
+                    let info = a.get_info();
+                    let name = format!("{} ({:?})", info.name, info.backend);
+                    if is_software(&info) {
+                        Choice {
+                            kind: RendererKind::Cpu,
+                            why: format!("auto: the wgpu adapter {name} is a software one"),
+                            adapter: None,
+                        }
+                    } else {
+                        Choice {
+                            kind: RendererKind::Gpu,
+                            why: format!("auto: hardware adapter {name}"),
+                            adapter: Some(a),
+                        }
+                    }
+                }
+                Err(_) => Choice {
+                    kind: RendererKind::Cpu,
+                    why: "auto: no wgpu adapter".into(),
+                    adapter: None,
+                },
+            },
+        })
     }
+
+    /// The renderer, its name saying why it was chosen (`navrl envs` and `render` print it).
+    pub fn build(self, cam: Camera, textures: Arc<TextureSet>) -> Result<Box<dyn Renderer>> {
+        let renderer: Box<dyn Renderer> = match self.kind {
+            RendererKind::Gpu => match self.adapter {
+                Some(a) => Box::new(GpuRenderer::on_adapter(a, cam, textures)?),
+                None => Box::new(GpuRenderer::new(cam, textures)?),
+            },
+            RendererKind::Raycast => Box::new(RayCaster::new(cam, textures)),
+            // `new` resolves auto; an unresolved one draws on the CPU.
+            RendererKind::Cpu | RendererKind::Auto => Box::new(ColumnRenderer::new(cam, textures)),
+        };
+        Ok(Box::new(Chosen {
+            renderer,
+            why: self.why,
+        }))
+    }
+}
+
+/// A renderer with the reason it was picked, in its name.
+struct Chosen {
+    renderer: Box<dyn Renderer>,
+    why: String,
+}
+
+impl Renderer for Chosen {
+    fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId> {
+        self.renderer.add_scene(world)
+    }
+
+    fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
+        self.renderer.render(scene, poses, out)
+    }
+
+    fn camera(&self) -> Camera {
+        self.renderer.camera()
+    }
+
+    fn name(&self) -> String {
+        format!("{} ({})", self.renderer.name(), self.why)
+    }
+}
+
+/// The renderer a config asks for (see [`Choice`]).
+pub fn make_renderer(cfg: &CameraConfig, textures: Arc<TextureSet>) -> Result<Box<dyn Renderer>> {
+    Choice::new(cfg.renderer)?.build(Camera::from_config(cfg), textures)
 }

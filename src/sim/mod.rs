@@ -15,5 +15,7 @@ pub use envfile::{
 };
 pub use library::Library;
 pub use parry3d::math::Vec3;
-pub use texture::{texel_coords, TextureSet, CEILING_LAYER, FLOOR_LAYER, TEXTURE_SIZE};
+pub use texture::{
+    texel_coord, texel_coords, TextureSet, CEILING_LAYER, FLOOR_LAYER, TEXTURE_SIZE,
+};
 pub use world::{Block, BlockKind, World};

@@ -120,10 +120,52 @@ impl TextureSet {
 
 #[inline]
 pub fn texel_coords(u: f32, v: f32) -> (usize, usize) {
-    let n = TEXTURE_SIZE as f32;
-    let x = ((u - u.floor()) * n) as usize;
-    let y = ((v - v.floor()) * n) as usize;
-    (x.min(TEXTURE_SIZE - 1), y.min(TEXTURE_SIZE - 1))
+    (texel_coord(u), texel_coord(v))
+}
+
+/// The texel a coordinate in tiles falls on (textures repeat every tile); |u| < 2^22 tiles.
+/// Float operations only, so the renderers' loops run it eight pixels at a time (a float to
+/// int `as` saturates, which the compiler does lane by lane).
+#[inline(always)]
+pub fn texel_coord(u: f32) -> usize {
+    let f = floor((u - floor(u)) * TEXTURE_SIZE as f32);
+    // 0 <= f <= 64 is an integer: added to 2^23 it is the mantissa's low bits.
+    let i = (f + 8_388_608.0).to_bits().wrapping_sub(0x4B00_0000);
+    i.min(TEXTURE_SIZE as u32 - 1) as usize
+}
+
+/// `f32::floor` for |x| < 2^22: adding and removing 1.5 * 2^23 rounds to the nearest integer,
+/// then one step down if that went up. The same value as floor, without the libm call x86-64's
+/// baseline (no SSE4.1 `roundss`) makes of it.
+#[inline(always)]
+fn floor(x: f32) -> f32 {
+    const ROUND: f32 = 12_582_912.0;
+    let r = (x + ROUND) - ROUND;
+    if r > x {
+        r - 1.0
+    } else {
+        r
+    }
+}
+
+#[cfg(test)]
+mod texel_tests {
+    use super::*;
+
+    #[test]
+    fn texel_coord_is_the_floor_of_the_fraction() {
+        let mut u = -300.0f32;
+        while u < 300.0 {
+            for x in [u, u + 1e-6, u - 1e-6, -u] {
+                let want = (((x - x.floor()) * TEXTURE_SIZE as f32) as usize).min(TEXTURE_SIZE - 1);
+                assert_eq!(texel_coord(x), want, "u = {x}");
+            }
+            u += 0.0137;
+        }
+        assert_eq!(floor(-0.5), -1.0);
+        assert_eq!(floor(2.5), 2.0);
+        assert_eq!(floor(-3.0), -3.0);
+    }
 }
 
 fn lerp3(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {

@@ -17,6 +17,16 @@ pub fn weights(m: &AlexNetDuel) -> Vec<Vec<f32>> {
     out
 }
 
+/// Share of RGB pixels where some channel differs by more than `tol`.
+pub fn mismatch(a: &[u8], b: &[u8], tol: u8) -> f32 {
+    let bad = a
+        .chunks(3)
+        .zip(b.chunks(3))
+        .filter(|(p, q)| p.iter().zip(q.iter()).any(|(x, y)| x.abs_diff(*y) > tol))
+        .count();
+    bad as f32 / (a.len() / 3) as f32
+}
+
 /// A free loopback UDP port (free when this returns; tests race only with each other).
 pub fn free_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")

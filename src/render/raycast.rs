@@ -1,5 +1,5 @@
-//! CPU ray caster over the world's boxes: the fallback renderer and the oracle the GPU images
-//! are tested against. One ray per pixel centre, nearest box by the slab test.
+//! The ray caster over the world's boxes: the oracle the GPU and column renderers' images are
+//! tested against. One ray per pixel centre, nearest box by the slab test over every box.
 
 use std::sync::Arc;
 
@@ -9,15 +9,15 @@ use super::camera::{face_uv, shade, Basis, Camera};
 use super::{Frame, Renderer, SceneId};
 use crate::sim::{Block, DronePose, TextureSet, Vec3, World};
 
-pub struct CpuRenderer {
+pub struct RayCaster {
     camera: Camera,
     textures: Arc<TextureSet>,
     scenes: Vec<Arc<World>>,
 }
 
-impl CpuRenderer {
+impl RayCaster {
     pub fn new(camera: Camera, textures: Arc<TextureSet>) -> Self {
-        CpuRenderer {
+        RayCaster {
             camera,
             textures,
             scenes: vec![],
@@ -94,7 +94,7 @@ fn nearest_hit(
     best
 }
 
-impl Renderer for CpuRenderer {
+impl Renderer for RayCaster {
     fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId> {
         self.scenes.push(world);
         Ok(SceneId(self.scenes.len() - 1))
@@ -116,6 +116,6 @@ impl Renderer for CpuRenderer {
     }
 
     fn name(&self) -> String {
-        "cpu ray caster".into()
+        "ray caster (oracle)".into()
     }
 }

@@ -1,0 +1,178 @@
+//! A uniform grid over the floor plan: which boxes stand over each cell, and the cells a
+//! horizontal ray crosses in order of distance (Amanatides-Woo). The column renderer asks it
+//! for the boxes near a column's ray first, so a wall in front ends the walk.
+
+use crate::sim::{Block, BlockKind};
+
+/// Side of a grid cell in metres: the library's plan cell (0.5 m measured the same).
+const CELL_M: f32 = 1.0;
+/// Boxes are listed in every cell their footprint touches, widened by this much, so a ray
+/// through a cell corner still meets a box that touches the corner.
+const WIDEN_M: f32 = 1e-3;
+
+pub struct PlanGrid {
+    cols: usize,
+    rows: usize,
+    /// Cell (c, r) holds `ids[starts[r * cols + c]..starts[r * cols + c + 1]]`.
+    starts: Vec<u32>,
+    ids: Vec<u32>,
+    /// Boxes tested for every column: floor, ceiling, anything over a large share of the plan
+    /// or outside it.
+    always: Vec<u32>,
+}
+
+impl PlanGrid {
+    pub fn new(blocks: &[Block], size: (f32, f32)) -> Self {
+        let cols = ((size.0 / CELL_M).ceil() as usize).max(1);
+        let rows = ((size.1 / CELL_M).ceil() as usize).max(1);
+        let mut cells: Vec<Vec<u32>> = vec![vec![]; cols * rows];
+        let mut always = vec![];
+        for (i, b) in blocks.iter().enumerate() {
+            let span = |lo: f32, hi: f32, n: usize| {
+                let a = ((lo - WIDEN_M) / CELL_M).floor().max(0.0) as usize;
+                let z = ((hi + WIDEN_M) / CELL_M).floor();
+                (z >= 0.0 && a < n).then(|| (a, (z as usize).min(n - 1)))
+            };
+            let (Some((c0, c1)), Some((r0, r1))) =
+                (span(b.min.x, b.max.x, cols), span(b.min.y, b.max.y, rows))
+            else {
+                always.push(i as u32);
+                continue;
+            };
+            let inside = b.min.x >= 0.0 && b.min.y >= 0.0 && b.max.x <= size.0 && b.max.y <= size.1;
+            let big = (c1 - c0 + 1) * (r1 - r0 + 1) * 4 > cols * rows;
+            if matches!(b.kind, BlockKind::Floor | BlockKind::Ceiling) || big || !inside {
+                always.push(i as u32);
+                continue;
+            }
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    cells[r * cols + c].push(i as u32);
+                }
+            }
+        }
+        let mut starts = Vec::with_capacity(cells.len() + 1);
+        let mut ids = vec![];
+        for cell in &cells {
+            starts.push(ids.len() as u32);
+            ids.extend_from_slice(cell);
+        }
+        starts.push(ids.len() as u32);
+        PlanGrid {
+            cols,
+            rows,
+            starts,
+            ids,
+            always,
+        }
+    }
+
+    pub fn always(&self) -> &[u32] {
+        &self.always
+    }
+
+    fn cell(&self, c: usize, r: usize) -> &[u32] {
+        let k = r * self.cols + c;
+        &self.ids[self.starts[k] as usize..self.starts[k + 1] as usize]
+    }
+
+    /// Visits the cells the ray `o + t d` (horizontal part) crosses from `o` outwards, each with
+    /// the distance at which the ray enters it, until `visit` returns false or the ray leaves
+    /// the plan. Returns false when `o` lies outside the plan (nothing was visited).
+    #[inline(always)]
+    pub fn walk(
+        &self,
+        o: (f32, f32),
+        d: (f32, f32),
+        mut visit: impl FnMut(f32, &[u32]) -> bool,
+    ) -> bool {
+        let (fx, fy) = (o.0 / CELL_M, o.1 / CELL_M);
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.cols as f32 && fy < self.rows as f32) {
+            return false;
+        }
+        let (mut c, mut r) = (fx as isize, fy as isize);
+        let axis = |f: f32, cell: isize, d: f32| -> (isize, f32, f32) {
+            if d > 0.0 {
+                (1, ((cell + 1) as f32 - f) * CELL_M / d, CELL_M / d)
+            } else if d < 0.0 {
+                (-1, (cell as f32 - f) * CELL_M / d, -CELL_M / d)
+            } else {
+                (0, f32::INFINITY, f32::INFINITY)
+            }
+        };
+        let (step_c, mut next_c, delta_c) = axis(fx, c, d.0);
+        let (step_r, mut next_r, delta_r) = axis(fy, r, d.1);
+        let mut t_in = 0.0;
+        loop {
+            if !visit(t_in, self.cell(c as usize, r as usize)) {
+                return true;
+            }
+            if next_c < next_r {
+                c += step_c;
+                t_in = next_c;
+                next_c += delta_c;
+            } else {
+                r += step_r;
+                t_in = next_r;
+                next_r += delta_r;
+            }
+            if c < 0 || r < 0 || c as usize >= self.cols || r as usize >= self.rows {
+                return true;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::Vec3;
+
+    fn block(min: [f32; 3], max: [f32; 3], kind: BlockKind) -> Block {
+        Block {
+            min: Vec3::from(min),
+            max: Vec3::from(max),
+            layer: 2,
+            kind,
+        }
+    }
+
+    #[test]
+    fn a_walk_meets_the_boxes_along_the_ray_in_order_and_skips_the_others() {
+        let blocks = [
+            block([0.0, 0.0, -0.2], [20.0, 8.0, 0.0], BlockKind::Floor),
+            block([3.0, 1.0, 0.0], [3.5, 1.5, 1.0], BlockKind::Furniture),
+            block([6.0, 0.0, 0.0], [7.0, 4.0, 3.0], BlockKind::Wall),
+            block([2.0, 3.0, 0.0], [2.5, 3.5, 1.0], BlockKind::Furniture),
+        ];
+        let grid = PlanGrid::new(&blocks, (20.0, 8.0));
+        assert_eq!(grid.always(), &[0]);
+        let mut met = vec![];
+        let mut last_t = -1.0;
+        let inside = grid.walk((0.6, 1.2), (1.0, 0.0), |t, ids| {
+            assert!(t >= last_t, "cells out of order");
+            last_t = t;
+            for &i in ids {
+                if !met.contains(&i) {
+                    met.push(i);
+                }
+            }
+            true
+        });
+        assert!(inside);
+        assert_eq!(met, vec![1, 2], "the furniture at y 3 is off the ray");
+        // Cells are entered every CELL_M of x; a walk stops when told to, here in the first
+        // cell the wall's widened edge reaches.
+        let mut ts = vec![];
+        grid.walk((0.6, 1.2), (1.0, 0.0), |t, ids| {
+            ts.push(t);
+            !ids.contains(&2)
+        });
+        let wall_cell = ((6.0 - WIDEN_M) / CELL_M).floor() as usize;
+        assert_eq!(ts.len(), wall_cell + 1, "{ts:?}");
+        for (k, t) in ts.iter().enumerate().skip(1) {
+            assert!((t - (k as f32 * CELL_M - 0.6)).abs() < 1e-5, "{ts:?}");
+        }
+        assert!(!grid.walk((-1.0, 1.0), (1.0, 0.0), |_, _| true));
+    }
+}
