@@ -26,8 +26,11 @@ import time
 def vizdoom_child(seconds: float) -> None:
     import random
 
+    import tempfile
+
     import vizdoom as vzd
 
+    os.chdir(tempfile.gettempdir())  # ViZDoom writes its _vizdoom.ini into the working folder
     game = vzd.DoomGame()
     game.load_config(os.path.join(vzd.scenarios_path, "basic.cfg"))
     game.set_screen_resolution(vzd.ScreenResolution.RES_256X192)
