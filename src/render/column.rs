@@ -240,7 +240,8 @@ impl View<'_> {
         // then ignore it, as IEEE maxNum/minNum do.
         let a = lo_x.max(lo_y);
         let bb = hi_x.min(hi_y);
-        if a > bb || bb < ray.near {
+        // Past `done` every row already has something nearer.
+        if a > bb || bb < ray.near || a > s.done {
             return false;
         }
         let (ta, tb) = (mx(a, ray.near), mn(bb, ray.far));
