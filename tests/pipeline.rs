@@ -384,9 +384,8 @@ fn profile_command_prints_the_cost_table() {
     }
 }
 
-#[test]
-fn experiment_writes_the_msf_table_in_the_papers_layout() {
-    let tmp = tempfile::tempdir().unwrap();
+/// One row of the matrix at a budget that trains every cell in seconds.
+fn small_matrix() -> (Config, Vec<(String, navrl::env::ActionVariant)>) {
     let cfg = tiny(&[
         "meta.steps=60",
         "finetune.steps=40",
@@ -394,7 +393,14 @@ fn experiment_writes_the_msf_table_in_the_papers_layout() {
         "eval.starts=3",
     ]);
     let rows = navrl::pipeline::experiment::parse_rows("condo:rotated").unwrap();
-    let md = navrl::pipeline::experiment::experiment(&cfg, tmp.path(), &rows, false).unwrap();
+    (cfg, rows)
+}
+
+#[test]
+fn experiment_writes_the_msf_table_in_the_papers_layout() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (cfg, rows) = small_matrix();
+    let md = navrl::pipeline::experiment::experiment(&cfg, tmp.path(), &rows, &[], false).unwrap();
     assert!(
         md.contains("| environment | action space | e2e | last4 | last3 | last2 | meta |"),
         "{md}"
@@ -412,9 +418,78 @@ fn experiment_writes_the_msf_table_in_the_papers_layout() {
     }
     // A second call reuses every finished run and gives the same table.
     assert_eq!(
-        navrl::pipeline::experiment::experiment(&cfg, tmp.path(), &rows, false).unwrap(),
+        navrl::pipeline::experiment::experiment(&cfg, tmp.path(), &rows, &[], false).unwrap(),
         md
     );
+}
+
+#[test]
+fn experiment_over_seeds_gives_intervals_and_one_seed_is_the_plain_run() {
+    let (cfg, rows) = small_matrix();
+    let run = |seeds: &[u64]| {
+        let dir = tempfile::tempdir().unwrap();
+        let md = navrl::pipeline::experiment::experiment(&cfg, dir.path(), &rows, seeds, false);
+        (dir, md.unwrap())
+    };
+    let (_plain, plain) = run(&[]);
+    // The config's seed in its own folder is the same run, so the same table.
+    let (one_dir, one) = run(&[cfg.seed]);
+    assert_eq!(one, plain);
+    assert!(one_dir
+        .path()
+        .join(format!("seed-{}/meta", cfg.seed))
+        .exists());
+
+    let (two_dir, two) = run(&[1, 2]);
+    assert!(
+        two.contains("2 seeds") && two.contains("across the seeds' means"),
+        "{two}"
+    );
+    let dir = two_dir.path();
+    for s in [1, 2] {
+        assert!(
+            dir.join(format!("seed-{s}/condo-rotated-last2")).exists(),
+            "seed {s}"
+        );
+    }
+    let weights = |s: u64| std::fs::read(dir.join(format!("seed-{s}/meta/weights.safetensors")));
+    assert_ne!(
+        weights(1).unwrap(),
+        weights(2).unwrap(),
+        "each seed has its own meta run"
+    );
+    // Every cell holds its interval; e2e over e2e is exactly 1 in every resample.
+    let csv = std::fs::read_to_string(dir.join("msf.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let row: Vec<f64> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .skip(2)
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let col = |name: &str| row[header.iter().position(|h| *h == name).unwrap() - 2];
+    for c in ["e2e", "last4", "last3", "last2", "meta"] {
+        let (v, lo, hi) = (col(c), col(&format!("{c}_lo")), col(&format!("{c}_hi")));
+        assert!(lo <= v && v <= hi, "{c}: {v} not in [{lo}, {hi}]");
+        let (r, rlo, rhi) = (
+            col(&format!("{c}_ratio")),
+            col(&format!("{c}_ratio_lo")),
+            col(&format!("{c}_ratio_hi")),
+        );
+        assert!(
+            rlo <= r + 1e-9 && r <= rhi + 1e-9,
+            "{c}: ratio {r} not in [{rlo}, {rhi}]"
+        );
+    }
+    assert_eq!(
+        (col("e2e_ratio"), col("e2e_ratio_lo"), col("e2e_ratio_hi")),
+        (1.0, 1.0, 1.0)
+    );
+    // Finished runs are reused: the same table again.
+    let again = navrl::pipeline::experiment::experiment(&cfg, dir, &rows, &[1, 2], false).unwrap();
+    assert_eq!(again, two);
 }
 
 #[test]

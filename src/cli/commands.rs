@@ -149,7 +149,7 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
             .map(|(e, v)| (e.to_string(), *v))
             .collect(),
     };
-    let table = experiment::experiment(&a.cfg.load()?, &a.out, &rows, a.resume)?;
+    let table = experiment::experiment(&a.cfg.load()?, &a.out, &rows, &a.seeds, a.resume)?;
     print!("{table}");
     Ok(())
 }

@@ -187,6 +187,11 @@ pub struct ExperimentArgs {
     /// Rows as env:action-space, comma-separated (default: the paper's five).
     #[arg(long)]
     pub rows: Option<String>,
+    /// Seeds as a dimension, e.g. 1,2,3: one meta run and every cell per seed, each seed in
+    /// OUT/seed-<s>; the table gives 95 % intervals across them. Default: the config's seed,
+    /// its runs directly in OUT.
+    #[arg(long, value_delimiter = ',')]
+    pub seeds: Vec<u64>,
     #[arg(long)]
     pub resume: bool,
 }

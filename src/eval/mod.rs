@@ -4,6 +4,7 @@
 mod msf;
 mod probe;
 mod starts;
+pub mod stats;
 
 pub use msf::{eval_msf, fly_from, MsfResult, Policy};
 pub use probe::Probe;

@@ -167,6 +167,19 @@ fn bar(img: &mut RgbImage, f: &Frame, (x0, x1): (i64, i64), v: f64, c: Rgb<u8>, 
     );
 }
 
+/// An interval drawn over a bar: a vertical line from `lo` to `hi` with caps (bounds beyond the
+/// frame are cut at its edges; an infinite one, no interval, draws nothing).
+fn whisker(img: &mut RgbImage, f: &Frame, x: i64, lo: f64, hi: f64) {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return;
+    }
+    let (top, bottom) = (f.py(hi).max(f.top), f.py(lo.max(0.0)).min(f.bottom));
+    rect(img, x, top, x + 1, bottom + 1, AXIS);
+    for y in [top, bottom] {
+        rect(img, x - 4, y, x + 5, y + 1, AXIS);
+    }
+}
+
 /// Vertical bars (one colour per bar) with their values on top and labels below, y from 0,
 /// and a dashed line at 1.0 (the normalisation reference) when it is in range.
 pub fn bar_chart(title: &str, bars: &[(String, f64)]) -> RgbImage {
@@ -193,13 +206,26 @@ pub fn bar_chart(title: &str, bars: &[(String, f64)]) -> RgbImage {
 
 /// Bars in groups (one group per row of a table, one colour per series, a legend on top),
 /// values on the bars, y from 0, a dashed line at 1.0 when it is in range.
-pub fn grouped_bar_chart(title: &str, series: &[&str], groups: &[(String, Vec<f64>)]) -> RgbImage {
+pub fn grouped_bar_chart(
+    title: &str,
+    series: &[&str],
+    groups: &[(String, Vec<f64>)],
+    whiskers: &[Vec<(f64, f64)>],
+) -> RgbImage {
     let per = series.len().max(1) as i64;
     let n = groups.len().max(1) as i64;
     let width = 36i64;
     let w = (PAD_L + PAD_R + n * (per * width + width)).max(480) as u32;
     let mut img = RgbImage::from_pixel(w, 380, BG);
-    let mut f = bar_frame(&img, groups.iter().flat_map(|g| g.1.iter().copied()));
+    let tops = whiskers
+        .iter()
+        .flatten()
+        .map(|w| w.1)
+        .filter(|v| v.is_finite());
+    let mut f = bar_frame(
+        &img,
+        groups.iter().flat_map(|g| g.1.iter().copied()).chain(tops),
+    );
     f.top += 16;
     let slot = (f.right - f.left) / n;
     for (gi, (label, values)) in groups.iter().enumerate() {
@@ -207,6 +233,9 @@ pub fn grouped_bar_chart(title: &str, series: &[&str], groups: &[(String, Vec<f6
         for (si, v) in values.iter().enumerate() {
             let bx = x0 + si as i64 * width;
             bar(&mut img, &f, (bx + 2, bx + width - 2), *v, colour(si), 1);
+            if let Some(&(lo, hi)) = whiskers.get(gi).and_then(|g| g.get(si)) {
+                whisker(&mut img, &f, bx + width / 2, lo, hi);
+            }
         }
         text_centred(
             &mut img,
@@ -354,15 +383,24 @@ mod tests {
             100,
         );
         line_chart("empty", "steps", &[], 200, 100);
-        let g = grouped_bar_chart(
-            "msf",
-            &["e2e", "meta"],
-            &[
-                ("condo".into(), vec![1.0, 0.5]),
-                ("cloud".into(), vec![1.0, 2.0]),
-            ],
-        );
+        let groups = [
+            ("condo".into(), vec![1.0, 0.5]),
+            ("cloud".into(), vec![1.0, 2.0]),
+        ];
+        let g = grouped_bar_chart("msf", &["e2e", "meta"], &groups, &[]);
         assert!(ink(&g, colour(0)) > 0 && ink(&g, colour(1)) > ink(&g, colour(0)));
+        // Intervals add axis-coloured ink; an infinite one adds none.
+        let bounds = vec![vec![(0.8, 1.2), (0.2, 0.9)], vec![(0.9, 1.1), (1.5, 2.6)]];
+        let with = grouped_bar_chart("msf", &["e2e", "meta"], &groups, &bounds);
+        assert!(ink(&with, AXIS) > ink(&g, AXIS) + 40);
+        let inf = vec![vec![(f64::NEG_INFINITY, f64::INFINITY); 2]; 2];
+        assert_eq!(
+            ink(
+                &grouped_bar_chart("msf", &["e2e", "meta"], &groups, &inf),
+                AXIS
+            ),
+            ink(&g, AXIS)
+        );
         let grid = panels(&[img.clone(), img.clone(), img], 2);
         assert_eq!((grid.width(), grid.height()), (800, 400));
     }
