@@ -6,7 +6,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use navrl::fly::{self, StopReason};
 use navrl::picture::record_flight;
-use navrl::pipeline::{self, experiment, model_info, names, profile, report, sim_tools};
+use navrl::pipeline::{self, experiment, job_graph, model_info, names, profile, report, sim_tools};
 use navrl::store::{load_policy, policy_weights, RunState};
 use navrl::tello::fake::FakeOptions;
 
@@ -149,8 +149,23 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
             .map(|(e, v)| (e.to_string(), *v))
             .collect(),
     };
-    let table = experiment::experiment(&a.cfg.load()?, &a.out, &rows, &a.seeds, a.resume)?;
-    print!("{table}");
+    let cfg = a.cfg.load()?;
+    if a.plan {
+        print!("{}", job_graph::describe(&cfg, &a.out, &rows, &a.seeds));
+        return Ok(());
+    }
+    if let Some(task) = &a.task {
+        let stale = Duration::from_secs(a.claim_stale_s);
+        println!(
+            "{}",
+            job_graph::run_task(&cfg, &a.out, &rows, &a.seeds, task, stale)?
+        );
+        return Ok(());
+    }
+    print!(
+        "{}",
+        experiment::experiment(&cfg, &a.out, &rows, &a.seeds, a.resume)?
+    );
     Ok(())
 }
 

@@ -194,6 +194,16 @@ pub struct ExperimentArgs {
     pub seeds: Vec<u64>,
     #[arg(long)]
     pub resume: bool,
+    /// Print the job graph (stages, task counts, what each task trains) and exit.
+    #[arg(long, conflicts_with = "task")]
+    pub plan: bool,
+    /// Run one task of the graph, STAGE:I (meta, e2e, lastk, report); without :I the index
+    /// comes from SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX.
+    #[arg(long)]
+    pub task: Option<String>,
+    /// A run's claim not refreshed for this long belonged to a killed task: take it over.
+    #[arg(long, default_value_t = 120)]
+    pub claim_stale_s: u64,
 }
 
 #[derive(Args)]

@@ -5,12 +5,12 @@
 //! intervals, the normalised MSF plot with them and the return graphs.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{bail, Result};
 
 use super::msf_table::msf_of;
-use super::names::{finetune_run, meta_run};
+use super::names::{finetune_run, meta_run, seed_roots};
 use super::train::{finetune_or_reuse, meta_phase, run_or_reuse};
 use crate::config::Config;
 use crate::env::ActionVariant;
@@ -53,18 +53,7 @@ pub fn experiment(
     resume: bool,
 ) -> Result<String> {
     let lib = Library::load(&cfg.library.env_dirs)?;
-    let runs: Vec<(Config, PathBuf)> = if seeds.is_empty() {
-        vec![(cfg.clone(), out.to_path_buf())]
-    } else {
-        seeds
-            .iter()
-            .map(|&s| {
-                let mut c = cfg.clone();
-                c.seed = s;
-                (c, out.join(format!("seed-{s}")))
-            })
-            .collect()
-    };
+    let runs = seed_roots(cfg, out, seeds);
     // msf[row][column][seed]: each seed's MSF result of that cell.
     let mut msf: Vec<Vec<Vec<MsfResult>>> = vec![vec![vec![]; COLS.len()]; rows.len()];
     for (c, dir) in &runs {

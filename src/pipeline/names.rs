@@ -3,8 +3,24 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::config::Config;
 use crate::env::ActionVariant;
 use crate::model::TrainType;
+
+/// Each seed's config and the folder its runs live in: `out` itself without `--seeds`.
+pub fn seed_roots(cfg: &Config, out: &Path, seeds: &[u64]) -> Vec<(Config, PathBuf)> {
+    if seeds.is_empty() {
+        return vec![(cfg.clone(), out.to_path_buf())];
+    }
+    seeds
+        .iter()
+        .map(|&s| {
+            let mut c = cfg.clone();
+            c.seed = s;
+            (c, out.join(format!("seed-{s}")))
+        })
+        .collect()
+}
 
 /// The meta run of an output folder.
 pub fn meta_run(out: &Path) -> PathBuf {
