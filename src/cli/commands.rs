@@ -6,7 +6,9 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use navrl::fly::{self, StopReason};
 use navrl::picture::record_flight;
-use navrl::pipeline::{self, experiment, job_graph, model_info, names, profile, report, sim_tools};
+use navrl::pipeline::{
+    self, experiment, job_graph, model_info, names, profile, report, sim_tools, submit,
+};
 use navrl::store::{load_policy, policy_weights, RunState};
 use navrl::tello::fake::FakeOptions;
 
@@ -152,6 +154,35 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
     let cfg = a.cfg.load()?;
     if a.plan {
         print!("{}", job_graph::describe(&cfg, &a.out, &rows, &a.seeds));
+        return Ok(());
+    }
+    if let Some(engine) = &a.submit {
+        let out = std::path::absolute(&a.out).context("the output folder")?;
+        // Slurm runs this binary on the shared filesystem; a pod runs its image's `navrl`.
+        let navrl = match engine.as_str() {
+            "slurm" => std::env::current_exe().context("this binary's path")?,
+            _ => "navrl".into(),
+        };
+        let cmd = submit::TaskCommand {
+            navrl,
+            out: &out,
+            rows: &rows,
+            seeds: &a.seeds,
+        };
+        if engine == "slurm" {
+            for (stage, id) in submit::submit_slurm(&cfg, &cmd, &a.sbatch_args)? {
+                println!("submitted stage {stage}: job {id}");
+            }
+            println!(
+                "scripts and logs in {}; squeue shows them",
+                out.join("slurm").display()
+            );
+        } else {
+            for f in submit::write_k8s(&cfg, &cmd, &a.image, &a.volume_claim)? {
+                println!("wrote {}", f.display());
+            }
+            println!("apply with: bash {}", out.join("k8s/apply.sh").display());
+        }
         return Ok(());
     }
     if let Some(task) = &a.task {

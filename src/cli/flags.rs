@@ -204,6 +204,20 @@ pub struct ExperimentArgs {
     /// A run's claim not refreshed for this long belonged to a killed task: take it over.
     #[arg(long, default_value_t = 120)]
     pub claim_stale_s: u64,
+    /// Hand the job graph to an engine: "slurm" writes OUT/slurm/<stage>.sbatch and submits
+    /// them with sbatch, each stage after the last (afterok); "k8s" writes Indexed Job
+    /// manifests and apply.sh into OUT/k8s without applying them.
+    #[arg(long, value_parser = ["slurm", "k8s"], conflicts_with_all = ["plan", "task"])]
+    pub submit: Option<String>,
+    /// Extra sbatch options for every stage, e.g. --sbatch-args=--partition=gpu (repeatable).
+    #[arg(long, allow_hyphen_values = true)]
+    pub sbatch_args: Vec<String>,
+    /// With --submit k8s: the container image that has navrl on its PATH.
+    #[arg(long, default_value = "navrl:latest")]
+    pub image: String,
+    /// With --submit k8s: the ReadWriteMany volume claim mounted at OUT in every task.
+    #[arg(long, default_value = "navrl-runs")]
+    pub volume_claim: String,
 }
 
 #[derive(Args)]

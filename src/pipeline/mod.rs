@@ -10,6 +10,7 @@ pub mod names;
 pub mod profile;
 pub mod report;
 pub mod sim_tools;
+pub mod submit;
 pub mod train;
 
 pub use main_job::pipeline;
