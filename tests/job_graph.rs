@@ -1,10 +1,13 @@
 //! The experiment as a job graph: tasks run stage by stage give the one-process table, two
 //! tasks on one run train it once, and a killed task's run is taken over and resumed.
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
+use common::{state, wait_for_step};
 use navrl::config::Config;
 use navrl::env::ActionVariant;
 use navrl::pipeline::experiment::{experiment, parse_rows};
@@ -25,10 +28,6 @@ fn small() -> (Config, Vec<(String, ActionVariant)>) {
         Config::load("tiny", &o).unwrap(),
         parse_rows("condo:rotated").unwrap(),
     )
-}
-
-fn state(run: &Path) -> Option<serde_json::Value> {
-    serde_json::from_str(&std::fs::read_to_string(run.join("state.json")).ok()?).ok()
 }
 
 /// The episode numbers of an `episodes.jsonl`, in file order.
@@ -132,14 +131,7 @@ fn a_killed_task_is_taken_over_and_its_run_resumed() {
         .arg(dir.path())
         .spawn()
         .unwrap();
-    let t0 = Instant::now();
-    while state(&run).is_none_or(|s| s["step"].as_u64().unwrap_or(0) < 50) {
-        assert!(
-            t0.elapsed() < Duration::from_secs(240),
-            "no checkpoint within 240 s"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_step(&run, 50);
     child.kill().unwrap(); // SIGKILL: no clean-up, the claim stays behind
     child.wait().unwrap();
     let claim = dir.path().join("meta.claim");

@@ -3,7 +3,6 @@
 
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 use navrl::config::Config;
 use navrl::eval::{self as msf, Probe};
@@ -13,7 +12,7 @@ use navrl::sim::Library;
 use navrl::store::{policy_weights, RunDir, RunState};
 
 mod common;
-use common::weights;
+use common::{state, wait_for_step, weights};
 
 fn tiny(extra: &[&str]) -> Config {
     let mut o: Vec<String> = vec![
@@ -259,11 +258,6 @@ fn bad_or_mismatched_meta_weights_are_rejected_with_a_clear_error() {
     assert!(e.contains("3 actions") && e.contains("25"), "{e}");
 }
 
-fn state(dir: &Path) -> Option<serde_json::Value> {
-    let text = std::fs::read_to_string(dir.join("state.json")).ok()?;
-    serde_json::from_str(&text).ok()
-}
-
 #[test]
 fn ctrl_c_saves_and_resume_finishes_the_run() {
     let tmp = tempfile::tempdir().unwrap();
@@ -289,14 +283,7 @@ fn ctrl_c_saves_and_resume_finishes_the_run() {
         c
     };
     let mut child = args(false).spawn().unwrap();
-    let t0 = Instant::now();
-    while state(&out).is_none_or(|s| s["step"].as_u64().unwrap_or(0) < 50) {
-        assert!(
-            t0.elapsed() < Duration::from_secs(240),
-            "no checkpoint within 240 s"
-        );
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    wait_for_step(&out, 50);
     // SAFETY: plain kill(2) on our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let status = child.wait().unwrap();

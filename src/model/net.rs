@@ -50,6 +50,22 @@ pub fn seeded_linear(rng: &mut StdRng, inputs: usize, outputs: usize, device: &D
 }
 
 impl AlexNetDuel {
+    /// Every weight tensor's values in layer order: 5 convs, then (fc_a, fc_v) for fc6..fc10
+    /// (what tests compare to tell trained layers from frozen ones).
+    pub fn weight_values(&self) -> Vec<Vec<f32>> {
+        let values = |t: burn::tensor::TensorData| t.iter::<f32>().collect::<Vec<f32>>();
+        let mut out: Vec<Vec<f32>> = self
+            .convs
+            .iter()
+            .map(|c| values(c.weight.val().into_data()))
+            .collect();
+        for (a, v) in self.adv.iter().zip(&self.val) {
+            out.push(values(a.weight.val().into_data()));
+            out.push(values(v.weight.val().into_data()));
+        }
+        out
+    }
+
     pub fn init(spec: &NetSpec, seed: u64, device: &Device) -> Self {
         let mut rng = StdRng::seed_from_u64(seed);
         let mut ch = 3;

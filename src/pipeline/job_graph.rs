@@ -12,12 +12,12 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 
 use super::names::{finetune_run, meta_run, seed_roots};
-use super::train::{finetune_or_reuse, meta_phase, run_or_reuse};
+use super::train::{finetune_or_reuse, finished_run, meta_phase, run_or_reuse};
 use crate::config::Config;
 use crate::env::ActionVariant;
 use crate::model::TrainType;
 use crate::sim::Library;
-use crate::store::{Claim, RunDir};
+use crate::store::Claim;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Stage {
@@ -162,14 +162,6 @@ pub fn parse_task(spec: &str) -> Result<(Stage, usize)> {
     Ok((stage.parse()?, index))
 }
 
-fn finished(run: &Path) -> bool {
-    RunDir {
-        path: run.to_path_buf(),
-    }
-    .state()
-    .is_ok_and(|s| s.finished)
-}
-
 /// `navrl experiment --task STAGE[:I]`: runs one task under a claim on its run directory
 /// (resuming a run a killed task left); the report checks every run is finished first.
 pub fn run_task(
@@ -199,7 +191,7 @@ pub fn run_task(
                     .map(move |t| (st, t))
             })
             .filter_map(|(st, t)| task_run(st, &t, &roots, rows))
-            .filter(|r| !finished(r))
+            .filter(|r| finished_run(r).is_none())
             .map(|r| r.display().to_string())
             .collect();
         if !missing.is_empty() {
@@ -220,7 +212,7 @@ pub fn run_task(
         )),
         _ => None,
     };
-    if let Some(n) = needs.filter(|n| !finished(n)) {
+    if let Some(n) = needs.filter(|n| finished_run(n).is_none()) {
         bail!("{} is not finished: run its stage first", n.display());
     }
     let _claim = Claim::acquire(&run, stale, Duration::from_secs(2))?;

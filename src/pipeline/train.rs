@@ -23,17 +23,21 @@ pub fn meta_envs(cfg: &Config, lib: &Library) -> Vec<String> {
 
 /// Skips a finished run, resumes an unfinished one when asked, else starts it.
 pub fn run_or_reuse(cfg: &Config, out: &Path, phase: Phase) -> Result<RunState> {
-    if let Ok(s) = (RunDir {
-        path: out.to_path_buf(),
-    })
-    .state()
-    {
-        if s.finished {
-            tracing::info!("{} is finished; reusing it", out.display());
-            return Ok(s);
-        }
+    if let Some(s) = finished_run(out) {
+        tracing::info!("{} is finished; reusing it", out.display());
+        return Ok(s);
     }
     run_phase(cfg, out, &phase)
+}
+
+/// The state of the run in `run`, if it finished.
+pub fn finished_run(run: &Path) -> Option<RunState> {
+    RunDir {
+        path: run.to_path_buf(),
+    }
+    .state()
+    .ok()
+    .filter(|s| s.finished)
 }
 
 /// A policy for the Tello's moves trained behind another camera flies the drone on pictures

@@ -166,6 +166,9 @@ impl View<'_> {
         s.best.resize(h, 0.0);
         s.hit.resize(h, NO_HIT);
         s.seen.resize(blocks.len(), 0);
+        s.colour.resize(BLOCK * h, 0);
+        s.depth.resize(BLOCK * h, 0.0);
+        s.texel.resize(h, 0);
         let basis = Basis::at(pose);
         for px in 0..w {
             let nx = 2.0 * (px as f32 + 0.5) / w as f32 - 1.0;
@@ -299,9 +302,6 @@ impl View<'_> {
         let h = self.slope.len();
         let inv_tile = self.scene.inv_tile;
         let blocks = &self.scene.world.blocks;
-        s.colour.resize(BLOCK * h, 0);
-        s.texel.resize(h, 0);
-        s.depth.resize(BLOCK * h, 0.0);
         s.depth[k * h..(k + 1) * h].copy_from_slice(&s.best);
         let column = &mut s.colour[k * h..(k + 1) * h];
         let mut py = 0;

@@ -289,15 +289,7 @@ mod tests {
     use crate::model::{device_for, Backend};
 
     fn weights(m: &AlexNetDuel) -> Vec<f32> {
-        let mut out = vec![];
-        for c in &m.convs {
-            out.extend(c.weight.val().into_data().iter::<f32>());
-        }
-        for (a, v) in m.adv.iter().zip(&m.val) {
-            out.extend(a.weight.val().into_data().iter::<f32>());
-            out.extend(v.weight.val().into_data().iter::<f32>());
-        }
-        out
+        m.weight_values().concat()
     }
 
     /// A step cut into shares is the step on the whole batch: the same loss, |TD| and new

@@ -5,16 +5,23 @@ use navrl::model::AlexNetDuel;
 
 /// Every weight tensor in layer order: 5 convs, then (fc_a, fc_v) for fc6..fc10.
 pub fn weights(m: &AlexNetDuel) -> Vec<Vec<f32>> {
-    let mut out: Vec<Vec<f32>> = m
-        .convs
-        .iter()
-        .map(|c| c.weight.val().into_data().try_to_vec::<f32>().unwrap())
-        .collect();
-    for (a, v) in m.adv.iter().zip(&m.val) {
-        out.push(a.weight.val().into_data().try_to_vec::<f32>().unwrap());
-        out.push(v.weight.val().into_data().try_to_vec::<f32>().unwrap());
+    m.weight_values()
+}
+
+/// A run's `state.json`, once it has one.
+pub fn state(run: &std::path::Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(run.join("state.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Polls a run's `state.json` until its step reaches `step` (within 240 s), so a test can
+/// interrupt the run after a checkpoint.
+pub fn wait_for_step(run: &std::path::Path, step: u64) {
+    let t0 = std::time::Instant::now();
+    while state(run).and_then(|s| s["step"].as_u64()).unwrap_or(0) < step {
+        assert!(t0.elapsed().as_secs() < 240, "no checkpoint within 240 s");
+        std::thread::sleep(std::time::Duration::from_millis(100));
     }
-    out
 }
 
 /// Share of RGB pixels where some channel differs by more than `tol`.
