@@ -54,7 +54,13 @@ stop() {
   # By their config file: the pid files live in $WORK, which may be gone by now.
   $SUDO pkill -f -- "-f $SLURM_CONF" 2>/dev/null || true
   [ -n "$munged_pid" ] && $SUDO kill "$munged_pid" 2>/dev/null || true
-  rm -rf "$WORK"
+  # slurmctld saves its state into $WORK/state as it shuts down: removing the folder under it
+  # races that write, so wait (bounded) until the daemons are gone.
+  for _ in $(seq 1 50); do
+    pgrep -f -- "-f $SLURM_CONF" >/dev/null || break
+    sleep 0.2
+  done
+  $SUDO rm -rf "$WORK" || echo "slurm test: could not remove $WORK" >&2
 }
 fail() {
   echo "slurm test: $*" >&2
