@@ -10,8 +10,8 @@ use std::time::{Duration, Instant};
 use common::{state, wait_for_step};
 use navrl::config::Config;
 use navrl::env::ActionVariant;
-use navrl::pipeline::experiment::{experiment, parse_rows};
-use navrl::pipeline::job_graph::{run_task, tasks, STAGES};
+use navrl::pipeline::experiment::{experiment, parse_rows, report_folder};
+use navrl::pipeline::job_graph::{run_task, tasks, Stage, STAGES};
 
 const SMALL: [&str; 6] = [
     "meta.steps=60",
@@ -55,6 +55,9 @@ fn tasks_stage_by_stage_give_the_one_process_table() {
     let mut table = String::new();
     for stage in STAGES {
         for i in 0..tasks(stage, seeds.len(), rows.len()).len() {
+            if (stage, i) == (Stage::E2e, 1) {
+                assert_a_partial_report(graph.path());
+            }
             table = run_task(
                 &cfg,
                 graph.path(),
@@ -75,6 +78,33 @@ fn tasks_stage_by_stage_give_the_one_process_table() {
         !graph.path().join("seed-1/meta.claim").exists(),
         "claims are released"
     );
+    let merged = report_folder(graph.path(), None).unwrap();
+    assert!(merged.starts_with(&table), "{merged}");
+    assert!(
+        merged.contains("10 of 10 cells x seeds finished"),
+        "{merged}"
+    );
+}
+
+/// Both metas and seed 1's e2e finished: `navrl report` merges them and says what is missing.
+fn assert_a_partial_report(dir: &Path) {
+    let md = report_folder(dir, None).unwrap();
+    let row = md
+        .lines()
+        .find(|l| l.starts_with("| condo | rotated |"))
+        .unwrap_or_else(|| panic!("{md}"));
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    // | condo | rotated | e2e | last4 | last3 | last2 | meta |
+    assert!(cells[3].ends_with("(1/2 seeds)"), "{row}");
+    assert_eq!(&cells[4..7], ["-", "-", "-"], "{row}");
+    assert!(
+        !cells[7].contains("seeds") && cells[7].contains('['),
+        "{row}"
+    );
+    assert!(md.contains("Partial: 3 of 10 cells x seeds"), "{md}");
+    assert!(md.contains("3 of 10 cells x seeds finished"), "{md}");
+    let csv = std::fs::read_to_string(dir.join("msf.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().contains("e2e_seeds"), "{csv}");
 }
 
 #[test]

@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use navrl::fly::{self, StopReason};
 use navrl::picture::record_flight;
 use navrl::pipeline::{
-    self, experiment, job_graph, model_info, names, profile, report, sim_tools, submit,
+    self, experiment, job_graph, manifest, model_info, names, profile, sim_tools, submit,
 };
 use navrl::store::{load_policy, policy_weights, RunState};
 use navrl::tello::fake::FakeOptions;
@@ -158,6 +158,7 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
     }
     if let Some(engine) = &a.submit {
         let out = std::path::absolute(&a.out).context("the output folder")?;
+        manifest::write(&cfg, &out, &rows, &a.seeds)?;
         // Slurm runs this binary on the shared filesystem; a pod runs its image's `navrl`.
         let navrl = match engine.as_str() {
             "slurm" => std::env::current_exe().context("this binary's path")?,
@@ -201,11 +202,7 @@ pub fn experiment(a: ExperimentArgs) -> Result<()> {
 }
 
 pub fn report(a: ReportArgs) -> Result<()> {
-    print!("{}", report::report(&a.dir, a.window)?);
-    println!(
-        "wrote {}/report.md and returns.png (and probes.png for probing runs)",
-        a.dir.display()
-    );
+    print!("{}", experiment::report_folder(&a.dir, a.window)?);
     Ok(())
 }
 

@@ -306,10 +306,13 @@ pub struct FakeTelloArgs {
 
 #[derive(Args)]
 pub struct ReportArgs {
+    /// A run, a folder of runs, or an experiment folder (its MSF tables merged from whatever
+    /// has finished).
     pub dir: PathBuf,
-    /// Moving-average window over episodes.
-    #[arg(long, default_value_t = 20)]
-    pub window: usize,
+    /// Moving-average window over episodes [default: an experiment's finetune.return_window,
+    /// else 20].
+    #[arg(long)]
+    pub window: Option<usize>,
 }
 
 #[derive(Args)]

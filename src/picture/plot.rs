@@ -215,22 +215,19 @@ pub fn grouped_bar_chart(
     let per = series.len().max(1) as i64;
     let n = groups.len().max(1) as i64;
     let width = 36i64;
-    let w = (PAD_L + PAD_R + n * (per * width + width)).max(480) as u32;
+    let w = (PAD_L + PAD_R + n * (per * width + width))
+        .max(480)
+        .max(title.len() as i64 * CHAR_W + 16) as u32;
     let mut img = RgbImage::from_pixel(w, 380, BG);
-    let tops = whiskers
-        .iter()
-        .flatten()
-        .map(|w| w.1)
-        .filter(|v| v.is_finite());
-    let mut f = bar_frame(
-        &img,
-        groups.iter().flat_map(|g| g.1.iter().copied()).chain(tops),
-    );
+    let tops = whiskers.iter().flatten().map(|w| w.1);
+    let values = groups.iter().flat_map(|g| g.1.iter().copied());
+    let mut f = bar_frame(&img, values.chain(tops).filter(|v| v.is_finite()));
     f.top += 16;
     let slot = (f.right - f.left) / n;
     for (gi, (label, values)) in groups.iter().enumerate() {
         let x0 = f.left + gi as i64 * slot + (slot - per * width) / 2;
-        for (si, v) in values.iter().enumerate() {
+        // A value not there yet (a cell no seed has finished) draws no bar.
+        for (si, v) in values.iter().enumerate().filter(|(_, v)| v.is_finite()) {
             let bx = x0 + si as i64 * width;
             bar(&mut img, &f, (bx + 2, bx + width - 2), *v, colour(si), 1);
             if let Some(&(lo, hi)) = whiskers.get(gi).and_then(|g| g.get(si)) {

@@ -11,7 +11,8 @@ use anyhow::{bail, Result};
 
 use super::msf_table::msf_of;
 use super::names::{finetune_run, meta_run, seed_roots};
-use super::train::{finetune_or_reuse, meta_phase, run_or_reuse};
+use super::train::{finetune_or_reuse, finished_run, meta_phase, run_or_reuse};
+use super::{manifest, report};
 use crate::config::Config;
 use crate::env::ActionVariant;
 use crate::eval::stats::{mean_ci95, ratio_ci95, Interval, Paired, PAPER_RATIO};
@@ -52,26 +53,88 @@ pub fn experiment(
     seeds: &[u64],
     resume: bool,
 ) -> Result<String> {
+    manifest::write(cfg, out, rows, seeds)?;
     let lib = Library::load(&cfg.library.env_dirs)?;
-    let runs = seed_roots(cfg, out, seeds);
-    // msf[row][column][seed]: each seed's MSF result of that cell.
-    let mut msf: Vec<Vec<Vec<MsfResult>>> = vec![vec![vec![]; COLS.len()]; rows.len()];
-    for (c, dir) in &runs {
+    for (c, dir) in &seed_roots(cfg, out, seeds) {
         run_or_reuse(c, &meta_run(dir), meta_phase(c, &lib, resume))?;
+        for (env, variant) in rows {
+            let mut c = c.clone();
+            c.actions.variant = *variant;
+            for tt in TrainType::PAPER {
+                finetune_or_reuse(&c, dir, env, *variant, tt, resume)?;
+            }
+        }
+    }
+    Ok(merge(cfg, out, rows, seeds)?.markdown)
+}
+
+/// `navrl report DIR`: an experiment folder's merged tables, or a folder of runs' report;
+/// `window` defaults to the experiment's `finetune.return_window`, else 20 episodes.
+pub fn report_folder(dir: &Path, window: Option<usize>) -> Result<String> {
+    if !dir.is_dir() {
+        bail!("{} is not a folder", dir.display());
+    }
+    let Some(e) = manifest::read(dir)? else {
+        let md = report::report(dir, window.unwrap_or(20))?;
+        return Ok(format!(
+            "{md}wrote {}/report.md and returns.png (and probes.png for probing runs)\n",
+            dir.display()
+        ));
+    };
+    let mut cfg = e.cfg;
+    if let Some(w) = window {
+        cfg.finetune.return_window = w;
+    }
+    let m = merge(&cfg, dir, &e.rows, &e.seeds)?;
+    Ok(format!(
+        "{}\n{} of {} cells x seeds finished; wrote {d}/msf.md, msf.csv, msf_normalized.png and \
+         each seed's report.md\n",
+        m.markdown,
+        m.finished,
+        m.runs,
+        d = dir.display()
+    ))
+}
+
+/// The tables of an experiment folder so far.
+pub struct Merged {
+    pub markdown: String,
+    /// Cells x seeds finished (a seed's meta run counts once per row), of all.
+    pub finished: usize,
+    pub runs: usize,
+}
+
+/// The MSF of every finished run of the matrix and the tables over them (`msf.md`, `msf.csv`,
+/// `msf_normalized.png` and each seed's run report): a cell some seeds have not finished
+/// counts the ones that have, and says how many.
+pub fn merge(
+    cfg: &Config,
+    out: &Path,
+    rows: &[(String, ActionVariant)],
+    seeds: &[u64],
+) -> Result<Merged> {
+    let roots = seed_roots(cfg, out, seeds);
+    // msf[row][column][seed]: that seed's MSF of the cell, if its run has finished.
+    let mut msf: Vec<Vec<Vec<Option<MsfResult>>>> = vec![vec![vec![]; COLS.len()]; rows.len()];
+    for (c, dir) in &roots {
         for (cells, (env, variant)) in msf.iter_mut().zip(rows) {
             let mut c = c.clone();
             c.actions.variant = *variant;
-            let v = *variant;
-            for (k, tt) in TrainType::PAPER.into_iter().enumerate() {
-                finetune_or_reuse(&c, dir, env, v, tt, resume)?;
-                let run = finetune_run(dir, env, v, tt);
-                cells[k].push(msf_of(&c, Some(&run), env, c.eval.starts)?);
+            let runs = TrainType::PAPER
+                .into_iter()
+                .map(|tt| finetune_run(dir, env, *variant, tt))
+                .chain([meta_run(dir)]);
+            for (cell, run) in cells.iter_mut().zip(runs) {
+                cell.push(match finished_run(&run) {
+                    Some(_) => Some(msf_of(&c, Some(&run), env, c.eval.starts)?),
+                    None => None,
+                });
             }
-            cells[COLS.len() - 1].push(msf_of(&c, Some(&meta_run(dir)), env, c.eval.starts)?);
         }
     }
-    let table = Table::new(rows, &msf);
-    let md = table.markdown(cfg, runs.len());
+    let table = Table::new(rows, &msf, roots.len());
+    let (finished, runs) = table.finished();
+    let md = table.markdown(cfg);
     std::fs::write(out.join("msf.md"), &md)?;
     std::fs::write(out.join("msf.csv"), table.csv()?)?;
     grouped_bar_chart(
@@ -81,10 +144,16 @@ pub fn experiment(
         &table.normalised_bounds(),
     )
     .save(out.join("msf_normalized.png"))?;
-    for (_, dir) in &runs {
-        super::report::report(dir, cfg.finetune.return_window)?;
+    for (_, dir) in &roots {
+        if report::holds_runs(dir) {
+            report::report(dir, cfg.finetune.return_window)?;
+        }
     }
-    Ok(md)
+    Ok(Merged {
+        markdown: md,
+        finished,
+        runs,
+    })
 }
 
 const COLS: [&str; 5] = ["e2e", "last4", "last3", "last2", "meta"];
@@ -93,30 +162,47 @@ const RESAMPLES: usize = 2000;
 const BOOTSTRAP_SEED: u64 = 7;
 
 /// The matrix's figures: per cell the MSF with its interval, per cell and overall the ratio
-/// to e2e with its bootstrap interval.
+/// to e2e with its bootstrap interval; over the seeds whose runs have finished.
 struct Table<'a> {
     rows: &'a [(String, ActionVariant)],
-    /// [row][column]: MSF, across seeds (across starts with one seed).
+    seeds: usize,
+    /// [row][column]: how many seeds have finished the cell.
+    counts: Vec<Vec<usize>>,
+    /// [row][column]: MSF, across seeds (across starts with one seed); NaN with none.
     cells: Vec<Vec<Interval>>,
-    /// [row][column]: MSF / e2e MSF.
+    /// [row][column]: MSF / e2e MSF, over the seeds that finished both.
     ratios: Vec<Vec<Interval>>,
     /// [column]: the mean over rows of MSF / e2e MSF.
     overall: Vec<Interval>,
 }
 
+const NONE: Interval = Interval {
+    value: f64::NAN,
+    lo: f64::NAN,
+    hi: f64::NAN,
+};
+
 impl<'a> Table<'a> {
-    fn new(rows: &'a [(String, ActionVariant)], msf: &[Vec<Vec<MsfResult>>]) -> Self {
+    fn new(
+        rows: &'a [(String, ActionVariant)],
+        msf: &[Vec<Vec<Option<MsfResult>>>],
+        seeds: usize,
+    ) -> Self {
         let f64s = |r: &MsfResult| r.distances.iter().map(|&d| d as f64).collect::<Vec<_>>();
+        let counts = msf
+            .iter()
+            .map(|row| row.iter().map(|s| s.iter().flatten().count()).collect())
+            .collect();
         let cells = msf
             .iter()
             .map(|row| {
                 row.iter()
                     .map(|seeds| {
-                        let mut i = match seeds.as_slice() {
+                        let done: Vec<&MsfResult> = seeds.iter().flatten().collect();
+                        let mut i = match done.as_slice() {
+                            [] => return NONE,
                             [one] => mean_ci95(&f64s(one)),
-                            _ => {
-                                mean_ci95(&seeds.iter().map(|r| r.mean as f64).collect::<Vec<_>>())
-                            }
+                            _ => mean_ci95(&done.iter().map(|r| r.mean as f64).collect::<Vec<_>>()),
                         };
                         // A distance is never negative; the t interval can be.
                         i.lo = i.lo.max(0.0);
@@ -125,44 +211,60 @@ impl<'a> Table<'a> {
                     .collect()
             })
             .collect();
-        // Per row and column: each seed's per-start distances beside e2e's from the same starts.
-        let dist: Vec<Vec<Vec<Vec<f64>>>> = msf
+        // Per row, column and seed: the per-start distances, if that run has finished.
+        let dist: Vec<Vec<Vec<Option<Vec<f64>>>>> = msf
             .iter()
             .map(|row| {
                 row.iter()
-                    .map(|seeds| seeds.iter().map(f64s).collect())
+                    .map(|seeds| seeds.iter().map(|r| r.as_ref().map(f64s)).collect())
                     .collect()
             })
             .collect();
+        // Each seed's distances beside e2e's from the same starts, where both have finished.
         let paired = |row: usize, col: usize| -> Vec<Paired> {
             dist[row][col]
                 .iter()
                 .zip(&dist[row][0])
-                .map(|(num, den)| Paired { num, den })
+                .filter_map(|(num, den)| {
+                    Some(Paired {
+                        num: num.as_ref()?,
+                        den: den.as_ref()?,
+                    })
+                })
                 .collect()
         };
+        let ratio = |per_row: Vec<Vec<Paired>>| {
+            let per_row: Vec<Vec<Paired>> = per_row.into_iter().filter(|p| !p.is_empty()).collect();
+            if per_row.is_empty() {
+                NONE
+            } else {
+                ratio_ci95(&per_row, RESAMPLES, BOOTSTRAP_SEED)
+            }
+        };
         let ratios = (0..msf.len())
-            .map(|r| {
-                (0..COLS.len())
-                    .map(|c| ratio_ci95(&[paired(r, c)], RESAMPLES, BOOTSTRAP_SEED))
-                    .collect()
-            })
+            .map(|r| (0..COLS.len()).map(|c| ratio(vec![paired(r, c)])).collect())
             .collect();
         let overall = (0..COLS.len())
-            .map(|c| {
-                let per_row: Vec<Vec<Paired>> = (0..msf.len()).map(|r| paired(r, c)).collect();
-                ratio_ci95(&per_row, RESAMPLES, BOOTSTRAP_SEED)
-            })
+            .map(|c| ratio((0..msf.len()).map(|r| paired(r, c)).collect()))
             .collect();
         Table {
             rows,
+            seeds,
+            counts,
             cells,
             ratios,
             overall,
         }
     }
 
-    fn markdown(&self, cfg: &Config, seeds: usize) -> String {
+    /// Runs finished, of all.
+    fn finished(&self) -> (usize, usize) {
+        let done = self.counts.iter().flatten().sum();
+        (done, self.counts.len() * COLS.len() * self.seeds)
+    }
+
+    fn markdown(&self, cfg: &Config) -> String {
+        let seeds = self.seeds;
         let mut md = format!(
             "# navrl experiment: preset {}, Mean Safe Flight (m) over {} fixed starts, {seeds} seed{}\n\n",
             cfg.preset,
@@ -171,8 +273,16 @@ impl<'a> Table<'a> {
         );
         let _ = writeln!(md, "| environment | action space | {} |", COLS.join(" | "));
         let _ = writeln!(md, "|---|---|{}", "---:|".repeat(COLS.len()));
-        for ((env, v), cells) in self.rows.iter().zip(&self.cells) {
-            let cells: Vec<String> = cells.iter().map(metres).collect();
+        for (((env, v), cells), counts) in self.rows.iter().zip(&self.cells).zip(&self.counts) {
+            let cells: Vec<String> = cells
+                .iter()
+                .zip(counts)
+                .map(|(i, &n)| match n {
+                    0 => "-".to_string(),
+                    n if n < seeds => format!("{} ({n}/{seeds} seeds)", metres(i)),
+                    _ => metres(i),
+                })
+                .collect();
             let _ = writeln!(md, "| {env} | {v} | {} |", cells.join(" | "));
         }
         let overall: Vec<String> = self.overall.iter().map(percent).collect();
@@ -189,6 +299,14 @@ impl<'a> Table<'a> {
             },
             PAPER_RATIO * 100.0
         );
+        let (done, all) = self.finished();
+        if done < all {
+            let _ = writeln!(
+                md,
+                "\nPartial: {done} of {all} cells x seeds have finished; a cell counts its finished \
+                 seeds (\"-\": none yet), a ratio the seeds that finished both it and e2e."
+            );
+        }
         let _ = writeln!(
             md,
             "\n| environment | action space | {} |",
@@ -212,7 +330,16 @@ impl<'a> Table<'a> {
         let mut header = vec!["environment".to_string(), "action_space".into()];
         for c in COLS {
             header.extend(
-                [c, "_lo", "_hi", "_ratio", "_ratio_lo", "_ratio_hi"].map(|s| {
+                [
+                    c,
+                    "_lo",
+                    "_hi",
+                    "_ratio",
+                    "_ratio_lo",
+                    "_ratio_hi",
+                    "_seeds",
+                ]
+                .map(|s| {
                     if s == c {
                         s.to_string()
                     } else {
@@ -222,10 +349,17 @@ impl<'a> Table<'a> {
             );
         }
         csv.write_record(&header)?;
-        for (((env, v), cells), ratios) in self.rows.iter().zip(&self.cells).zip(&self.ratios) {
+        let rows = self
+            .rows
+            .iter()
+            .zip(&self.cells)
+            .zip(&self.ratios)
+            .zip(&self.counts);
+        for ((((env, v), cells), ratios), counts) in rows {
             let mut rec = vec![env.clone(), v.to_string()];
-            for (m, r) in cells.iter().zip(ratios) {
+            for ((m, r), n) in cells.iter().zip(ratios).zip(counts) {
                 rec.extend([m.value, m.lo, m.hi, r.value, r.lo, r.hi].map(|x| format!("{x:.4}")));
+                rec.push(n.to_string());
             }
             csv.write_record(&rec)?;
         }
@@ -250,7 +384,9 @@ impl<'a> Table<'a> {
 
 /// "10.3 [7.1, 13.5]"; one value alone has no interval.
 fn metres(i: &Interval) -> String {
-    if i.lo.is_finite() {
+    if i.value.is_nan() {
+        "-".into()
+    } else if i.lo.is_finite() {
         format!("{:.1} [{:.1}, {:.1}]", i.value, i.lo, i.hi)
     } else {
         format!("{:.1}", i.value)
@@ -259,6 +395,9 @@ fn metres(i: &Interval) -> String {
 
 /// "94% [80, 110]*", the star when the interval includes the paper's ratio.
 fn percent(i: &Interval) -> String {
+    if i.value.is_nan() {
+        return "-".into();
+    }
     let star = if i.contains(PAPER_RATIO) { "*" } else { "" };
     format!(
         "{:.0}% [{:.0}, {:.0}]{star}",

@@ -11,6 +11,8 @@ use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 
+use super::experiment::merge;
+use super::manifest;
 use super::names::{finetune_run, meta_run, seed_roots};
 use super::train::{finetune_or_reuse, finished_run, meta_phase, run_or_reuse};
 use crate::config::Config;
@@ -163,7 +165,8 @@ pub fn parse_task(spec: &str) -> Result<(Stage, usize)> {
 }
 
 /// `navrl experiment --task STAGE[:I]`: runs one task under a claim on its run directory
-/// (resuming a run a killed task left); the report checks every run is finished first.
+/// (resuming a run a killed task left); the report checks every run is finished first
+/// (`navrl report` merges a partial matrix).
 pub fn run_task(
     cfg: &Config,
     out: &Path,
@@ -173,6 +176,7 @@ pub fn run_task(
     stale: Duration,
 ) -> Result<String> {
     let (stage, index) = parse_task(spec)?;
+    manifest::write(cfg, out, rows, seeds)?;
     let roots = seed_roots(cfg, out, seeds);
     let ts = tasks(stage, roots.len(), rows.len());
     let Some(task) = ts.get(index) else {
@@ -197,7 +201,7 @@ pub fn run_task(
         if !missing.is_empty() {
             bail!("not finished yet: {}", missing.join(", "));
         }
-        return super::experiment::experiment(cfg, out, rows, seeds, true);
+        return Ok(merge(cfg, out, rows, seeds)?.markdown);
     }
     let (c, dir) = &roots[task.seed];
     let run = task_run(stage, task, &roots, rows).context("a training task has a run")?;

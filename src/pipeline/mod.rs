@@ -4,6 +4,7 @@
 pub mod experiment;
 pub mod job_graph;
 pub mod main_job;
+pub mod manifest;
 pub mod model_info;
 pub mod msf_table;
 pub mod names;

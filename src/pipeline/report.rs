@@ -11,6 +11,11 @@ use anyhow::{bail, Context, Result};
 use crate::picture::{line_chart, panels};
 use crate::store::{moving_average, RunDir};
 
+/// Whether `dir` holds a run, itself or one level below.
+pub fn holds_runs(dir: &Path) -> bool {
+    runs_under(dir).is_ok()
+}
+
 /// Run directories at `dir` itself or one level below it, sorted by name.
 fn runs_under(dir: &Path) -> Result<Vec<RunDir>> {
     let own = RunDir {

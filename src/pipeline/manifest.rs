@@ -1,0 +1,88 @@
+//! `OUT/experiment.toml`: what an experiment folder is (its rows, seeds and resolved config),
+//! written by every command that works on one, so `navrl report OUT` can merge whatever has
+//! finished without the command line that started it.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::config::Config;
+use crate::env::ActionVariant;
+
+pub const MANIFEST: &str = "experiment.toml";
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Manifest {
+    /// (environment, action space), in the table's order.
+    rows: Vec<(String, ActionVariant)>,
+    /// Empty: one seed (the config's), runs directly in the folder.
+    seeds: Vec<u64>,
+    config: Config,
+}
+
+/// An experiment folder's rows, seeds and config.
+pub struct Experiment {
+    pub cfg: Config,
+    pub rows: Vec<(String, ActionVariant)>,
+    pub seeds: Vec<u64>,
+}
+
+/// Writes (or rewrites) the folder's manifest. Concurrent tasks all write the same text, so
+/// each writes its own temporary file and renames it: a reader never sees half of one.
+pub fn write(
+    cfg: &Config,
+    out: &Path,
+    rows: &[(String, ActionVariant)],
+    seeds: &[u64],
+) -> Result<()> {
+    let m = Manifest {
+        rows: rows.to_vec(),
+        seeds: seeds.to_vec(),
+        config: cfg.clone(),
+    };
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let path = out.join(MANIFEST);
+    let tmp = out.join(format!("{MANIFEST}.{}.tmp", std::process::id()));
+    std::fs::write(&tmp, toml::to_string_pretty(&m)?)
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The experiment a folder holds, `None` when it has no manifest (not an experiment folder).
+pub fn read(out: &Path) -> Result<Option<Experiment>> {
+    let path = out.join(MANIFEST);
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    let m: Manifest = toml::from_str(&text)
+        .with_context(|| format!("corrupt experiment manifest {}", path.display()))?;
+    Ok(Some(Experiment {
+        rows: m.rows,
+        seeds: m.seeds,
+        cfg: m.config,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::experiment::parse_rows;
+
+    #[test]
+    fn a_manifest_reads_back_as_written() {
+        let dir = tempfile::tempdir().unwrap();
+        assert!(read(dir.path()).unwrap().is_none());
+        let cfg = Config::load("tiny", &["eval.starts=3".into()]).unwrap();
+        let rows = parse_rows("condo:rotated,cloud:dilated").unwrap();
+        write(&cfg, dir.path(), &rows, &[4, 5]).unwrap();
+        let e = read(dir.path()).unwrap().unwrap();
+        assert_eq!((e.rows, e.seeds), (rows, vec![4, 5]));
+        assert_eq!(e.cfg, cfg);
+        std::fs::write(dir.path().join(MANIFEST), "rows = 3").unwrap();
+        assert!(read(dir.path()).is_err());
+    }
+}
