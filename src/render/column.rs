@@ -12,6 +12,7 @@ use std::sync::Arc;
 use anyhow::{bail, Result};
 use rayon::prelude::*;
 
+use super::block_flush::{self, BLOCK};
 use super::camera::{shade, Basis, Camera, AXIS_NORMALS};
 use super::plan_grid::PlanGrid;
 use super::{Frame, Renderer, SceneId};
@@ -136,8 +137,9 @@ struct View<'a> {
 }
 
 impl View<'_> {
-    /// Draws with AVX2 where the CPU has it (eight rows per instruction instead of four); the
-    /// same code and the same float operations either way, so the same pictures.
+    /// Draws with AVX2 where the CPU has it (eight rows per instruction instead of four, and
+    /// blocks written to the frame through 8x8 transposes); the same float operations either
+    /// way, so the same pictures.
     fn draw(&self, pose: &DronePose, frame: &mut Frame, s: &mut ColumnScratch) {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
@@ -145,17 +147,25 @@ impl View<'_> {
             unsafe { self.draw_avx2(pose, frame, s) };
             return;
         }
-        self.draw_with(pose, frame, s);
+        self.draw_with(pose, frame, s, block_flush::flush);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn draw_avx2(&self, pose: &DronePose, frame: &mut Frame, s: &mut ColumnScratch) {
-        self.draw_with(pose, frame, s);
+        self.draw_with(pose, frame, s, |f, px0, n, c, d| {
+            block_flush::flush_avx2(f, px0, n, c, d)
+        });
     }
 
     #[inline(always)]
-    fn draw_with(&self, pose: &DronePose, frame: &mut Frame, s: &mut ColumnScratch) {
+    fn draw_with(
+        &self,
+        pose: &DronePose,
+        frame: &mut Frame,
+        s: &mut ColumnScratch,
+        flush: impl Fn(&mut Frame, usize, usize, &[u32], &[f32]),
+    ) {
         let cam = self.cam;
         let (w, h) = (cam.width as usize, cam.height as usize);
         frame.width = cam.width;
@@ -210,7 +220,7 @@ impl View<'_> {
             }
             self.shade_column(&ray, px % BLOCK, s);
             if px % BLOCK == BLOCK - 1 || px + 1 == w {
-                flush(frame, px - px % BLOCK, px % BLOCK + 1, s);
+                flush(frame, px - px % BLOCK, px % BLOCK + 1, &s.colour, &s.depth);
             }
         }
     }
@@ -348,32 +358,6 @@ impl View<'_> {
             }
             py = end;
         }
-    }
-}
-
-/// Columns shaded before they go into the frame's rows together: one column at a time would
-/// touch a cache line per row and per image, more lines than the L1 cache holds.
-const BLOCK: usize = 16;
-
-/// Writes `count` shaded columns from `px0` into the frame's rows.
-#[inline(always)]
-fn flush(frame: &mut Frame, px0: usize, count: usize, s: &ColumnScratch) {
-    let (w, h) = (frame.width as usize, frame.height as usize);
-    for py in 0..h {
-        let i = py * w + px0;
-        let depth = &mut frame.depth[i..i + count];
-        for (k, d) in depth.iter_mut().enumerate() {
-            *d = s.depth[k * h + py];
-        }
-        // Four bytes a pixel, each write's fourth byte overwritten by the next pixel's; the
-        // last pixel of the run writes its three.
-        let rgb = &mut frame.rgb[i * 3..(i + count) * 3];
-        for k in 0..count - 1 {
-            let c = s.colour[k * h + py].to_le_bytes();
-            rgb[k * 3..k * 3 + 4].copy_from_slice(&c);
-        }
-        let c = s.colour[(count - 1) * h + py].to_le_bytes();
-        rgb[(count - 1) * 3..].copy_from_slice(&c[..3]);
     }
 }
 

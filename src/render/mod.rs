@@ -4,6 +4,7 @@
 //! views per submit), [`ColumnRenderer`] (one ray per image column through the plan grid, for
 //! CPUs) and [`RayCaster`] (one ray per pixel through every box), the test oracle.
 
+mod block_flush;
 mod camera;
 mod column;
 mod config;
