@@ -10,25 +10,22 @@
 //! acting keeps the weights from before it until it is finished, at a point the caller
 //! chooses, so a run stays the same for a seed however the threads are scheduled.
 
-use std::thread::JoinHandle;
-
-use anyhow::{anyhow, bail, Result};
+use anyhow::{bail, Result};
 use burn::prelude::*;
 
 use super::adam::FusedAdam;
 use super::aux_depth::AuxDepth;
+use super::learner_thread::LearnerThread;
 use super::replay::Batch;
 pub use super::step::TrainStats;
 use super::step::{to_vec, StepContext, Trainable};
 use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
 use crate::rl::RlConfig;
 
-type Flight = JoinHandle<(Box<Trainable>, Batch, Result<TrainStats>)>;
-
-/// Where the trainable state is: here, or with a step on its thread.
+/// Where the trainable state is: here, or with a step on the learner's thread.
 enum Slot {
     Ready(Box<Trainable>),
-    InFlight(Flight),
+    InFlight,
     /// A step's thread panicked and took the state with it.
     Lost,
 }
@@ -39,7 +36,7 @@ impl Slot {
     fn ready(&mut self) -> Result<&mut Trainable> {
         match self {
             Slot::Ready(t) => Ok(t),
-            Slot::InFlight(_) => bail!("a training step is in flight: finish it first"),
+            Slot::InFlight => bail!("a training step is in flight: finish it first"),
             Slot::Lost => bail!("a training step failed and lost the learner's state"),
         }
     }
@@ -49,6 +46,8 @@ pub struct Learner {
     ctx: StepContext,
     train_type: TrainType,
     slot: Slot,
+    /// Started with the first background step.
+    thread: Option<LearnerThread>,
     /// Cells per side of the auxiliary depth map, when training with one.
     aux_grid: Option<usize>,
     pub updates: u64,
@@ -99,6 +98,7 @@ impl Learner {
                 optim,
                 aux: None,
             })),
+            thread: None,
             aux_grid: None,
             updates: 0,
         })
@@ -201,35 +201,33 @@ impl Learner {
     /// Starts a gradient step on `batch` on a thread of its own. Acting keeps the current
     /// weights until [`finish_train`](Self::finish_train).
     pub fn start_train(&mut self, batch: Batch) -> Result<()> {
+        if self.thread.is_none() {
+            self.thread = Some(LearnerThread::spawn()?);
+        }
         let slot = std::mem::replace(&mut self.slot, Slot::Lost);
-        let Slot::Ready(mut t) = slot else {
+        let Slot::Ready(t) = slot else {
             self.slot = slot;
             bail!("a training step is already in flight");
         };
-        let ctx = self.ctx.clone();
-        let flight = std::thread::Builder::new()
-            .name("navrl-learner".into())
-            .spawn(move || {
-                let stats = ctx.train(&mut t, &batch);
-                (t, batch, stats)
-            })
-            .map_err(|e| anyhow!("starting the training thread: {e}"))?;
-        self.slot = Slot::InFlight(flight);
+        let thread = self.thread.as_ref().expect("started above");
+        // On an error the state went down with the thread: the slot stays Lost.
+        thread.start(self.ctx.clone(), t, batch)?;
+        self.slot = Slot::InFlight;
         Ok(())
     }
 
     /// Waits for the step in flight, if any, and takes its weights; returns its report and
     /// the batch it trained on (for the priorities).
     pub fn finish_train(&mut self) -> Result<Option<(TrainStats, Batch)>> {
-        if !matches!(self.slot, Slot::InFlight(_)) {
+        if !matches!(self.slot, Slot::InFlight) {
             return Ok(None);
         }
-        let Slot::InFlight(flight) = std::mem::replace(&mut self.slot, Slot::Lost) else {
-            unreachable!("checked above")
-        };
-        let (t, batch, stats) = flight
-            .join()
-            .map_err(|_| anyhow!("the training thread panicked"))?;
+        self.slot = Slot::Lost;
+        let thread = self
+            .thread
+            .as_ref()
+            .expect("a step in flight has its thread");
+        let (t, batch, stats) = thread.finish()?;
         self.ctx.inference = t.online.valid();
         self.slot = Slot::Ready(t);
         self.updates += 1;
@@ -238,7 +236,7 @@ impl Learner {
 
     /// Whether a step is running on its thread.
     pub fn in_flight(&self) -> bool {
-        matches!(self.slot, Slot::InFlight(_))
+        matches!(self.slot, Slot::InFlight)
     }
 
     /// A replay-like batch of `n` random frames (and their trunk features when caching), for

@@ -5,6 +5,7 @@ mod adam;
 mod aux_depth;
 mod config;
 mod ddqn;
+mod learner_thread;
 mod replay;
 mod schedule;
 mod step;
