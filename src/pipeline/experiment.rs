@@ -91,7 +91,7 @@ pub fn report_folder(dir: &Path, window: Option<usize>) -> Result<String> {
          each seed's report.md\n",
         m.markdown,
         m.finished,
-        m.runs,
+        m.total,
         d = dir.display()
     ))
 }
@@ -99,9 +99,9 @@ pub fn report_folder(dir: &Path, window: Option<usize>) -> Result<String> {
 /// The tables of an experiment folder so far.
 pub struct Merged {
     pub markdown: String,
-    /// Cells x seeds finished (a seed's meta run counts once per row), of all.
+    /// Cells x seeds finished (a seed's meta run counts once per row), of `total`.
     pub finished: usize,
-    pub runs: usize,
+    pub total: usize,
 }
 
 /// The MSF of every finished run of the matrix and the tables over them (`msf.md`, `msf.csv`,
@@ -133,7 +133,7 @@ pub fn merge(
         }
     }
     let table = Table::new(rows, &msf, roots.len());
-    let (finished, runs) = table.finished();
+    let (finished, total) = table.finished();
     let md = table.markdown(cfg);
     std::fs::write(out.join("msf.md"), &md)?;
     std::fs::write(out.join("msf.csv"), table.csv()?)?;
@@ -152,7 +152,7 @@ pub fn merge(
     Ok(Merged {
         markdown: md,
         finished,
-        runs,
+        total,
     })
 }
 

@@ -198,18 +198,19 @@ impl Learner {
         Ok(stats)
     }
 
-    /// Starts a gradient step on `batch` on a thread of its own. Acting keeps the current
-    /// weights until [`finish_train`](Self::finish_train).
+    /// Starts a gradient step on `batch` on the learner's thread (started with the first).
+    /// Acting keeps the current weights until [`finish_train`](Self::finish_train).
     pub fn start_train(&mut self, batch: Batch) -> Result<()> {
-        if self.thread.is_none() {
-            self.thread = Some(LearnerThread::spawn()?);
-        }
-        let slot = std::mem::replace(&mut self.slot, Slot::Lost);
-        let Slot::Ready(t) = slot else {
-            self.slot = slot;
+        if matches!(self.slot, Slot::InFlight) {
             bail!("a training step is already in flight");
+        }
+        let thread = match &self.thread {
+            Some(t) => t,
+            None => self.thread.insert(LearnerThread::spawn()?),
         };
-        let thread = self.thread.as_ref().expect("started above");
+        let Slot::Ready(t) = std::mem::replace(&mut self.slot, Slot::Lost) else {
+            bail!("a training step failed and lost the learner's state");
+        };
         // On an error the state went down with the thread: the slot stays Lost.
         thread.start(self.ctx.clone(), t, batch)?;
         self.slot = Slot::InFlight;
