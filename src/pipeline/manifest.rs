@@ -3,6 +3,7 @@
 //! finished without the command line that started it.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -30,7 +31,9 @@ pub struct Experiment {
 }
 
 /// Writes (or rewrites) the folder's manifest. Concurrent tasks all write the same text, so
-/// each writes its own temporary file and renames it: a reader never sees half of one.
+/// each writes its own temporary file and renames it: a reader never sees half of one. The
+/// name holds the process and a per-process count, since tasks also run as threads of one
+/// process (and one thread's rename would take the other's file away).
 pub fn write(
     cfg: &Config,
     out: &Path,
@@ -44,7 +47,9 @@ pub fn write(
     };
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let path = out.join(MANIFEST);
-    let tmp = out.join(format!("{MANIFEST}.{}.tmp", std::process::id()));
+    static WRITES: AtomicU64 = AtomicU64::new(0);
+    let n = WRITES.fetch_add(1, Ordering::Relaxed);
+    let tmp = out.join(format!("{MANIFEST}.{}.{n}.tmp", std::process::id()));
     std::fs::write(&tmp, toml::to_string_pretty(&m)?)
         .with_context(|| format!("cannot write {}", tmp.display()))?;
     std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))
@@ -84,5 +89,23 @@ mod tests {
         assert_eq!(e.cfg, cfg);
         std::fs::write(dir.path().join(MANIFEST), "rows = 3").unwrap();
         assert!(read(dir.path()).is_err());
+    }
+
+    #[test]
+    fn threads_writing_one_manifest_at_once_all_succeed() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = Config::load("tiny", &[]).unwrap();
+        let rows = parse_rows("condo:normal").unwrap();
+        std::thread::scope(|s| {
+            let writers: Vec<_> = (0..8)
+                .map(|_| s.spawn(|| (0..20).try_for_each(|_| write(&cfg, dir.path(), &rows, &[1]))))
+                .collect();
+            for w in writers {
+                w.join().unwrap().unwrap();
+            }
+        });
+        assert_eq!(read(dir.path()).unwrap().unwrap().rows, rows);
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(left.len(), 1, "temporary files left behind");
     }
 }
