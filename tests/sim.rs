@@ -195,6 +195,59 @@ fn vectorised_step_equals_k_single_steps_through_the_sensor() {
     vectorised_equals_singles(&cfg);
 }
 
+/// A drone left out of a step (a flight whose result is in) stays where it is, frame and
+/// all, and the drones stepped beside it step exactly as in a full step of every drone.
+#[test]
+fn drones_left_out_of_a_step_hold_and_the_others_step_as_ever() {
+    let cfg = Config::load(
+        "tiny",
+        &[
+            "camera.renderer=cpu".into(),
+            "sensor.noise=4".into(),
+            "sensor.light=0.3".into(),
+        ],
+    )
+    .unwrap();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let build = || {
+        SimEnvBuilder::new(&cfg, &lib, &["gt"])
+            .unwrap()
+            .agents(3)
+            .build()
+            .unwrap()
+    };
+    let (mut some, mut full) = (build(), build());
+    let mut held: Option<(Vec<u8>, DronePose)> = None;
+    for t in 0..40 {
+        let actions: Vec<usize> = (0..3).map(|i| (t * 7 + i * 5) % 25).collect();
+        let out = (10..30).contains(&t);
+        let chosen: Vec<Option<usize>> = (0..3)
+            .map(|i| (i != 1 || !out).then_some(actions[i]))
+            .collect();
+        let got = some.step_some(&chosen).unwrap();
+        let want = full.step(&actions).unwrap();
+        assert_eq!(got[1].is_none(), out, "step {t}");
+        if out {
+            let (frame, pose) =
+                held.get_or_insert_with(|| (some.observation(1).to_vec(), some.poses()[1]));
+            assert_eq!(
+                some.observation(1),
+                &frame[..],
+                "held drone's frame, step {t}"
+            );
+            assert_eq!(some.poses()[1], *pose, "held drone's pose, step {t}");
+        }
+        for i in [0, 2] {
+            assert_eq!(got[i], Some(want[i]), "drone {i} step {t}");
+            assert_eq!(
+                some.observation(i),
+                full.observation(i),
+                "drone {i} step {t}"
+            );
+        }
+    }
+}
+
 fn vectorised_equals_singles(cfg: &Config) {
     let cfg = cfg.clone();
     let lib = Library::load(&[] as &[&str]).unwrap();

@@ -458,6 +458,103 @@ impl SimEnv {
         self.places[self.current].starts.extend_from_slice(poses);
     }
 
+    /// Steps the drones given an action and leaves the others as they are: not moved, not
+    /// rendered, their draws untouched. A drone's step depends on its own state and draws
+    /// alone, so each stepped drone's is the one a full step gives it; flights use this to
+    /// stop paying for drones whose result is in.
+    pub fn step_some(&mut self, actions: &[Option<usize>]) -> Result<Vec<Option<Step>>> {
+        let k = self.num_envs();
+        if actions.len() != k {
+            bail!("got {} actions for {k} drones", actions.len());
+        }
+        if let Some(bad) = actions.iter().flatten().find(|&&a| a >= self.actions.len()) {
+            bail!(
+                "action {bad} out of range (the action space has {})",
+                self.actions.len()
+            );
+        }
+        // A drone that collided ends its episode whatever its camera sees: reset it before
+        // rendering, so the batch already holds its new episode's first frame. Only crashes
+        // the depth image reveals (C below the threshold) need a second, smaller render.
+        let mut steps = Vec::with_capacity(k);
+        let mut collided = vec![false; k];
+        let stepped: Vec<usize> = (0..k).filter(|&i| actions[i].is_some()).collect();
+        for (i, &a) in actions.iter().enumerate() {
+            let Some(a) = a else {
+                steps.push(None);
+                continue;
+            };
+            let place = &mut self.places[self.current];
+            let agent = &mut place.agents[i];
+            let m = self.actions.motion(a, &mut agent.rng);
+            let yaw = agent.pose.yaw + m.yaw_delta;
+            let delta = Vec3::new(
+                yaw.cos() * m.horizontal_m,
+                yaw.sin() * m.horizontal_m,
+                m.vertical_m,
+            );
+            let out = self.drone.step(&place.world, agent.pose, yaw, delta);
+            agent.pose = out.pose;
+            agent.episode_m += out.horizontal_m;
+            let crash = out.collision.map(Crash::Collision);
+            steps.push(Some(Step {
+                reward: -1.0,
+                done: crash.is_some(),
+                crash,
+                distance_m: out.horizontal_m,
+                episode_m: agent.episode_m,
+            }));
+            if crash.is_some() {
+                collided[i] = true;
+                self.reset_agent(i);
+            }
+        }
+        self.render_drones(&stepped)?;
+        let rendered = (self.renderer.camera().width, self.renderer.camera().height);
+        let (w, h) = self.input;
+        self.readers.resize_with(k, RewardReader::default);
+        let (frames, reward, input) = (&self.frames, &self.reward, self.input);
+        let read = |(i, r): (usize, &mut RewardReader)| {
+            if collided[i] || actions[i].is_none() {
+                return;
+            }
+            // The reward reads the network's grid whatever size the sensor renders at.
+            let depth = if rendered == input {
+                &frames[i].depth
+            } else {
+                resample_nearest(&frames[i].depth, rendered, input, &mut r.depth_in);
+                &r.depth_in
+            };
+            r.c = centre_depth(depth, w as usize, h as usize, reward, &mut r.window);
+        };
+        // Each drone's reward on its own, so many drones spread over the cores.
+        if k > 1 {
+            self.readers.par_iter_mut().enumerate().for_each(read);
+        } else {
+            self.readers.iter_mut().enumerate().for_each(read);
+        }
+        let mut ended = vec![];
+        for (i, step) in steps.iter_mut().enumerate() {
+            let Some(step) = step.as_mut().filter(|_| !collided[i]) else {
+                continue;
+            };
+            let (reward, too_close) = depth_reward(self.readers[i].c, &self.reward);
+            step.reward = reward;
+            if too_close {
+                step.done = true;
+                step.crash = Some(Crash::TooClose);
+                ended.push(i);
+            }
+        }
+        if !ended.is_empty() {
+            for &i in &ended {
+                self.reset_agent(i);
+            }
+            self.render_drones(&ended)?;
+        }
+        Ok(steps)
+    }
+
     fn reset_agent(&mut self, i: usize) {
         let p = &mut self.places[self.current];
         let a = &mut p.agents[i];
@@ -499,90 +596,8 @@ impl Environment for SimEnv {
     }
 
     fn step(&mut self, actions: &[usize]) -> Result<Vec<Step>> {
-        let k = self.num_envs();
-        if actions.len() != k {
-            bail!("got {} actions for {k} drones", actions.len());
-        }
-        if let Some(&bad) = actions.iter().find(|&&a| a >= self.actions.len()) {
-            bail!(
-                "action {bad} out of range (the action space has {})",
-                self.actions.len()
-            );
-        }
-        // A drone that collided ends its episode whatever its camera sees: reset it before
-        // rendering, so the batch already holds its new episode's first frame. Only crashes
-        // the depth image reveals (C below the threshold) need a second, smaller render.
-        let mut steps = Vec::with_capacity(k);
-        let mut collided = vec![false; k];
-        for (i, &a) in actions.iter().enumerate() {
-            let place = &mut self.places[self.current];
-            let agent = &mut place.agents[i];
-            let m = self.actions.motion(a, &mut agent.rng);
-            let yaw = agent.pose.yaw + m.yaw_delta;
-            let delta = Vec3::new(
-                yaw.cos() * m.horizontal_m,
-                yaw.sin() * m.horizontal_m,
-                m.vertical_m,
-            );
-            let out = self.drone.step(&place.world, agent.pose, yaw, delta);
-            agent.pose = out.pose;
-            agent.episode_m += out.horizontal_m;
-            let crash = out.collision.map(Crash::Collision);
-            steps.push(Step {
-                reward: -1.0,
-                done: crash.is_some(),
-                crash,
-                distance_m: out.horizontal_m,
-                episode_m: agent.episode_m,
-            });
-            if crash.is_some() {
-                collided[i] = true;
-                self.reset_agent(i);
-            }
-        }
-        self.render_current()?;
-        let rendered = (self.renderer.camera().width, self.renderer.camera().height);
-        let (w, h) = self.input;
-        self.readers.resize_with(k, RewardReader::default);
-        let (frames, reward, input) = (&self.frames, &self.reward, self.input);
-        let read = |(i, r): (usize, &mut RewardReader)| {
-            if collided[i] {
-                return;
-            }
-            // The reward reads the network's grid whatever size the sensor renders at.
-            let depth = if rendered == input {
-                &frames[i].depth
-            } else {
-                resample_nearest(&frames[i].depth, rendered, input, &mut r.depth_in);
-                &r.depth_in
-            };
-            r.c = centre_depth(depth, w as usize, h as usize, reward, &mut r.window);
-        };
-        // Each drone's reward on its own, so many drones spread over the cores.
-        if k > 1 {
-            self.readers.par_iter_mut().enumerate().for_each(read);
-        } else {
-            self.readers.iter_mut().enumerate().for_each(read);
-        }
-        let mut ended = vec![];
-        for (i, step) in steps.iter_mut().enumerate() {
-            if collided[i] {
-                continue;
-            }
-            let (reward, too_close) = depth_reward(self.readers[i].c, &self.reward);
-            step.reward = reward;
-            if too_close {
-                step.done = true;
-                step.crash = Some(Crash::TooClose);
-                ended.push(i);
-            }
-        }
-        if !ended.is_empty() {
-            for &i in &ended {
-                self.reset_agent(i);
-            }
-            self.render_drones(&ended)?;
-        }
-        Ok(steps)
+        let all: Vec<Option<usize>> = actions.iter().copied().map(Some).collect();
+        let steps = self.step_some(&all)?;
+        Ok(steps.into_iter().flatten().collect())
     }
 }

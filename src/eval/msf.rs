@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use super::starts::msf_starts_in;
 use crate::config::Config;
 use crate::env::{Environment, SimEnv, SimEnvBuilder};
-use crate::model::{frames_to_tensor, AlexNetDuel};
+use crate::model::{q_values, AlexNetDuel};
 use crate::rl::argmax;
 use crate::sim::{DronePose, Library};
 
@@ -90,30 +90,29 @@ pub fn fly_from(
         if done.iter().all(|d| *d) {
             break;
         }
-        let actions: Vec<usize> = match policy {
-            Policy::Random => (0..k).map(|_| rng.random_range(0..n_actions)).collect(),
-            Policy::Greedy(model) => {
-                // Only drones still flying need the network; the others fly on unrecorded
-                // (each drone has its own noise, so theirs does not touch the rest).
-                let flying: Vec<usize> = (0..k).filter(|&i| !done[i]).collect();
-                let frames: Vec<&[u8]> = flying.iter().map(|&i| env.observation(i)).collect();
-                let q = model
-                    .forward(frames_to_tensor(&frames, w as usize, h as usize, &device))
-                    .into_data()
-                    .try_to_vec::<f32>()
-                    .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-                let mut actions = vec![0; k];
-                for (j, &i) in flying.iter().enumerate() {
-                    actions[i] = argmax(&q[j * n_actions..(j + 1) * n_actions]);
+        // Only drones still flying are stepped (and ask the network): a landed drone's
+        // result is in, and no drone's step depends on another's.
+        let flying: Vec<usize> = (0..k).filter(|&i| !done[i]).collect();
+        let mut actions: Vec<Option<usize>> = vec![None; k];
+        match policy {
+            // One draw per drone, landed or not, so each drone's draws are those of its start.
+            Policy::Random => {
+                for (i, a) in actions.iter_mut().enumerate() {
+                    let draw = rng.random_range(0..n_actions);
+                    *a = (!done[i]).then_some(draw);
                 }
-                actions
             }
-        };
-        let steps = env.step(&actions)?;
+            Policy::Greedy(model) => {
+                let frames: Vec<&[u8]> = flying.iter().map(|&i| env.observation(i)).collect();
+                let q = q_values(model, &frames, w as usize, h as usize, &device)?;
+                for (j, &i) in flying.iter().enumerate() {
+                    actions[i] = Some(argmax(&q[j * n_actions..(j + 1) * n_actions]));
+                }
+            }
+        }
+        let steps = env.step_some(&actions)?;
         for (i, s) in steps.iter().enumerate() {
-            if done[i] {
-                continue;
-            }
+            let Some(s) = s else { continue };
             distance[i] = s.episode_m.min(max);
             if s.done {
                 done[i] = true;

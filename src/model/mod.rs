@@ -8,6 +8,7 @@ mod device;
 mod input;
 mod kernels;
 mod net;
+mod q_values;
 mod spec;
 mod train_type;
 
@@ -16,9 +17,10 @@ pub use config::{Backend, ModelConfig};
 pub use device::{device_for, device_of};
 pub use input::{frames_to_tensor, standardize_into};
 pub use kernels::{
-    conv2d_relu, kernels_inline, linear, max_pool2d, on_flex, par_for_each,
+    conv2d_relu, in_parallel, kernels_inline, linear, max_pool2d, on_flex, par_for_each,
     set_threads as set_kernel_threads, threads as kernel_threads,
 };
 pub use net::{seeded_linear, AlexNetDuel};
+pub use q_values::q_values;
 pub use spec::{ConvSpec, LayerRow, NetSpec};
 pub use train_type::{TrainType, FC_LEVELS};

@@ -19,7 +19,7 @@ use super::learner_thread::LearnerThread;
 use super::replay::Batch;
 pub use super::step::TrainStats;
 use super::step::{to_vec, StepContext, Trainable};
-use crate::model::{frames_to_tensor, AlexNetDuel, NetSpec, TrainType};
+use crate::model::{frames_to_tensor, q_values, AlexNetDuel, NetSpec, TrainType};
 use crate::rl::RlConfig;
 
 /// Where the trainable state is: here, or with a step on the learner's thread.
@@ -167,9 +167,9 @@ impl Learner {
     pub fn evaluate(&self, frames: &[&[u8]]) -> Result<Evaluation> {
         let c = &self.ctx;
         let [h, w] = c.spec.input;
-        let x = frames_to_tensor(frames, w, h, &c.dev);
         match c.cut {
             Some(cut) => {
+                let x = frames_to_tensor(frames, w, h, &c.dev);
                 let f = c.inference.trunk(x, cut);
                 let q = c.inference.head(f.clone(), cut);
                 Ok(Evaluation {
@@ -178,7 +178,7 @@ impl Learner {
                 })
             }
             None => Ok(Evaluation {
-                q: to_vec(c.inference.forward(x))?,
+                q: q_values(&c.inference, frames, w, h, &c.dev)?,
                 features: vec![],
             }),
         }

@@ -12,7 +12,7 @@ use burn::nn::Linear;
 
 use super::aux_depth::{AuxDepth, AuxLoss};
 use super::replay::Batch;
-use crate::model::{frames_to_tensor, kernels_inline, AlexNetDuel, NetSpec};
+use crate::model::{frames_to_tensor, in_parallel, AlexNetDuel, NetSpec};
 use crate::rl::{argmax, Reduction, RlConfig};
 
 /// What one training step reports.
@@ -259,36 +259,6 @@ struct Share {
     loss: f32,
     aux_loss: Option<f32>,
     td_abs: Vec<f32>,
-}
-
-/// `f` of every item, in item order: one item per thread with the kernels inline when the
-/// threads are no more than the items, else the kernels spread each item over the cores.
-fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -> Vec<R> {
-    let threads = crate::model::kernel_threads();
-    if threads < 2 {
-        return items.into_iter().map(f).collect();
-    }
-    let inline = threads <= items.len();
-    let run = |item: I| {
-        if inline {
-            kernels_inline(|| f(item))
-        } else {
-            f(item)
-        }
-    };
-    std::thread::scope(|s| {
-        let mut items = items.into_iter();
-        let first = items.next();
-        let others: Vec<_> = items.map(|item| s.spawn(|| run(item))).collect();
-        let mut out: Vec<R> = first.into_iter().map(&run).collect();
-        for h in others {
-            match h.join() {
-                Ok(r) => out.push(r),
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
-        }
-        out
-    })
 }
 
 /// The gradients of `module`'s parameters summed over `parts`, in order.

@@ -17,7 +17,9 @@ use burn::nn::{Linear, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
-pub use threads::{for_each as par_for_each, inline as kernels_inline, set_threads, threads};
+pub use threads::{
+    for_each as par_for_each, in_parallel, inline as kernels_inline, set_threads, threads,
+};
 
 /// Whether `device` is Flex (with or without autodiff): where navrl's CPU kernels run.
 pub fn on_flex(device: &Device) -> bool {

@@ -76,6 +76,36 @@ pub fn for_each<I: Send>(items: Vec<I>, work: usize, f: impl Fn(I) + Sync + Send
     }
 }
 
+/// `f` of every item, in item order: one item per thread with the kernels inline when the
+/// threads are no more than the items, else the kernels spread each item over the cores.
+pub fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -> Vec<R> {
+    let threads = threads();
+    if threads < 2 {
+        return items.into_iter().map(f).collect();
+    }
+    let one_each = threads <= items.len();
+    let run = |item: I| {
+        if one_each {
+            inline(|| f(item))
+        } else {
+            f(item)
+        }
+    };
+    std::thread::scope(|s| {
+        let mut items = items.into_iter();
+        let first = items.next();
+        let others: Vec<_> = items.map(|item| s.spawn(|| run(item))).collect();
+        let mut out: Vec<R> = first.into_iter().map(&run).collect();
+        for h in others {
+            match h.join() {
+                Ok(r) => out.push(r),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+        out
+    })
+}
+
 thread_local! {
     static SCRATCH: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
 }

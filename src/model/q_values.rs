@@ -1,0 +1,87 @@
+//! Q-values of a batch of frames, as flights ask for them (probes, MSF, many drones acting):
+//! on the CPU kernels the batch is cut into a share per core, each share's whole forward pass
+//! on its own thread with the kernels inline. At these sizes one fork-join per small op leaves
+//! a core idle much of the time (an MSF flight kept 1.2 cores busy); a share per core does not.
+//! No op mixes the rows of a batch and the kernels cut their work per image, so a share's
+//! Q-values are the whole batch's bit for bit (tested), and results do not depend on the cores.
+
+use anyhow::{anyhow, Result};
+use burn::prelude::*;
+
+use super::input::frames_to_tensor;
+use super::kernels::{in_parallel, on_flex, threads};
+use super::net::AlexNetDuel;
+
+/// Fewest frames a share is worth: below it a thread's start costs more than the share.
+const MIN_SHARE: usize = 8;
+
+/// Q-values of `frames` (`width` x `height` RGB), row by row: [frames][actions].
+pub fn q_values(
+    model: &AlexNetDuel,
+    frames: &[&[u8]],
+    width: usize,
+    height: usize,
+    device: &Device,
+) -> Result<Vec<f32>> {
+    let shares = if on_flex(device) {
+        threads().min(frames.len() / MIN_SHARE).max(1)
+    } else {
+        1
+    };
+    q_values_in(model, frames, width, height, device, shares)
+}
+
+/// [`q_values`] with the batch cut into `shares` (as even as the rows allow).
+fn q_values_in(
+    model: &AlexNetDuel,
+    frames: &[&[u8]],
+    width: usize,
+    height: usize,
+    device: &Device,
+    shares: usize,
+) -> Result<Vec<f32>> {
+    let n = frames.len();
+    let parts: Vec<&[&[u8]]> = (0..shares)
+        .map(|i| &frames[i * n / shares..(i + 1) * n / shares])
+        .collect();
+    let one = |part: &[&[u8]]| {
+        model
+            .forward(frames_to_tensor(part, width, height, device))
+            .into_data()
+            .try_into_vec::<f32>()
+            .map_err(|e| anyhow!("reading Q-values: {e:?}"))
+    };
+    let parts = match parts.as_slice() {
+        [whole] => vec![one(whole)],
+        _ => in_parallel(parts, one),
+    };
+    Ok(parts.into_iter().collect::<Result<Vec<_>>>()?.concat())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::model::{device_for, Backend};
+
+    #[test]
+    fn shares_give_the_whole_batch_bit_for_bit() {
+        let dev = device_for(Backend::Flex).unwrap();
+        for preset in ["tiny", "cpu"] {
+            let spec = Config::load(preset, &[]).unwrap().net_spec().unwrap();
+            let [h, w] = spec.input;
+            let model = AlexNetDuel::init(&spec, 5, &dev);
+            let bytes: Vec<u8> = (0..37 * 3 * h * w).map(|i| (i * 31 % 253) as u8).collect();
+            let frames: Vec<&[u8]> = bytes.chunks(3 * h * w).collect();
+            let whole = q_values_in(&model, &frames, w, h, &dev, 1).unwrap();
+            assert_eq!(whole.len(), 37 * spec.actions);
+            for shares in [2, 3, 5] {
+                let cut = q_values_in(&model, &frames, w, h, &dev, shares).unwrap();
+                assert!(
+                    cut == whole,
+                    "{preset}: {shares} shares differ from the whole batch"
+                );
+            }
+        }
+    }
+}
