@@ -91,6 +91,10 @@ impl Evaluator<Log> for Hooks {
         l.0.push(format!("evaluate {} {finished}", t.step));
         Ok(())
     }
+    fn settle(&mut self, t: &Trainer, l: &mut Log, _: &StepReport) -> Result<()> {
+        l.0.push(format!("settle {}", t.step));
+        Ok(())
+    }
 }
 
 impl Checkpointer<Log> for Hooks {
@@ -149,7 +153,7 @@ fn the_loop_runs_its_hooks_in_order_and_stops_on_the_first_rule() {
         vec![2; 6],
         "the operator's action reached the drone"
     );
-    let first_two_steps: Vec<&str> = log.0.iter().take(9).map(|s| s.as_str()).collect();
+    let first_two_steps: Vec<&str> = log.0.iter().take(11).map(|s| s.as_str()).collect();
     assert_eq!(
         first_two_steps,
         [
@@ -157,11 +161,13 @@ fn the_loop_runs_its_hooks_in_order_and_stops_on_the_first_rule() {
             "wait 0",
             "drive 0",
             "record 1 [Some(2)]",
+            "settle 1",
             "evaluate 1 false",
             "drive 1",
             "wait 1",
             "drive 1",
             "record 2 [Some(2)]",
+            "settle 2",
         ]
     );
     let saves: Vec<&String> = log.0.iter().filter(|s| s.starts_with("save")).collect();
@@ -170,7 +176,8 @@ fn the_loop_runs_its_hooks_in_order_and_stops_on_the_first_rule() {
         ["save 2 false", "save 4 false"],
         "every 2 steps; step 6 stopped first"
     );
-    assert_eq!(log.0.last().map(|s| s.as_str()), Some("record 6 [Some(2)]"));
+    // The evaluator settles before the stop rules judge the step that ends the loop.
+    assert_eq!(log.0.last().map(|s| s.as_str()), Some("settle 6"));
 }
 
 #[test]

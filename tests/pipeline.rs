@@ -199,6 +199,80 @@ fn probing_chooses_weights_but_does_not_change_training() {
     );
 }
 
+/// Probes fly beside training, but lastK's threshold judges each episode end as if every
+/// probe had flown at its step: the run stops at the first episode end after the first probe
+/// that clears e2e's best probe where the return clears e2e's peak return too. Here the
+/// return is met first and the probe that clears the bar is still flying when it is needed.
+#[test]
+fn the_threshold_waits_for_a_probe_in_flight_and_stops_where_it_would_have() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = |steps: &str| {
+        let o: Vec<String> = [
+            "seed=8",
+            "camera.renderer=cpu",
+            "meta.steps=40",
+            "finetune.return_window=3",
+            "finetune.probe_every=20",
+            "finetune.e2e_steps=200",
+            steps,
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        Config::load("tiny", &o).unwrap()
+    };
+    let (meta, e2e, last4) = (
+        tmp.path().join("meta"),
+        tmp.path().join("e2e"),
+        tmp.path().join("last4"),
+    );
+    pipeline::train_meta(&cfg("finetune.steps=200"), &meta, false).unwrap();
+    let e2e_cfg = cfg("finetune.steps=200");
+    let e2e_state = pipeline::finetune(&e2e_cfg, &condo_args(&meta, &e2e, TrainType::E2e)).unwrap();
+    let args = FinetuneArgs {
+        threshold_from: Some(&e2e),
+        ..condo_args(&meta, &last4, TrainType::Last(4))
+    };
+    let s = pipeline::finetune(&cfg("finetune.steps=600"), &args).unwrap();
+    let dir = |p: &Path| RunDir {
+        path: p.to_path_buf(),
+    };
+    let returns = |p: &Path| -> Vec<(u64, f32)> {
+        let e = dir(p).episodes().unwrap();
+        e.iter().map(|e| (e.step, e.ret)).collect()
+    };
+    let e2e_returns: Vec<f32> = returns(&e2e).iter().map(|r| r.1).collect();
+    let bar_return = navrl::store::peak_moving_average(&e2e_returns, 3).unwrap();
+    let bar_probe = e2e_state.best.unwrap().msf_m;
+    let cleared = dir(&last4)
+        .probes()
+        .unwrap()
+        .into_iter()
+        .find(|p| p.msf_m >= bar_probe)
+        .expect("a probe clears the bar")
+        .step;
+    let mut seen = vec![];
+    let mut return_met = None;
+    let mut expected = None;
+    for (step, r) in returns(&last4) {
+        seen.push(r);
+        let met = seen.len() >= 3 && navrl::store::moving_average(&seen, 3).unwrap() >= bar_return;
+        if met {
+            return_met.get_or_insert(step);
+            if step > cleared && expected.is_none() {
+                expected = Some(step);
+            }
+        }
+    }
+    assert_eq!(s.stop_reason, navrl::store::RunStop::Threshold);
+    assert_eq!(Some(s.step), expected, "probe cleared at {cleared}");
+    assert!(
+        return_met < Some(cleared) && s.step < cleared + 20,
+        "the case where the probe in flight decides: return met at {return_met:?}, probe at {cleared}, stop at {}",
+        s.step
+    );
+}
+
 #[test]
 fn msf_starts_are_fixed_by_environment_and_seed() {
     let cfg = tiny(&[]);

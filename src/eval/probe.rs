@@ -3,6 +3,7 @@
 //! run. DQN's greedy policy swings from one thousand steps to the next, so the last step's
 //! weights are one draw from that swing, not what the run learnt at its best.
 
+use std::thread::JoinHandle;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -11,18 +12,32 @@ use super::msf::{fly_from, Policy};
 use super::starts::{confirm_starts_in, probe_starts_in};
 use crate::config::Config;
 use crate::env::{SimEnv, SimEnvBuilder};
-use crate::model::{self, AlexNetDuel, CheckpointHeader};
+use crate::model::{self, kernels_inline, AlexNetDuel, CheckpointHeader};
 use crate::sim::{DronePose, Library};
 use crate::store::{load_model, Confirmed, ProbeMark, RunDir, RunState};
 
 pub struct Probe {
     name: String,
-    env: SimEnv,
-    starts: Vec<DronePose>,
-    max_m: f32,
+    /// The probe's own drones and poses; `None` while a probe flies them on its thread.
+    flights: Option<Flights>,
+    pending: Option<Pending>,
     seed: u64,
+    max_m: f32,
     every: u64,
     last: Option<u64>,
+}
+
+/// What a probe flies: its environment (one drone per validation pose) and the poses.
+struct Flights {
+    env: SimEnv,
+    starts: Vec<DronePose>,
+}
+
+/// A probe flying on its own thread, with the weights it flies (as they were at its step).
+struct Pending {
+    model: AlexNetDuel,
+    header: CheckpointHeader,
+    thread: JoinHandle<(Flights, Result<f32>, f64)>,
 }
 
 impl Probe {
@@ -37,8 +52,8 @@ impl Probe {
         let starts = probe_starts_in(&mut env, cfg, name)?;
         Ok(Probe {
             name: name.to_string(),
-            env,
-            starts,
+            flights: Some(Flights { env, starts }),
+            pending: None,
             max_m: cfg.finetune.probe_max_m,
             seed: cfg.seed ^ 0x960B_E5EE_D000_0000,
             every,
@@ -51,17 +66,18 @@ impl Probe {
         self.last != Some(step) && (step.is_multiple_of(self.every) || finished)
     }
 
+    /// Whether a probe is flying and its result not yet taken in by [`settle`](Self::settle).
+    pub fn pending(&self) -> bool {
+        self.pending.is_some()
+    }
+
     /// Mean distance `model` flies from the validation poses (each flight capped), with the
     /// same action noise every time, so two weights are compared on the same draws.
     pub fn score(&mut self, cfg: &Config, model: &AlexNetDuel) -> Result<f32> {
-        fly(
-            &mut self.env,
-            cfg,
-            &self.starts,
-            model,
-            self.seed,
-            self.max_m,
-        )
+        let (seed, max_m) = (self.seed, self.max_m);
+        let f = (self.flights.as_mut())
+            .context("the probe's drones are still flying: settle the pending probe first")?;
+        fly(&mut f.env, cfg, &f.starts, model, seed, max_m)
     }
 
     /// The mean flight of `model` from the confirmation poses (as `confirm` flies them).
@@ -78,9 +94,7 @@ impl Probe {
         Ok((env, starts))
     }
 
-    /// Probes the weights at `header.step`; when they beat the best so far they are written to
-    /// the run's best weights, and the mark (with the state) at once, so the two always agree.
-    /// With `finetune.confirm_top`, the best few probes' weights are kept as candidates too.
+    /// Probes the weights at `header.step` here and now (see [`settle`](Self::settle)).
     pub fn check(
         &mut self,
         cfg: &Config,
@@ -89,24 +103,80 @@ impl Probe {
         header: &CheckpointHeader,
         state: &mut RunState,
     ) -> Result<ProbeMark> {
-        let t = Instant::now();
-        let mark = ProbeMark {
-            step: header.step,
-            msf_m: self.score(cfg, model)?,
-        };
+        self.launch(cfg, model, header)?;
+        self.settle(cfg, dir, state)?
+            .context("a probe just launched has a result")
+    }
+
+    /// Starts probing the weights at `header.step` on a thread of its own, with the kernels
+    /// inline there, while training goes on: the probe flies a copy of the weights as they are
+    /// now. A probe still pending is settled first by the caller.
+    pub fn launch(
+        &mut self,
+        cfg: &Config,
+        model: &AlexNetDuel,
+        header: &CheckpointHeader,
+    ) -> Result<()> {
+        if self.pending.is_some() {
+            bail!("a probe is already flying");
+        }
+        let mut f = self
+            .flights
+            .take()
+            .context("the probe's drones are flying")?;
+        let (cfg, flown, seed, max_m) = (cfg.clone(), model.clone(), self.seed, self.max_m);
+        let thread = std::thread::Builder::new()
+            .name("navrl-probe".into())
+            .spawn(move || {
+                let t = Instant::now();
+                let score =
+                    kernels_inline(|| fly(&mut f.env, &cfg, &f.starts, &flown, seed, max_m));
+                (f, score, t.elapsed().as_secs_f64())
+            })
+            .context("starting the probe's thread")?;
         self.last = Some(header.step);
+        self.pending = Some(Pending {
+            model: model.clone(),
+            header: header.clone(),
+            thread,
+        });
+        Ok(())
+    }
+
+    /// Waits for the pending probe, if any, and takes its result in: logged, and when it beats
+    /// the best so far its weights are written to the run's best weights, and the mark (with
+    /// the state) at once, so the two always agree. With `finetune.confirm_top`, the best few
+    /// probes' weights are kept as candidates too.
+    pub fn settle(
+        &mut self,
+        cfg: &Config,
+        dir: &RunDir,
+        state: &mut RunState,
+    ) -> Result<Option<ProbeMark>> {
+        let Some(p) = self.pending.take() else {
+            return Ok(None);
+        };
+        let (flights, score, seconds) = match p.thread.join() {
+            Ok(r) => r,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        self.flights = Some(flights);
+        let mark = ProbeMark {
+            step: p.header.step,
+            msf_m: score?,
+        };
         dir.log_probe(&mark)?;
-        state.probe_s += t.elapsed().as_secs_f64();
+        state.probe_s += seconds;
         let best = state.best.is_none_or(|b| mark.msf_m > b.msf_m);
         if best {
-            model::save(model, header, &dir.best_weights())?;
+            model::save(&p.model, &p.header, &dir.best_weights())?;
             state.best = Some(mark);
         }
-        let kept = keep_candidate(cfg, dir, model, header, mark, state)?;
+        let kept = keep_candidate(cfg, dir, &p.model, &p.header, mark, state)?;
         if best || kept {
             dir.save_state(state)?;
         }
-        Ok(mark)
+        Ok(Some(mark))
     }
 
     /// Flies the candidates again from `finetune.confirm_starts` other validation poses and

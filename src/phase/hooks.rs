@@ -61,6 +61,12 @@ pub trait Recorder<E, L> {
 pub trait Evaluator<L> {
     /// After a step, or with `finished` once the loop ended by its budget.
     fn evaluate(&mut self, trainer: &Trainer, ledger: &mut L, finished: bool) -> Result<()>;
+    /// After a step is recorded and before the stop rules judge it: an evaluator whose
+    /// judgement is still out (a probe flying beside training) takes it into the ledger
+    /// here when a stop rule is about to read it.
+    fn settle(&mut self, _trainer: &Trainer, _ledger: &mut L, _report: &StepReport) -> Result<()> {
+        Ok(())
+    }
 }
 
 /// Saves the weights every [`Checkpointer::every`] steps and at the end.
@@ -114,6 +120,9 @@ impl<E: Environment, L, S> PhaseLoop<'_, E, L, S> {
                 report: Some(&report),
             };
             self.recorder.record(trainer, env, ledger, round)?;
+            if let Some(e) = self.evaluator.as_deref_mut() {
+                e.settle(trainer, ledger, &report)?;
+            }
             for rule in self.stops.iter_mut() {
                 if let Some(s) = rule.after(trainer, env, ledger, &report) {
                     return Ok(s);

@@ -37,18 +37,36 @@ impl Threshold {
 
 /// The threshold as a stop rule: checked when an episode ends, once a full window of
 /// episodes is in.
+#[derive(Debug, Clone, Copy)]
 pub(super) struct ThresholdRule {
     pub threshold: Threshold,
     pub window: usize,
 }
 
+impl ThresholdRule {
+    /// The moving-average return to judge after `report`'s step: `None` unless an episode
+    /// has just ended and a full window of episodes is in.
+    pub(super) fn judged_return(&self, l: &RunLedger, report: &StepReport) -> Option<f32> {
+        let ma = moving_average(&l.returns, self.window)?;
+        (l.returns.len() >= self.window && !report.episodes.is_empty()).then_some(ma)
+    }
+
+    /// Whether this step's judgement reads the best probe: the return part of the bar is met
+    /// and the bar has a probe part. A probe still flying must land before it.
+    pub(super) fn reads_probe(&self, l: &RunLedger, report: &StepReport) -> bool {
+        self.threshold.probe_m.is_some()
+            && self
+                .judged_return(l, report)
+                .is_some_and(|ma| ma >= self.threshold.return_ma)
+    }
+}
+
 impl<E> StopRule<E, RunLedger, RunStop> for ThresholdRule {
     fn after(&mut self, _: &Trainer, _: &E, l: &RunLedger, report: &StepReport) -> Option<RunStop> {
-        let ma = moving_average(&l.returns, self.window)?;
-        (l.returns.len() >= self.window
-            && !report.episodes.is_empty()
-            && self.threshold.reached(ma, &l.state))
-        .then_some(RunStop::Threshold)
+        let ma = self.judged_return(l, report)?;
+        self.threshold
+            .reached(ma, &l.state)
+            .then_some(RunStop::Threshold)
     }
 }
 

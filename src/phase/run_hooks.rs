@@ -17,7 +17,7 @@ use crate::config::Config;
 use crate::env::SimEnv;
 use crate::eval::Probe;
 use crate::model::{self, NetSpec, TrainType};
-use crate::rl::Trainer;
+use crate::rl::{StepReport, Trainer};
 use crate::sim::Library;
 use crate::store::{header, moving_average, RunDir, RunStop, StepLine};
 
@@ -172,11 +172,38 @@ impl<E> Recorder<E, RunLedger> for RunRecorder<'_> {
     }
 }
 
-/// The probe as the phase's evaluator: due every `probe_every` steps and at the end.
+/// The probe as the phase's evaluator: due every `probe_every` steps and at the end. A due
+/// probe flies on its own thread while training goes on, and its result is taken in before
+/// anything reads it: the next probe, lastK's threshold when it is about to look at the best
+/// probe, the end of the phase. So a run stops, and picks its weights, exactly as if each
+/// probe had flown at its step with training waiting. A checkpoint does not wait: a run
+/// resumed from one whose probe had not landed flies it again as it starts.
 pub(super) struct ProbeEvaluator<'a> {
     pub probe: Probe,
     pub run: &'a RunParts<'a>,
     pub train_type: TrainType,
+    pub threshold: Option<ThresholdRule>,
+}
+
+impl ProbeEvaluator<'_> {
+    fn take_in(&mut self, l: &mut RunLedger) -> Result<()> {
+        if let Some(m) = self
+            .probe
+            .settle(self.run.cfg, self.run.dir, &mut l.state)?
+        {
+            tracing::debug!("probe at step {}: {:.1} m", m.step, m.msf_m);
+        }
+        Ok(())
+    }
+
+    /// Probes the weights at `t.step` here and now (the start of a run, its end).
+    fn probe_now(&mut self, t: &Trainer, l: &mut RunLedger) -> Result<()> {
+        self.take_in(l)?;
+        let run = self.run;
+        let h = header(run.cfg, run.spec, self.train_type, t.step);
+        self.probe.launch(run.cfg, t.learner.model(), &h)?;
+        self.take_in(l)
+    }
 }
 
 impl Evaluator<RunLedger> for ProbeEvaluator<'_> {
@@ -184,12 +211,20 @@ impl Evaluator<RunLedger> for ProbeEvaluator<'_> {
         if !self.probe.due(t.step, finished) {
             return Ok(());
         }
+        if finished {
+            return self.probe_now(t, l);
+        }
+        self.take_in(l)?;
         let run = self.run;
         let h = header(run.cfg, run.spec, self.train_type, t.step);
-        let m = self
-            .probe
-            .check(run.cfg, run.dir, t.learner.model(), &h, &mut l.state)?;
-        tracing::debug!("probe at step {}: {:.1} m", m.step, m.msf_m);
+        self.probe.launch(run.cfg, t.learner.model(), &h)
+    }
+
+    fn settle(&mut self, _: &Trainer, l: &mut RunLedger, report: &StepReport) -> Result<()> {
+        let reads = self.threshold.is_some_and(|r| r.reads_probe(l, report));
+        if reads && self.probe.pending() {
+            self.take_in(l)?;
+        }
         Ok(())
     }
 }
@@ -256,12 +291,17 @@ impl<'a> RunHooks<'a> {
         prior_train_s: f64,
     ) -> Result<Self> {
         let prefix = format!("{} {}", phase.kind, phase.train_type);
+        let threshold_rule = phase.threshold.map(|threshold| ThresholdRule {
+            threshold,
+            window: phase.return_window,
+        });
         let probe = match phase.probe_every {
             0 => None,
             every => Some(ProbeEvaluator {
                 probe: Probe::new(run.cfg, run.lib, run.names, every)?,
                 run,
                 train_type: phase.train_type,
+                threshold: threshold_rule,
             }),
         };
         Ok(RunHooks {
@@ -293,18 +333,20 @@ impl<'a> RunHooks<'a> {
             ctrl_c: CtrlC {
                 stop: RunStop::Interrupted,
             },
-            threshold: phase.threshold.map(|threshold| ThresholdRule {
-                threshold,
-                window: phase.return_window,
-            }),
+            threshold: threshold_rule,
         })
     }
 
-    /// Before the first step: a run not yet probed is probed as it starts.
+    /// Before the first step: a run not yet probed is probed as it starts, and so is a run
+    /// resumed at a due step whose probe had not landed when it stopped.
     pub fn start(&mut self, t: &Trainer, l: &mut RunLedger) -> Result<()> {
-        if l.state.best.is_none() {
-            if let Some(p) = &mut self.probe {
-                p.evaluate(t, l, false)?;
+        if let Some(p) = &mut self.probe {
+            let owed = || -> Result<bool> {
+                let logged = self.run.dir.probes()?.iter().any(|m| m.step == t.step);
+                Ok(p.probe.due(t.step, false) && !logged)
+            };
+            if l.state.best.is_none() || owed()? {
+                p.probe_now(t, l)?;
             }
         }
         l.state.stop_reason = RunStop::Budget;
@@ -335,6 +377,9 @@ impl<'a> RunHooks<'a> {
         self.recorder.bar.finish_and_clear();
         l.state.stop_reason = stop;
         let done = stop != RunStop::Interrupted;
+        if let Some(p) = &mut self.probe {
+            p.take_in(l)?;
+        }
         if done {
             if let Some(p) = &mut self.probe {
                 p.evaluate(t, l, true)?;

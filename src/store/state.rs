@@ -21,7 +21,8 @@ pub struct RunState {
     /// The best probe so far, whose weights are in `best.safetensors` (runs that probe).
     #[serde(default)]
     pub best: Option<ProbeMark>,
-    /// Seconds of `train_s` spent flying probes.
+    /// Seconds spent flying probes (on the probe's own thread, beside training: not a part
+    /// of `train_s` the training waited for).
     #[serde(default)]
     pub probe_s: f64,
     /// The best `finetune.confirm_top` probes, best first; their weights wait in

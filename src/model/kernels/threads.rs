@@ -78,9 +78,10 @@ pub fn for_each<I: Send>(items: Vec<I>, work: usize, f: impl Fn(I) + Sync + Send
 
 /// `f` of every item, in item order: one item per thread with the kernels inline when the
 /// threads are no more than the items, else the kernels spread each item over the cores.
+/// Inside [`inline`], one item after the other on the calling thread.
 pub fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -> Vec<R> {
     let threads = threads();
-    if threads < 2 {
+    if threads < 2 || INLINE.get() {
         return items.into_iter().map(f).collect();
     }
     let one_each = threads <= items.len();
