@@ -12,6 +12,8 @@ use navrl::rl::{Batch, FrameId, Learner, Replay, ReplayConfig, Transition};
 use rand::SeedableRng;
 
 fn bench_train_step(c: &mut Criterion) {
+    // As the navrl binary runs.
+    navrl::model::keep_large_blocks();
     let mut presets = vec!["cpu"];
     if std::env::var_os("NAVRL_BENCH_PAPER").is_some() {
         presets.push("paper");

@@ -27,6 +27,7 @@ fn sync<const D: usize>(t: &Tensor<D>) {
 }
 
 fn main() -> anyhow::Result<()> {
+    navrl::model::keep_large_blocks();
     let preset = std::env::args().nth(1).unwrap_or_else(|| "cpu".into());
     let overrides: Vec<String> = std::env::args().skip(2).collect();
     let cfg = Config::load(&preset, &overrides)?;

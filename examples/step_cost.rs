@@ -8,6 +8,7 @@ use navrl::model::{device_of, AlexNetDuel, TrainType};
 use navrl::rl::{Batch, Learner};
 
 fn main() -> anyhow::Result<()> {
+    navrl::model::keep_large_blocks();
     let preset = std::env::args().nth(1).unwrap_or_else(|| "cpu".into());
     let overrides: Vec<String> = std::env::args().skip(2).collect();
     let cfg = Config::load(&preset, &overrides)?;

@@ -29,6 +29,7 @@ fn dispatch(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    navrl::model::keep_large_blocks();
     // Mesa's Vulkan loader complains on every device open when this is unset (headless).
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());

@@ -6,6 +6,7 @@ mod conv;
 #[cfg(feature = "flex")]
 mod flex;
 mod gemm;
+mod heap;
 mod layout;
 mod linear;
 mod pool;
@@ -17,6 +18,7 @@ use burn::nn::{Linear, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
+pub use heap::keep_large_blocks;
 pub use threads::{
     for_each as par_for_each, in_parallel, inline as kernels_inline, set_threads, threads,
 };
