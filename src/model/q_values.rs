@@ -15,7 +15,7 @@ use super::net::AlexNetDuel;
 /// Fewest frames a share is worth: below it a thread's start costs more than the share.
 const MIN_SHARE: usize = 8;
 
-/// Q-values of `frames` (`width` x `height` RGB), row by row: [frames][actions].
+/// Q-values of `frames` (`width` x `height` RGB), row by row: `[frames][actions]`.
 pub fn q_values(
     model: &AlexNetDuel,
     frames: &[&[u8]],
