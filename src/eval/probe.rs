@@ -94,20 +94,6 @@ impl Probe {
         Ok((env, starts))
     }
 
-    /// Probes the weights at `header.step` here and now (see [`settle`](Self::settle)).
-    pub fn check(
-        &mut self,
-        cfg: &Config,
-        dir: &RunDir,
-        model: &AlexNetDuel,
-        header: &CheckpointHeader,
-        state: &mut RunState,
-    ) -> Result<ProbeMark> {
-        self.launch(cfg, model, header)?;
-        self.settle(cfg, dir, state)?
-            .context("a probe just launched has a result")
-    }
-
     /// Starts probing the weights at `header.step` on a thread of its own, with the kernels
     /// inline there, while training goes on: the probe flies a copy of the weights as they are
     /// now. A probe still pending is settled first by the caller.
