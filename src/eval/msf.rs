@@ -92,7 +92,6 @@ pub fn fly_from(
         }
         // Only drones still flying are stepped (and ask the network): a landed drone's
         // result is in, and no drone's step depends on another's.
-        let flying: Vec<usize> = (0..k).filter(|&i| !done[i]).collect();
         let mut actions: Vec<Option<usize>> = vec![None; k];
         match policy {
             // One draw per drone, landed or not, so each drone's draws are those of its start.
@@ -103,6 +102,7 @@ pub fn fly_from(
                 }
             }
             Policy::Greedy(model) => {
+                let flying: Vec<usize> = (0..k).filter(|&i| !done[i]).collect();
                 let frames: Vec<&[u8]> = flying.iter().map(|&i| env.observation(i)).collect();
                 let q = q_values(model, &frames, w as usize, h as usize, &device)?;
                 for (j, &i) in flying.iter().enumerate() {

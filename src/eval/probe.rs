@@ -33,11 +33,14 @@ struct Flights {
     starts: Vec<DronePose>,
 }
 
-/// A probe flying on its own thread, with the weights it flies (as they were at its step).
+/// What a probe's thread hands back: its flights, the weights it flew, their score and the
+/// seconds it took.
+type Landed = (Flights, AlexNetDuel, Result<f32>, f64);
+
+/// A probe flying on its own thread the weights as they were at `header.step`.
 struct Pending {
-    model: AlexNetDuel,
     header: CheckpointHeader,
-    thread: JoinHandle<(Flights, Result<f32>, f64)>,
+    thread: JoinHandle<Landed>,
 }
 
 impl Probe {
@@ -110,19 +113,18 @@ impl Probe {
             .flights
             .take()
             .context("the probe's drones are flying")?;
-        let (cfg, flown, seed, max_m) = (cfg.clone(), model.clone(), self.seed, self.max_m);
+        let (cfg, model, seed, max_m) = (cfg.clone(), model.clone(), self.seed, self.max_m);
         let thread = std::thread::Builder::new()
             .name("navrl-probe".into())
             .spawn(move || {
                 let t = Instant::now();
                 let score =
-                    kernels_inline(|| fly(&mut f.env, &cfg, &f.starts, &flown, seed, max_m));
-                (f, score, t.elapsed().as_secs_f64())
+                    kernels_inline(|| fly(&mut f.env, &cfg, &f.starts, &model, seed, max_m));
+                (f, model, score, t.elapsed().as_secs_f64())
             })
             .context("starting the probe's thread")?;
         self.last = Some(header.step);
         self.pending = Some(Pending {
-            model: model.clone(),
             header: header.clone(),
             thread,
         });
@@ -142,7 +144,7 @@ impl Probe {
         let Some(p) = self.pending.take() else {
             return Ok(None);
         };
-        let (flights, score, seconds) = match p.thread.join() {
+        let (flights, flown, score, seconds) = match p.thread.join() {
             Ok(r) => r,
             Err(panic) => std::panic::resume_unwind(panic),
         };
@@ -155,10 +157,10 @@ impl Probe {
         state.probe_s += seconds;
         let best = state.best.is_none_or(|b| mark.msf_m > b.msf_m);
         if best {
-            model::save(&p.model, &p.header, &dir.best_weights())?;
+            model::save(&flown, &p.header, &dir.best_weights())?;
             state.best = Some(mark);
         }
-        let kept = keep_candidate(cfg, dir, &p.model, &p.header, mark, state)?;
+        let kept = keep_candidate(cfg, dir, &flown, &p.header, mark, state)?;
         if best || kept {
             dir.save_state(state)?;
         }

@@ -51,11 +51,8 @@ fn q_values_in(
             .try_into_vec::<f32>()
             .map_err(|e| anyhow!("reading Q-values: {e:?}"))
     };
-    let parts = match parts.as_slice() {
-        [whole] => vec![one(whole)],
-        _ => in_parallel(parts, one),
-    };
-    Ok(parts.into_iter().collect::<Result<Vec<_>>>()?.concat())
+    let q = in_parallel(parts, one);
+    Ok(q.into_iter().collect::<Result<Vec<_>>>()?.concat())
 }
 
 #[cfg(test)]

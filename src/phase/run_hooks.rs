@@ -196,12 +196,17 @@ impl ProbeEvaluator<'_> {
         Ok(())
     }
 
-    /// Probes the weights at `t.step` here and now (the start of a run, its end).
-    fn probe_now(&mut self, t: &Trainer, l: &mut RunLedger) -> Result<()> {
+    /// Takes in the probe in flight, if any, and launches one on the weights at `t.step`.
+    fn launch_at(&mut self, t: &Trainer, l: &mut RunLedger) -> Result<()> {
         self.take_in(l)?;
         let run = self.run;
         let h = header(run.cfg, run.spec, self.train_type, t.step);
-        self.probe.launch(run.cfg, t.learner.model(), &h)?;
+        self.probe.launch(run.cfg, t.learner.model(), &h)
+    }
+
+    /// Probes the weights at `t.step` here and now (the start of a run, its end).
+    fn probe_now(&mut self, t: &Trainer, l: &mut RunLedger) -> Result<()> {
+        self.launch_at(t, l)?;
         self.take_in(l)
     }
 }
@@ -211,13 +216,10 @@ impl Evaluator<RunLedger> for ProbeEvaluator<'_> {
         if !self.probe.due(t.step, finished) {
             return Ok(());
         }
-        if finished {
-            return self.probe_now(t, l);
+        match finished {
+            true => self.probe_now(t, l),
+            false => self.launch_at(t, l),
         }
-        self.take_in(l)?;
-        let run = self.run;
-        let h = header(run.cfg, run.spec, self.train_type, t.step);
-        self.probe.launch(run.cfg, t.learner.model(), &h)
     }
 
     fn settle(&mut self, _: &Trainer, l: &mut RunLedger, report: &StepReport) -> Result<()> {
@@ -342,8 +344,8 @@ impl<'a> RunHooks<'a> {
     pub fn start(&mut self, t: &Trainer, l: &mut RunLedger) -> Result<()> {
         if let Some(p) = &mut self.probe {
             let owed = || -> Result<bool> {
-                let logged = self.run.dir.probes()?.iter().any(|m| m.step == t.step);
-                Ok(p.probe.due(t.step, false) && !logged)
+                Ok(p.probe.due(t.step, false)
+                    && !self.run.dir.probes()?.iter().any(|m| m.step == t.step))
             };
             if l.state.best.is_none() || owed()? {
                 p.probe_now(t, l)?;
@@ -379,9 +381,7 @@ impl<'a> RunHooks<'a> {
         let done = stop != RunStop::Interrupted;
         if let Some(p) = &mut self.probe {
             p.take_in(l)?;
-        }
-        if done {
-            if let Some(p) = &mut self.probe {
+            if done {
                 p.evaluate(t, l, true)?;
                 p.probe
                     .confirm(self.run.cfg, self.run.lib, self.run.dir, &mut l.state)?;

@@ -4,7 +4,7 @@
 //! backend dispatch, which carries tensors, not configuration.
 
 use std::cell::{Cell, RefCell};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use rayon::prelude::*;
 
@@ -20,8 +20,11 @@ pub fn set_threads(n: usize) {
 
 /// The threads the kernels use now.
 pub fn threads() -> usize {
+    // Asked once: the standard library reads the affinity mask and the cgroup's quota files
+    // each time, and acting asks on every step.
+    static CORES: OnceLock<usize> = OnceLock::new();
     match THREADS.load(std::sync::atomic::Ordering::Relaxed) {
-        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        0 => *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
         n => n,
     }
 }
