@@ -17,7 +17,10 @@ if ! command -v slurmctld >/dev/null || ! command -v slurmd >/dev/null || ! comm
   $SUDO apt-get install -y -qq slurmctld slurmd slurm-client munge >/dev/null
 fi
 
-cargo build --locked --quiet
+# The binary `cargo test` builds (and links to target/debug/navrl again when fresh): a plain
+# `cargo build` resolves the dependencies' features without the dev-dependencies and so
+# compiles burn, wgpu and parry a second time.
+cargo test --locked --quiet --no-run
 NAVRL="$PWD/target/debug/navrl"
 WORK=$(mktemp -d /tmp/navrl-slurm.XXXXXX)
 HOST=$(hostname -s)
