@@ -18,7 +18,7 @@ pub use device::{device_for, device_of};
 pub use input::{frames_to_tensor, standardize_into};
 pub use kernels::{
     conv2d_relu, in_parallel, keep_large_blocks, kernels_inline, linear, max_pool2d, on_flex,
-    par_for_each, set_threads as set_kernel_threads, threads as kernel_threads,
+    par_for_each, set_threads as set_kernel_threads, threads as kernel_threads, Board,
 };
 pub use net::{seeded_linear, AlexNetDuel};
 pub use q_values::q_values;

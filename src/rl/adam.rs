@@ -31,6 +31,60 @@ fn flush(x: f32, tiny: f32) -> f32 {
     }
 }
 
+/// One step's constants of the update.
+struct Moments {
+    b1: f32,
+    b2: f32,
+    factor: f32,
+    eps: f32,
+    lr: f32,
+}
+
+impl Moments {
+    /// The update of one chunk, in the widest vectors the CPU has: the loop is bound by its
+    /// square root and division, which AVX-512 does 16 lanes at a time against SSE's 4. The
+    /// same operations in the same order (no fused multiply-add), so the same floats.
+    fn update(&self, p: &mut [f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU was just checked to have AVX-512F.
+                return unsafe { self.update_avx512(p, m1, m2, g) };
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU was just checked to have AVX2.
+                return unsafe { self.update_avx2(p, m1, m2, g) };
+            }
+        }
+        self.update_with(p, m1, m2, g)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    fn update_avx512(&self, p: &mut [f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
+        self.update_with(p, m1, m2, g)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn update_avx2(&self, p: &mut [f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
+        self.update_with(p, m1, m2, g)
+    }
+
+    #[inline(always)]
+    fn update_with(&self, p: &mut [f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
+        let n = p.len();
+        let (m1, m2, g) = (&mut m1[..n], &mut m2[..n], &g[..n]);
+        let (b1, b2) = (self.b1, self.b2);
+        for i in 0..n {
+            let gi = flush(g[i], TINY_GRAD);
+            m1[i] = flush(m1[i], TINY_MOMENT) * b1 + gi * (1.0 - b1);
+            m2[i] = flush(m2[i], TINY_MOMENT) * b2 + gi * gi * (1.0 - b2);
+            p[i] -= (m1[i] * self.factor) / (m2[i].sqrt() + self.eps) * self.lr;
+        }
+    }
+}
+
 #[derive(Clone)]
 pub struct FusedAdam {
     beta_1: f32,
@@ -91,20 +145,20 @@ impl Optimizer for FusedAdam {
         let factor = bc2 / (1.0 - b1.powi(time as i32));
         let eps = self.epsilon * bc2;
         let lr = lr as f32;
+        let c = Moments {
+            b1,
+            b2,
+            factor,
+            eps,
+            lr,
+        };
         let work: Vec<_> = p
             .chunks_mut(CHUNK)
             .zip(m1.chunks_mut(CHUNK))
             .zip(m2.chunks_mut(CHUNK))
             .zip(g.chunks(CHUNK))
             .collect();
-        par_for_each(work, 8 * n, |(((p, m1), m2), g)| {
-            for (((p, m1), m2), &g) in p.iter_mut().zip(m1).zip(m2).zip(g) {
-                let g = flush(g, TINY_GRAD);
-                *m1 = flush(*m1, TINY_MOMENT) * b1 + g * (1.0 - b1);
-                *m2 = flush(*m2, TINY_MOMENT) * b2 + g * g * (1.0 - b2);
-                *p -= (*m1 * factor) / (m2.sqrt() + eps) * lr;
-            }
-        });
+        par_for_each(work, 8 * n, |(((p, m1), m2), g)| c.update(p, m1, m2, g));
         let tensor =
             |v: Vec<f32>| Tensor::<D>::from_data(TensorData::new(v, shape.clone()), &device);
         let state = AdamState::new(AdaptiveMomentumState::new(time, tensor(m1), tensor(m2)));

@@ -10,6 +10,8 @@
 //! acting keeps the weights from before it until it is finished, at a point the caller
 //! chooses, so a run stays the same for a seed however the threads are scheduled.
 
+use std::sync::Arc;
+
 use anyhow::{bail, Result};
 use burn::prelude::*;
 
@@ -18,14 +20,15 @@ use super::aux_depth::AuxDepth;
 use super::learner_thread::LearnerThread;
 use super::replay::Batch;
 pub use super::step::TrainStats;
-use super::step::{to_vec, StepContext, Trainable};
+use super::step::{to_vec, ShareBoard, StepContext, Trainable};
 use crate::model::{frames_to_tensor, q_values, AlexNetDuel, NetSpec, TrainType};
 use crate::rl::RlConfig;
 
 /// Where the trainable state is: here, or with a step on the learner's thread.
 enum Slot {
     Ready(Box<Trainable>),
-    InFlight,
+    /// With the step's shares, which the acting thread takes too when it comes to wait.
+    InFlight(Option<Arc<ShareBoard>>),
     /// A step's thread panicked and took the state with it.
     Lost,
 }
@@ -36,7 +39,7 @@ impl Slot {
     fn ready(&mut self) -> Result<&mut Trainable> {
         match self {
             Slot::Ready(t) => Ok(t),
-            Slot::InFlight => bail!("a training step is in flight: finish it first"),
+            Slot::InFlight(_) => bail!("a training step is in flight: finish it first"),
             Slot::Lost => bail!("a training step failed and lost the learner's state"),
         }
     }
@@ -201,7 +204,7 @@ impl Learner {
     /// Starts a gradient step on `batch` on the learner's thread (started with the first).
     /// Acting keeps the current weights until [`finish_train`](Self::finish_train).
     pub fn start_train(&mut self, batch: Batch) -> Result<()> {
-        if matches!(self.slot, Slot::InFlight) {
+        if self.in_flight() {
             bail!("a training step is already in flight");
         }
         let thread = match &self.thread {
@@ -211,19 +214,23 @@ impl Learner {
         let Slot::Ready(t) = std::mem::replace(&mut self.slot, Slot::Lost) else {
             bail!("a training step failed and lost the learner's state");
         };
+        let board = self.ctx.board(&t, &batch).map(Arc::new);
         // On an error the state went down with the thread: the slot stays Lost.
-        thread.start(self.ctx.clone(), t, batch)?;
-        self.slot = Slot::InFlight;
+        thread.start((self.ctx.clone(), t, batch, board.clone()))?;
+        self.slot = Slot::InFlight(board);
         Ok(())
     }
 
-    /// Waits for the step in flight, if any, and takes its weights; returns its report and
-    /// the batch it trained on (for the priorities).
+    /// Finishes the step in flight, if any, and takes its weights; returns its report and
+    /// the batch it trained on (for the priorities). This thread takes the step's shares
+    /// that no thread has begun, and then waits for the rest.
     pub fn finish_train(&mut self) -> Result<Option<(TrainStats, Batch)>> {
-        if !matches!(self.slot, Slot::InFlight) {
+        if !self.in_flight() {
             return Ok(None);
         }
-        self.slot = Slot::Lost;
+        if let Slot::InFlight(Some(b)) = std::mem::replace(&mut self.slot, Slot::Lost) {
+            b.help();
+        }
         let thread = self
             .thread
             .as_ref()
@@ -237,7 +244,7 @@ impl Learner {
 
     /// Whether a step is running on its thread.
     pub fn in_flight(&self) -> bool {
-        matches!(self.slot, Slot::InFlight)
+        matches!(self.slot, Slot::InFlight(_))
     }
 
     /// A replay-like batch of `n` random frames (and their trunk features when caching), for
@@ -344,5 +351,40 @@ mod tests {
                 .fold(0.0f32, f32::max);
             assert!(worst < 1e-5, "weights differ by {worst}");
         }
+    }
+
+    /// In the background the step's shares are taken by the learner's thread and by the
+    /// thread that comes to finish it; the step is the same, bit for bit, as one here.
+    #[test]
+    fn a_step_whose_shares_the_waiting_thread_takes_is_the_step_here() {
+        let cfg = crate::config::Config::load("tiny", &[]).unwrap();
+        let spec = cfg.net_spec().unwrap();
+        let dev = device_for(Backend::Flex).unwrap();
+        let new = || {
+            Learner::new(
+                AlexNetDuel::init(&spec, 5, &dev),
+                spec.clone(),
+                TrainType::E2e,
+                &cfg.rl,
+                &dev,
+            )
+            .unwrap()
+        };
+        let (mut here, mut behind) = (new(), new());
+        let batch = here.synthetic_batch(24, 6).unwrap();
+        assert!(here.ctx.shares(batch.len()) > 1, "a step of several shares");
+        for _ in 0..3 {
+            let a = here.train_step(&batch).unwrap();
+            behind.start_train(batch.clone()).unwrap();
+            assert!(behind.in_flight());
+            let (b, _) = behind
+                .finish_train()
+                .unwrap()
+                .expect("a step was in flight");
+            assert_eq!(a.loss.to_bits(), b.loss.to_bits());
+            assert_eq!(a.td_abs, b.td_abs);
+        }
+        assert_eq!(weights(here.model()), weights(behind.model()));
+        assert_eq!(behind.updates, 3);
     }
 }

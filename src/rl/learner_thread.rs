@@ -5,14 +5,16 @@
 //! overlap won.
 
 use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use anyhow::{anyhow, Result};
 
 use super::replay::Batch;
-use super::step::{StepContext, TrainStats, Trainable};
+use super::step::{ShareBoard, StepContext, TrainStats, Trainable};
 
-type Job = (StepContext, Box<Trainable>, Batch);
+/// A step to run: its context, state and batch, and its shares' board when it has one.
+pub type Job = (StepContext, Box<Trainable>, Batch, Option<Arc<ShareBoard>>);
 pub type Done = (Box<Trainable>, Batch, Result<TrainStats>);
 
 pub struct LearnerThread {
@@ -29,8 +31,8 @@ impl LearnerThread {
             .name("navrl-learner".into())
             .spawn(move || {
                 // Ends when the learner drops its sender.
-                while let Ok((ctx, mut t, batch)) = inbox.recv() {
-                    let stats = ctx.train(&mut t, &batch);
+                while let Ok((ctx, mut t, batch, board)) = inbox.recv() {
+                    let stats = ctx.train_on(&mut t, &batch, board.as_deref());
                     if outbox.send((t, batch, stats)).is_err() {
                         return;
                     }
@@ -45,10 +47,10 @@ impl LearnerThread {
     }
 
     /// Hands a step to the thread.
-    pub fn start(&self, ctx: StepContext, t: Box<Trainable>, batch: Batch) -> Result<()> {
+    pub fn start(&self, job: Job) -> Result<()> {
         self.jobs
             .as_ref()
-            .and_then(|j| j.send((ctx, t, batch)).ok())
+            .and_then(|j| j.send(job).ok())
             .ok_or_else(|| anyhow!("the training thread has stopped"))
     }
 

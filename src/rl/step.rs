@@ -12,7 +12,7 @@ use burn::nn::Linear;
 
 use super::aux_depth::{AuxDepth, AuxLoss};
 use super::replay::Batch;
-use crate::model::{frames_to_tensor, in_parallel, AlexNetDuel, NetSpec};
+use crate::model::{frames_to_tensor, in_parallel, AlexNetDuel, Board, NetSpec};
 use crate::rl::{argmax, Reduction, RlConfig};
 
 /// What one training step reports.
@@ -128,7 +128,7 @@ impl StepContext {
     /// at the paper preset's the two are even (2.56-2.97 s against 2.72-2.83 s). A cached
     /// head is too small to share. The count depends on the batch alone, so a seed fixes the
     /// step whatever the number of threads.
-    fn shares(&self, n: usize) -> usize {
+    pub(super) fn shares(&self, n: usize) -> usize {
         if self.cut.is_none() && n >= 2 * MIN_SHARE {
             2
         } else {
@@ -145,28 +145,60 @@ impl StepContext {
 
     /// [`train`](Self::train) with the batch cut into `k` shares.
     pub fn train_in(&self, t: &mut Trainable, batch: &Batch, k: usize) -> Result<TrainStats> {
+        let shares = if k == 1 {
+            let aux = t.aux.as_ref().map(|a| (a.spec(), a.head()));
+            vec![self.share(&t.online, aux, batch, batch.len())]
+        } else {
+            in_parallel(self.share_items(t, batch, k), |one| one())
+        };
+        self.apply(t, shares)
+    }
+
+    /// The step's shares on a board any thread may take them from (the learner's thread,
+    /// and the acting thread once it waits for the step); None when the step is one share.
+    pub fn board(&self, t: &Trainable, batch: &Batch) -> Option<ShareBoard> {
+        let k = self.shares(batch.len());
+        (k > 1).then(|| Board::new(self.share_items(t, batch, k)))
+    }
+
+    /// [`train`](Self::train) with the shares of `board` (from [`board`](Self::board) on
+    /// the same state and batch), when there is one.
+    pub fn train_on(
+        &self,
+        t: &mut Trainable,
+        batch: &Batch,
+        board: Option<&ShareBoard>,
+    ) -> Result<TrainStats> {
+        match board {
+            Some(b) => self.apply(t, b.finish()),
+            None => self.train(t, batch),
+        }
+    }
+
+    /// A step's `k` shares as work that owns what it reads, each with its own copy of the
+    /// trained networks' graph.
+    fn share_items(&self, t: &Trainable, batch: &Batch, k: usize) -> Vec<ShareItem> {
         let n = batch.len();
         let aux = t.aux.as_ref().map(|a| a.spec());
-        let shares = if k == 1 {
-            let head = t.aux.as_ref().map(|a| a.head());
-            vec![self.share(&t.online, aux.zip(head), batch, n)]
-        } else {
-            let work: Vec<_> = (0..k)
-                .map(|i| {
-                    let part = batch.rows(i * n / k..(i + 1) * n / k);
-                    let online = t.online.clone().fork(&self.ad);
-                    let head = t.aux.as_ref().map(|a| a.fork(&self.ad));
-                    (part, online, head)
-                })
-                .collect();
-            let one = |(part, online, head): (Batch, AlexNetDuel, Option<Linear>)| {
-                self.share(&online, aux.zip(head.as_ref()), &part, n)
-            };
-            in_parallel(work, one)
-        };
+        (0..k)
+            .map(|i| {
+                let part = batch.rows(i * n / k..(i + 1) * n / k);
+                let online = t.online.clone().fork(&self.ad);
+                let head = t.aux.as_ref().map(|a| a.fork(&self.ad));
+                let ctx = self.clone();
+                Box::new(move || ctx.share(&online, aux.zip(head.as_ref()), &part, n)) as ShareItem
+            })
+            .collect()
+    }
+
+    /// The shares' losses and gradients, summed in share order, applied to `t`.
+    fn apply(&self, t: &mut Trainable, shares: Vec<Result<Share>>) -> Result<TrainStats> {
         let mut shares = shares.into_iter().collect::<Result<Vec<_>>>()?;
         let loss = shares.iter().map(|s| s.loss).sum();
-        let aux_loss = aux.map(|_| shares.iter().filter_map(|s| s.aux_loss).sum());
+        let aux_loss = t
+            .aux
+            .as_ref()
+            .map(|_| shares.iter().filter_map(|s| s.aux_loss).sum());
         let td_abs = shares
             .iter()
             .flat_map(|s| s.td_abs.iter().copied())
@@ -249,11 +281,17 @@ impl StepContext {
     }
 }
 
+/// One share's work, ready for whichever thread takes it.
+type ShareItem = Box<dyn FnOnce() -> Result<Share> + Send>;
+
+/// A step's shares, for the learner's thread and whoever waits for it.
+pub(super) type ShareBoard = Board<Result<Share>>;
+
 /// Fewest rows worth a share of their own.
 const MIN_SHARE: usize = 8;
 
 /// What one share of a batch contributes to a step.
-struct Share {
+pub(super) struct Share {
     online: GradientsParams,
     aux: Option<GradientsParams>,
     loss: f32,

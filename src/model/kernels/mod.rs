@@ -2,6 +2,7 @@
 //! backend: im2row + gemm, a pool that keeps its argmax, blocked gemms, spread over the
 //! cores, behind a burn backend extension with their own backward passes. Other backends (libtorch, CUDA) keep burn's ops.
 
+mod board;
 mod conv;
 #[cfg(feature = "flex")]
 mod flex;
@@ -18,6 +19,7 @@ use burn::nn::{Linear, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 
+pub use board::Board;
 pub use heap::keep_large_blocks;
 pub use threads::{
     for_each as par_for_each, in_parallel, inline as kernels_inline, set_threads, threads,
