@@ -4,7 +4,6 @@
 //! block, so results do not depend on the thread count.
 
 use super::gemm::{matmul, Mat};
-use super::layout::transpose;
 use super::threads::for_each;
 
 /// Rows of a block: about an eighth of the dimension, at least 64.
@@ -14,17 +13,10 @@ fn block(dim: usize) -> usize {
 
 /// y [m][n] = x [m][k] · w [k][n] + b [n].
 pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
-    // yᵀ by blocks of its rows (columns of W), then one small transpose.
-    let mut yt = vec![0.0; n * m];
-    let bn = block(n);
-    let work: Vec<_> = yt.chunks_mut(bn * m).enumerate().collect();
-    for_each(work, m * k * n, |(j, dst)| {
-        let (j0, rows) = (j * bn, dst.len() / m);
-        let lhs = Mat::strided(&w[j0..], k, rows, n).t();
-        matmul(dst, lhs, Mat::rows(x, m, k).t());
+    let mut y = by_column_blocks(m, n, m * k * n, |j0, dst| {
+        let cols = dst.len() / m;
+        matmul(dst, Mat::rows(x, m, k), Mat::strided(&w[j0..], k, cols, n));
     });
-    let mut y = vec![0.0; m * n];
-    transpose(&yt, n, m, &mut y);
     for row in y.chunks_mut(n) {
         for (v, b) in row.iter_mut().zip(b) {
             *v += b;
@@ -35,20 +27,39 @@ pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) ->
 
 /// dx [m][k] = dy [m][n] · wᵀ.
 pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
-    let mut dxt = vec![0.0; k * m];
-    let bk = block(k);
-    let work: Vec<_> = dxt.chunks_mut(bk * m).enumerate().collect();
-    for_each(work, m * k * n, |(i, dst)| {
-        let (r0, rows) = (i * bk, dst.len() / m);
+    by_column_blocks(m, k, m * k * n, |r0, dst| {
+        let cols = dst.len() / m;
         matmul(
             dst,
-            Mat::rows(&w[r0 * n..], rows, n),
-            Mat::rows(dy, m, n).t(),
+            Mat::rows(dy, m, n),
+            Mat::rows(&w[r0 * n..], cols, n).t(),
         );
-    });
-    let mut dx = vec![0.0; m * k];
-    transpose(&dxt, k, m, &mut dx);
-    dx
+    })
+}
+
+/// An [m][n] product computed by blocks of its columns, `block(j0, dst)` writing columns
+/// `j0..` of every row into `dst` ([m][cols], row-major), then laid into place. Each block
+/// is an [m][cols] gemm, which gemm turns into cols x m with the long dimension in its
+/// microkernel's rows: with the batch's rows there instead (m = 16 for a training share, 2
+/// when acting) it fell back to its narrowest kernel, 16 rows wide.
+fn by_column_blocks(
+    m: usize,
+    n: usize,
+    work: usize,
+    block_fn: impl Fn(usize, &mut [f32]) + Sync + Send,
+) -> Vec<f32> {
+    let mut blocks = vec![0.0; m * n];
+    let bn = block(n);
+    let parts: Vec<_> = blocks.chunks_mut(bn * m).enumerate().collect();
+    for_each(parts, work, |(j, dst)| block_fn(j * bn, dst));
+    let mut out = vec![0.0; m * n];
+    for (j, part) in blocks.chunks(bn * m).enumerate() {
+        let cols = part.len() / m;
+        for (r, src) in part.chunks(cols).enumerate() {
+            out[r * n + j * bn..][..cols].copy_from_slice(src);
+        }
+    }
+    out
 }
 
 /// dw [k][n] = xᵀ · dy and db [n] = the column sums of dy.
