@@ -216,9 +216,10 @@ impl Evaluator<RunLedger> for ProbeEvaluator<'_> {
         if !self.probe.due(t.step, finished) {
             return Ok(());
         }
-        match finished {
-            true => self.probe_now(t, l),
-            false => self.launch_at(t, l),
+        if finished {
+            self.probe_now(t, l)
+        } else {
+            self.launch_at(t, l)
         }
     }
 

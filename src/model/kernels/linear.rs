@@ -37,7 +37,7 @@ pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f3
     })
 }
 
-/// An [m][n] product computed by blocks of its columns, `block(j0, dst)` writing columns
+/// An [m][n] product computed by blocks of its columns, `block_fn(j0, dst)` writing columns
 /// `j0..` of every row into `dst` ([m][cols], row-major), then laid into place. Each block
 /// is an [m][cols] gemm, which gemm turns into cols x m with the long dimension in its
 /// microkernel's rows: with the batch's rows there instead (m = 16 for a training share, 2
@@ -52,6 +52,10 @@ fn by_column_blocks(
     let bn = block(n);
     let parts: Vec<_> = blocks.chunks_mut(bn * m).enumerate().collect();
     for_each(parts, work, |(j, dst)| block_fn(j * bn, dst));
+    if bn >= n {
+        // One block (the head's narrow layers): already in place.
+        return blocks;
+    }
     let mut out = vec![0.0; m * n];
     for (j, part) in blocks.chunks(bn * m).enumerate() {
         let cols = part.len() / m;
