@@ -165,4 +165,18 @@ impl AlexNetDuel {
         }
         self
     }
+
+    /// These weights (without autodiff) brought up to `online`'s after a step of `tt`: the
+    /// layers it trains only, as the frozen ones cannot have moved. Remaking the whole
+    /// network was a tenth of a cached lastK step, spent while both threads waited.
+    pub fn refresh_from(&mut self, online: &AlexNetDuel, tt: TrainType) {
+        let Some(cut) = tt.frozen_fc_levels() else {
+            *self = online.valid();
+            return;
+        };
+        for l in cut..FC_LEVELS {
+            self.adv[l] = online.adv[l].valid();
+            self.val[l] = online.val[l].valid();
+        }
+    }
 }

@@ -196,7 +196,7 @@ impl Learner {
     pub fn train_step(&mut self, batch: &Batch) -> Result<TrainStats> {
         let t = self.slot.ready()?;
         let stats = self.ctx.train(t, batch)?;
-        self.ctx.inference = t.online.valid();
+        self.ctx.inference.refresh_from(&t.online, self.train_type);
         self.updates += 1;
         Ok(stats)
     }
@@ -236,7 +236,7 @@ impl Learner {
             .as_ref()
             .expect("a step in flight has its thread");
         let (t, batch, stats) = thread.finish()?;
-        self.ctx.inference = t.online.valid();
+        self.ctx.inference.refresh_from(&t.online, self.train_type);
         self.slot = Slot::Ready(t);
         self.updates += 1;
         Ok(Some((stats?, batch)))
@@ -350,6 +350,74 @@ mod tests {
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0f32, f32::max);
             assert!(worst < 1e-5, "weights differ by {worst}");
+        }
+    }
+
+    /// A cached head's step without burn's graph is the step burn's graph takes: the same
+    /// loss, |TD| and new weights up to float rounding, for every lastK, with the TD clip and
+    /// either reduction, over steps where the online and target networks part.
+    #[test]
+    fn a_cached_heads_step_in_slices_is_the_step_through_burns_graph() {
+        let dev = device_for(Backend::Flex).unwrap();
+        let settings: [&[&str]; 2] = [
+            &[],
+            &["rl.td_clip=0.5", "rl.reduction=sum", "rl.huber_delta=0.3"],
+        ];
+        for over in settings {
+            let over: Vec<String> = over.iter().map(|s| s.to_string()).collect();
+            let cfg = crate::config::Config::load("tiny", &over).unwrap();
+            let spec = cfg.net_spec().unwrap();
+            for tt in [TrainType::Last(2), TrainType::Last(3), TrainType::Last(4)] {
+                let run = |graph: bool| {
+                    let mut l = Learner::new(
+                        AlexNetDuel::init(&spec, 7, &dev),
+                        spec.clone(),
+                        tt,
+                        &cfg.rl,
+                        &dev,
+                    )
+                    .unwrap();
+                    let mut batch = l.synthetic_batch(20, 8).unwrap();
+                    batch.weights = (0..20).map(|i| 0.5 + i as f32 / 40.0).collect();
+                    let mut stats = vec![];
+                    for _ in 0..3 {
+                        let t = l.slot.ready().unwrap();
+                        let share = if graph {
+                            l.ctx.share(&t.online, None, &batch, batch.len())
+                        } else {
+                            l.ctx
+                                .cached_share(t, &batch)
+                                .expect("a cached head on Flex")
+                        };
+                        stats.push(l.ctx.apply(t, vec![share]).unwrap());
+                        l.ctx.inference = t.online.valid();
+                    }
+                    (stats, weights(l.model()))
+                };
+                let ((graph, w_graph), (slices, w_slices)) = (run(true), run(false));
+                let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * a.abs().max(b.abs()).max(1e-3);
+                for (a, b) in graph.iter().zip(&slices) {
+                    assert!(
+                        close(a.loss, b.loss),
+                        "{tt} {over:?}: loss {} vs {}",
+                        a.loss,
+                        b.loss
+                    );
+                    assert!(
+                        a.td_abs.iter().zip(&b.td_abs).all(|(x, y)| close(*x, *y)),
+                        "{tt}: |TD|"
+                    );
+                }
+                let init = weights(&AlexNetDuel::init(&spec, 7, &dev));
+                let moved = w_graph.iter().zip(&init).filter(|(a, b)| a != b).count();
+                assert!(moved > 0, "{tt}: the head's weights moved");
+                let worst = w_graph
+                    .iter()
+                    .zip(&w_slices)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(worst < 1e-6, "{tt} {over:?}: weights differ by {worst}");
+            }
         }
     }
 

@@ -3,10 +3,18 @@
 //! buffer the kernels and the allocator keep (gemm's and navrl's scratch, malloc's arena),
 //! which a fresh thread builds again: with lastK's small cached steps that cost more than the
 //! overlap won.
+//!
+//! Each side waits for the other by spinning a little before it sleeps: on a virtual machine
+//! a sleeping thread's wake-up (an interrupt to an idle virtual core) took 50-150 us, twice a
+//! step, and a cached lastK step is about 400 us, so both threads spent a quarter of a
+//! fine-tune waiting (`perf sched`: 20-24 % idle per core); spinning up to [`SPIN`] took a
+//! fine-tune from 16.8-18.2 s to 13.5-14.6 s.
 
-use std::sync::mpsc::{channel, Receiver, Sender};
+use std::sync::mpsc::{channel, Receiver, RecvError, Sender, TryRecvError};
 use std::sync::Arc;
+use std::sync::OnceLock;
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 
@@ -31,7 +39,7 @@ impl LearnerThread {
             .name("navrl-learner".into())
             .spawn(move || {
                 // Ends when the learner drops its sender.
-                while let Ok((ctx, mut t, batch, board)) = inbox.recv() {
+                while let Ok((ctx, mut t, batch, board)) = recv_soon(&inbox) {
                     let stats = ctx.train_on(&mut t, &batch, board.as_deref());
                     if outbox.send((t, batch, stats)).is_err() {
                         return;
@@ -56,10 +64,31 @@ impl LearnerThread {
 
     /// Waits for the step handed over last.
     pub fn finish(&self) -> Result<Done> {
-        self.done
-            .recv()
-            .map_err(|_| anyhow!("the training thread panicked"))
+        recv_soon(&self.done).map_err(|_| anyhow!("the training thread panicked"))
     }
+}
+
+/// How long a side spins for the other's message before it sleeps: longer than a wake-up,
+/// short against anything else a step waits for (a probe's launch, a checkpoint).
+const SPIN: Duration = Duration::from_micros(200);
+
+/// `rx.recv()`, spinning up to [`SPIN`] first where there is a core to spin on: on one core
+/// the spinning thread would only keep the sender from running.
+fn recv_soon<T>(rx: &Receiver<T>) -> Result<T, RecvError> {
+    static CORES: OnceLock<usize> = OnceLock::new();
+    let cores = *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if cores > 1 {
+        let start = Instant::now();
+        loop {
+            match rx.try_recv() {
+                Ok(v) => return Ok(v),
+                Err(TryRecvError::Disconnected) => return Err(RecvError),
+                Err(TryRecvError::Empty) if start.elapsed() > SPIN => break,
+                Err(TryRecvError::Empty) => std::hint::spin_loop(),
+            }
+        }
+    }
+    rx.recv()
 }
 
 impl Drop for LearnerThread {

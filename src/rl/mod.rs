@@ -5,6 +5,8 @@ mod adam;
 mod aux_depth;
 mod config;
 mod ddqn;
+#[cfg(feature = "flex")]
+mod head_step;
 mod learner_thread;
 mod replay;
 mod schedule;

@@ -33,6 +33,7 @@ pub struct Batch {
     pub rewards: Vec<f32>,
     /// 1 where the transition has a next state, 0 for terminal ones.
     pub not_done: Vec<f32>,
+    /// The frames, when the replay keeps no features (else empty: see [`Replay::sample`]).
     pub states: Vec<u8>,
     pub next_states: Vec<u8>,
     pub features: Vec<f32>,
@@ -367,6 +368,12 @@ impl Replay {
         out.actions.clear();
         out.rewards.clear();
         out.not_done.clear();
+        // A replay that keeps cached features hands those out, not the frames they came
+        // from: the learner of a frozen trunk never reads the frames, and copying 2 x 32
+        // frames out of a buffer too large for any cache was a sixth of a lastK step's
+        // acting thread.
+        let frames = d == 0;
+        let fb = if frames { fb } else { 0 };
         out.states.resize(n * fb, 0);
         out.next_states.resize(n * fb, 0);
         out.features.resize(n * d, 0.0);
@@ -384,19 +391,20 @@ impl Replay {
             out.actions.push(t.action);
             out.rewards.push(t.reward);
             out.not_done.push(if t.next.is_some() { 1.0 } else { 0.0 });
-            out.states[k * fb..(k + 1) * fb].copy_from_slice(self.frame(t.state));
-            if d > 0 {
+            if frames {
+                out.states[k * fb..(k + 1) * fb].copy_from_slice(self.frame(t.state));
+            } else {
                 out.features[k * d..(k + 1) * d].copy_from_slice(self.features(t.state));
             }
             if ad > 0 {
                 out.aux[k * ad..(k + 1) * ad].copy_from_slice(self.aux(t.state));
             }
             match t.next {
+                Some(nx) if frames => {
+                    out.next_states[k * fb..(k + 1) * fb].copy_from_slice(self.frame(nx))
+                }
                 Some(nx) => {
-                    out.next_states[k * fb..(k + 1) * fb].copy_from_slice(self.frame(nx));
-                    if d > 0 {
-                        out.next_features[k * d..(k + 1) * d].copy_from_slice(self.features(nx));
-                    }
+                    out.next_features[k * d..(k + 1) * d].copy_from_slice(self.features(nx))
                 }
                 None => {
                     out.next_states[k * fb..(k + 1) * fb].fill(0);
@@ -413,10 +421,15 @@ mod tests {
     use rand::SeedableRng;
 
     fn replay(capacity: usize) -> Replay {
+        replay_keeping(capacity, 1)
+    }
+
+    /// A replay of 2-byte frames that keeps `feature_dim` (0 or 1) cached features per frame.
+    fn replay_keeping(capacity: usize, feature_dim: usize) -> Replay {
         Replay::new(ReplayConfig {
             capacity,
             frame_bytes: 2,
-            feature_dim: 1,
+            feature_dim,
             aux_dim: 2,
             streams: 1,
             alpha: 0.6,
@@ -425,10 +438,19 @@ mod tests {
     }
 
     fn fill(r: &mut Replay, n: usize) {
-        let mut prev = r.add_frame(&[0, 0], Some(&[0.0]), Some(&[0.0, 0.0]));
+        let keeps = r.cfg.feature_dim > 0;
+        let mut prev = r.add_frame(
+            &[0, 0],
+            keeps.then_some([0.0f32].as_slice()),
+            Some(&[0.0, 0.0]),
+        );
         for i in 0..n {
             let x = (i + 1) as f32;
-            let next = r.add_frame(&[(i + 1) as u8, 7], Some(&[x]), Some(&[x, -x]));
+            let next = r.add_frame(
+                &[(i + 1) as u8, 7],
+                keeps.then_some(std::slice::from_ref(&x)),
+                Some(&[x, -x]),
+            );
             r.push(Transition {
                 state: prev,
                 action: i as u16,
@@ -471,21 +493,30 @@ mod tests {
 
     #[test]
     fn transitions_refer_to_their_own_frames_and_features_after_wrapping() {
-        let mut r = replay(8);
-        fill(&mut r, 30);
-        let mut b = Batch::default();
-        r.sample(8, 1.0, &mut rand::rngs::StdRng::seed_from_u64(1), &mut b);
-        for k in 0..8 {
-            let a = b.actions[k] as usize;
-            assert!(a >= 22, "old transitions were replaced");
-            assert_eq!(b.states[2 * k], a as u8, "state frame of transition {a}");
-            assert_eq!(b.next_states[2 * k], (a + 1) as u8);
-            assert_eq!(b.next_features[k], (a + 1) as f32);
-            assert_eq!(
-                &b.aux[2 * k..2 * k + 2],
-                &[a as f32, -(a as f32)],
-                "depth target"
-            );
+        for feature_dim in [0, 1] {
+            let mut r = replay_keeping(8, feature_dim);
+            fill(&mut r, 30);
+            let mut b = Batch::default();
+            r.sample(8, 1.0, &mut rand::rngs::StdRng::seed_from_u64(1), &mut b);
+            for k in 0..8 {
+                let a = b.actions[k] as usize;
+                assert!(a >= 22, "old transitions were replaced");
+                if feature_dim == 0 {
+                    assert_eq!(b.states[2 * k], a as u8, "state frame of transition {a}");
+                    assert_eq!(b.next_states[2 * k], (a + 1) as u8);
+                } else {
+                    assert_eq!(b.features[k], a as f32, "features of transition {a}");
+                    assert_eq!(b.next_features[k], (a + 1) as f32);
+                }
+                assert_eq!(
+                    &b.aux[2 * k..2 * k + 2],
+                    &[a as f32, -(a as f32)],
+                    "depth target"
+                );
+            }
+            // Where features are kept, the frames they came from stay out of the batch.
+            assert_eq!(b.states.is_empty(), feature_dim > 0);
+            assert_eq!(b.next_states.is_empty(), feature_dim > 0);
         }
     }
 

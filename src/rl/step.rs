@@ -147,7 +147,9 @@ impl StepContext {
     pub fn train_in(&self, t: &mut Trainable, batch: &Batch, k: usize) -> Result<TrainStats> {
         let shares = if k == 1 {
             let aux = t.aux.as_ref().map(|a| (a.spec(), a.head()));
-            vec![self.share(&t.online, aux, batch, batch.len())]
+            vec![self
+                .cached_share(t, batch)
+                .unwrap_or_else(|| self.share(&t.online, aux, batch, batch.len()))]
         } else {
             in_parallel(self.share_items(t, batch, k), |one| one())
         };
@@ -192,7 +194,11 @@ impl StepContext {
     }
 
     /// The shares' losses and gradients, summed in share order, applied to `t`.
-    fn apply(&self, t: &mut Trainable, shares: Vec<Result<Share>>) -> Result<TrainStats> {
+    pub(super) fn apply(
+        &self,
+        t: &mut Trainable,
+        shares: Vec<Result<Share>>,
+    ) -> Result<TrainStats> {
         let mut shares = shares.into_iter().collect::<Result<Vec<_>>>()?;
         let loss = shares.iter().map(|s| s.loss).sum();
         let aux_loss = t
@@ -222,7 +228,7 @@ impl StepContext {
     /// What the rows of `part` contribute to the step on a batch of `total`: the loss of
     /// those rows scaled to the batch, and its gradients with respect to `online` (and the
     /// auxiliary `head`).
-    fn share(
+    pub(super) fn share(
         &self,
         online: &AlexNetDuel,
         aux: Option<(AuxLoss, &Linear)>,
@@ -297,6 +303,27 @@ pub(super) struct Share {
     loss: f32,
     aux_loss: Option<f32>,
     td_abs: Vec<f32>,
+}
+
+/// Without Flex every step goes through burn's graph.
+#[cfg(not(feature = "flex"))]
+impl StepContext {
+    fn cached_share(&self, _: &Trainable, _: &Batch) -> Option<Result<Share>> {
+        None
+    }
+}
+
+impl Share {
+    /// A share of the online network's gradients alone (no auxiliary head).
+    pub(super) fn of(online: GradientsParams, loss: f32, td_abs: Vec<f32>) -> Share {
+        Share {
+            online,
+            aux: None,
+            loss,
+            aux_loss: None,
+            td_abs,
+        }
+    }
 }
 
 /// The gradients of `module`'s parameters summed over `parts`, in order.

@@ -15,7 +15,11 @@ fn block(dim: usize) -> usize {
 pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
     let mut y = by_column_blocks(m, n, m * k * n, |j0, dst| {
         let cols = dst.len() / m;
-        matmul(dst, Mat::rows(x, m, k), Mat::strided(&w[j0..], k, cols, n));
+        if m <= FEW_ROWS {
+            few_rows(dst, x, &w[j0..], m, k, n);
+        } else {
+            matmul(dst, Mat::rows(x, m, k), Mat::strided(&w[j0..], k, cols, n));
+        }
     });
     for row in y.chunks_mut(n) {
         for (v, b) in row.iter_mut().zip(b) {
@@ -23,6 +27,57 @@ pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) ->
         }
     }
     y
+}
+
+/// Rows at most which a forward pass reads the weights straight instead of through gemm.
+/// Acting asks for one row per drone: gemm packs the whole weight block before it multiplies,
+/// and for a row or two that packing is most of the work (a fifth of a cpu fine-tune's acting
+/// thread). Each weight row is read once for all the rows.
+const FEW_ROWS: usize = 4;
+
+/// dst [m][cols] = x [m][k] · w [k][cols], `w`'s rows `stride` apart: for each k, every row's
+/// outputs take x[r][k] times weight row k, in order along k with fused multiply-adds (on
+/// this machine the same floats as gemm's for one row, whose microkernel sums the same way).
+fn few_rows(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU was just checked to have AVX-512F and FMA.
+            return unsafe { few_rows_avx512(dst, x, w, m, k, stride) };
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU was just checked to have AVX2 and FMA.
+            return unsafe { few_rows_avx2(dst, x, w, m, k, stride) };
+        }
+    }
+    few_rows_with(dst, x, w, m, k, stride)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,fma")]
+fn few_rows_avx512(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: usize) {
+    few_rows_with(dst, x, w, m, k, stride)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn few_rows_avx2(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: usize) {
+    few_rows_with(dst, x, w, m, k, stride)
+}
+
+#[inline(always)]
+fn few_rows_with(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: usize) {
+    let cols = dst.len() / m;
+    dst.fill(0.0);
+    for kk in 0..k {
+        let wr = &w[kk * stride..kk * stride + cols];
+        for (r, acc) in dst.chunks_exact_mut(cols).enumerate() {
+            let xv = x[r * k + kk];
+            for (a, &wv) in acc.iter_mut().zip(wr) {
+                *a = xv.mul_add(wv, *a);
+            }
+        }
+    }
 }
 
 /// dx [m][k] = dy [m][n] · wᵀ.
@@ -117,5 +172,26 @@ mod tests {
         assert!((lhs - dot(&dx, &x)).abs() < 1e-2 * lhs.abs().max(1.0));
         assert!((lhs - dot(&dw, &w)).abs() < 1e-2 * lhs.abs().max(1.0));
         assert!((db.iter().sum::<f32>() - dy.iter().sum::<f32>()).abs() < 1e-3);
+    }
+
+    /// Acting's few rows skip gemm; the products are gemm's up to rounding, with the
+    /// columns whole or in blocks, and one output column (the value stream's).
+    #[test]
+    fn a_few_rows_read_the_weights_straight_and_agree_with_gemm() {
+        for (m, k, n) in [(1, 300, 70), (2, 1200, 1000), (3, 7, 1), (4, 64, 517)] {
+            let x: Vec<f32> = (0..m * k).map(|i| (i as f32 * 0.37).sin()).collect();
+            let w: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.13).cos()).collect();
+            let b: Vec<f32> = (0..n).map(|i| i as f32 * 0.02).collect();
+            let y = forward(&x, &w, &b, m, k, n);
+            let mut want = vec![0.0; m * n];
+            matmul(&mut want, Mat::rows(&x, m, k), Mat::rows(&w, k, n));
+            for (i, (got, want)) in y.iter().zip(&want).enumerate() {
+                let want = want + b[i % n];
+                assert!(
+                    (got - want).abs() <= 1e-5 * want.abs().max(1.0),
+                    "{m}x{k}x{n} [{i}]: {got} vs {want}"
+                );
+            }
+        }
     }
 }

@@ -21,6 +21,11 @@ use burn::tensor::activation::relu;
 
 pub use board::Board;
 pub use heap::keep_large_blocks;
+/// The fc layer's kernels on slices, for a step that runs outside burn's graph.
+pub use linear::{
+    backward_weight as linear_backward_weight, backward_x as linear_backward_x,
+    forward as linear_forward,
+};
 pub use threads::{
     for_each as par_for_each, in_parallel, inline as kernels_inline, set_threads, threads,
 };
@@ -47,6 +52,31 @@ fn tensor_on_flex(x: &burn::backend::DispatchTensor) -> bool {
         DispatchTensorKind::Autodiff(inner) => matches!(**inner, DispatchTensorKind::Flex(_)),
         #[allow(unreachable_patterns)]
         _ => false,
+    }
+}
+
+/// A float tensor's values where they lie on Flex, held without a copy (the handle keeps the
+/// tensor alive): what a kernel reads that runs outside burn's ops, such as a cached head's
+/// training step. None off Flex, or for a tensor that is not contiguous f32.
+#[cfg(feature = "flex")]
+pub struct HostValues(burn::backend::flex::FlexTensor);
+
+#[cfg(feature = "flex")]
+impl HostValues {
+    pub fn of<const D: usize>(t: &Tensor<D>) -> Option<Self> {
+        use burn::backend::{BackendTensor, DispatchTensorKind};
+        match t.clone().inner().into_dispatch().kind {
+            DispatchTensorKind::Flex(BackendTensor::Float(f)) if f.as_slice::<f32>().is_some() => {
+                Some(HostValues(f))
+            }
+            _ => None,
+        }
+    }
+
+    pub fn values(&self) -> &[f32] {
+        self.0
+            .as_slice::<f32>()
+            .expect("contiguous f32, checked when made")
     }
 }
 
