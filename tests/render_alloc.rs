@@ -41,12 +41,14 @@ fn a_warm_column_renderer_allocates_nothing() {
     let mut r = ColumnRenderer::new(Camera::from_config(&cfg.camera), tex.clone());
     let scene = r.add_scene(Arc::new(World::build(spec, &tex))).unwrap();
     let s = &spec.starts[0];
-    let poses: Vec<DronePose> = (0..4)
+    // Enough views for the batch to spread over the cores (`render::PARALLEL_PIXELS`).
+    let poses: Vec<DronePose> = (0..24)
         .map(|k| DronePose {
             pos: Vec3::new(s.x, s.y, 1.2),
             yaw: s.yaw_deg.to_radians() + k as f32 * 0.4,
         })
         .collect();
+    assert!(navrl::render::worth_parallel(poses.len(), 64 * 48));
     let mut out = vec![];
     let cold = ALLOCATIONS.load(Ordering::Relaxed);
     r.render(scene, &poses, &mut out).unwrap();

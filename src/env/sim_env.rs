@@ -18,7 +18,7 @@ use super::depth_grid::depth_grid;
 use super::reward::{centre_depth, depth_reward};
 use super::sensor::{resample_nearest, Sensor};
 use super::{Crash, Environment, Step};
-use crate::render::{make_renderer, Frame, Renderer, SceneId};
+use crate::render::{make_renderer, worth_parallel, Frame, Renderer, SceneId};
 use crate::sim::Role;
 use crate::sim::{Drone, DronePose, EnvSpec, Library, TextureSet, Vec3, World};
 
@@ -528,7 +528,7 @@ impl SimEnv {
             r.c = centre_depth(depth, w as usize, h as usize, reward, &mut r.window);
         };
         // Each drone's reward on its own, so many drones spread over the cores.
-        if k > 1 {
+        if worth_parallel(k, (w * h) as usize) {
             self.readers.par_iter_mut().enumerate().for_each(read);
         } else {
             self.readers.iter_mut().enumerate().for_each(read);

@@ -431,7 +431,8 @@ impl Renderer for ColumnRenderer {
             up_code: &self.up_code,
         };
         let scratch = &mut self.scratch[..poses.len()];
-        if poses.len() > 1 {
+        let pixels = (self.camera.width * self.camera.height) as usize;
+        if super::worth_parallel(poses.len(), pixels) {
             // Views are independent, so a batch spreads over the cores with the same pictures.
             poses
                 .par_iter()

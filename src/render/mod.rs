@@ -35,6 +35,19 @@ pub struct Frame {
     pub depth: Vec<f32>,
 }
 
+/// Pixels a batch of views needs before it is spread over the cores: below it the fork-join
+/// costs more than it saves, since waking a sleeping worker (and then the caller) took
+/// 50-150 us on a virtual machine, while a whole 64-px env step (physics and reward with the
+/// view) takes 28 us on one core. A meta run's two drones at 64 px made four such wake-ups a
+/// step (render and reward) on the acting thread; 8 or more 64-px views, or two 227-px ones,
+/// still spread.
+pub const PARALLEL_PIXELS: usize = 1 << 15;
+
+/// Whether `views` images of `pixels` each are worth spreading over the cores.
+pub fn worth_parallel(views: usize, pixels: usize) -> bool {
+    views > 1 && views * pixels >= PARALLEL_PIXELS
+}
+
 /// A world uploaded to a renderer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SceneId(pub usize);
