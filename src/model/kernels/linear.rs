@@ -11,7 +11,7 @@ fn block(dim: usize) -> usize {
     dim.div_ceil(8).max(64)
 }
 
-/// y [m][n] = x [m][k] · w [k][n] + b [n].
+/// `y [m][n] = x [m][k] · w [k][n] + b [n]`.
 pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
     let mut y = by_column_blocks(m, n, m * k * n, |j0, dst| {
         let cols = dst.len() / m;
@@ -80,7 +80,7 @@ fn few_rows_with(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stri
     }
 }
 
-/// dx [m][k] = dy [m][n] · wᵀ.
+/// `dx [m][k] = dy [m][n] · wᵀ`.
 pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
     by_column_blocks(m, k, m * k * n, |r0, dst| {
         let cols = dst.len() / m;
@@ -121,7 +121,7 @@ fn by_column_blocks(
     out
 }
 
-/// dw [k][n] = xᵀ · dy and db [n] = the column sums of dy.
+/// `dw [k][n] = xᵀ · dy` and `db [n]` = the column sums of dy.
 pub fn backward_weight(
     x: &[f32],
     dy: &[f32],
