@@ -298,6 +298,50 @@ mod tests {
         m.weight_values().concat()
     }
 
+    /// A learner of `tt` on Flex from the network seeded with `seed`.
+    fn learner(cfg: &crate::config::Config, seed: u64, tt: TrainType) -> Learner {
+        let spec = cfg.net_spec().unwrap();
+        let dev = device_for(Backend::Flex).unwrap();
+        Learner::new(
+            AlexNetDuel::init(&spec, seed, &dev),
+            spec,
+            tt,
+            &cfg.rl,
+            &dev,
+        )
+        .unwrap()
+    }
+
+    /// `steps` steps here, each `share` a step's outcome from the state and batch, the
+    /// inference copy refreshed after each as the learner does; their reports and the weights.
+    fn steps_with(
+        l: &mut Learner,
+        batch: &Batch,
+        steps: usize,
+        step: impl Fn(&StepContext, &mut Trainable, &Batch) -> TrainStats,
+    ) -> (Vec<TrainStats>, Vec<f32>) {
+        let mut stats = vec![];
+        for _ in 0..steps {
+            let t = l.slot.ready().unwrap();
+            stats.push(step(&l.ctx, t, batch));
+            l.ctx.inference.refresh_from(&t.online, l.train_type);
+        }
+        (stats, weights(l.model()))
+    }
+
+    /// Equal up to float rounding (relative 1e-4).
+    fn close(a: f32, b: f32) -> bool {
+        (a - b).abs() <= 1e-4 * a.abs().max(b.abs()).max(1e-3)
+    }
+
+    /// The largest difference between two sets of weights.
+    fn worst(a: &[f32], b: &[f32]) -> f32 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max)
+    }
+
     /// A step cut into shares is the step on the whole batch: the same loss, |TD| and new
     /// weights up to float rounding, with and without the auxiliary loss.
     #[test]
@@ -307,29 +351,15 @@ mod tests {
         let dev = device_for(Backend::Flex).unwrap();
         for aux in [false, true] {
             let run = |k: usize| {
-                let mut l = Learner::new(
-                    AlexNetDuel::init(&spec, 3, &dev),
-                    spec.clone(),
-                    TrainType::E2e,
-                    &cfg.rl,
-                    &dev,
-                )
-                .unwrap();
+                let mut l = learner(&cfg, 3, TrainType::E2e);
                 if aux {
                     l = l.with_aux_depth(3, 0.5, 9).unwrap();
                 }
                 let batch = l.synthetic_batch(20, 4).unwrap();
-                let mut stats = vec![];
-                for _ in 0..2 {
-                    let t = l.slot.ready().unwrap();
-                    stats.push(l.ctx.train_in(t, &batch, k).unwrap());
-                    l.ctx.inference = t.online.valid();
-                }
-                (stats, weights(l.model()))
+                steps_with(&mut l, &batch, 2, |c, t, b| c.train_in(t, b, k).unwrap())
             };
             let (whole, w1) = run(1);
             let (shared, w3) = run(3);
-            let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * a.abs().max(b.abs()).max(1e-3);
             for (a, b) in whole.iter().zip(&shared) {
                 assert!(close(a.loss, b.loss), "loss {} vs {}", a.loss, b.loss);
                 assert_eq!(a.aux_loss.is_some(), aux);
@@ -344,11 +374,7 @@ mod tests {
                 weights(&AlexNetDuel::init(&spec, 3, &dev)),
                 "weights moved"
             );
-            let worst = w1
-                .iter()
-                .zip(&w3)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f32, f32::max);
+            let worst = worst(&w1, &w3);
             assert!(worst < 1e-5, "weights differ by {worst}");
         }
     }
@@ -369,33 +395,19 @@ mod tests {
             let spec = cfg.net_spec().unwrap();
             for tt in [TrainType::Last(2), TrainType::Last(3), TrainType::Last(4)] {
                 let run = |graph: bool| {
-                    let mut l = Learner::new(
-                        AlexNetDuel::init(&spec, 7, &dev),
-                        spec.clone(),
-                        tt,
-                        &cfg.rl,
-                        &dev,
-                    )
-                    .unwrap();
+                    let mut l = learner(&cfg, 7, tt);
                     let mut batch = l.synthetic_batch(20, 8).unwrap();
                     batch.weights = (0..20).map(|i| 0.5 + i as f32 / 40.0).collect();
-                    let mut stats = vec![];
-                    for _ in 0..3 {
-                        let t = l.slot.ready().unwrap();
+                    steps_with(&mut l, &batch, 3, |c, t, b| {
                         let share = if graph {
-                            l.ctx.share(&t.online, None, &batch, batch.len())
+                            c.share(&t.online, None, b, b.len())
                         } else {
-                            l.ctx
-                                .cached_share(t, &batch)
-                                .expect("a cached head on Flex")
+                            c.cached_share(t, b).expect("a cached head on Flex")
                         };
-                        stats.push(l.ctx.apply(t, vec![share]).unwrap());
-                        l.ctx.inference = t.online.valid();
-                    }
-                    (stats, weights(l.model()))
+                        c.apply(t, vec![share]).unwrap()
+                    })
                 };
                 let ((graph, w_graph), (slices, w_slices)) = (run(true), run(false));
-                let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * a.abs().max(b.abs()).max(1e-3);
                 for (a, b) in graph.iter().zip(&slices) {
                     assert!(
                         close(a.loss, b.loss),
@@ -411,11 +423,7 @@ mod tests {
                 let init = weights(&AlexNetDuel::init(&spec, 7, &dev));
                 let moved = w_graph.iter().zip(&init).filter(|(a, b)| a != b).count();
                 assert!(moved > 0, "{tt}: the head's weights moved");
-                let worst = w_graph
-                    .iter()
-                    .zip(&w_slices)
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0f32, f32::max);
+                let worst = worst(&w_graph, &w_slices);
                 assert!(worst < 1e-6, "{tt} {over:?}: weights differ by {worst}");
             }
         }
@@ -426,18 +434,7 @@ mod tests {
     #[test]
     fn a_step_whose_shares_the_waiting_thread_takes_is_the_step_here() {
         let cfg = crate::config::Config::load("tiny", &[]).unwrap();
-        let spec = cfg.net_spec().unwrap();
-        let dev = device_for(Backend::Flex).unwrap();
-        let new = || {
-            Learner::new(
-                AlexNetDuel::init(&spec, 5, &dev),
-                spec.clone(),
-                TrainType::E2e,
-                &cfg.rl,
-                &dev,
-            )
-            .unwrap()
-        };
+        let new = || learner(&cfg, 5, TrainType::E2e);
         let (mut here, mut behind) = (new(), new());
         let batch = here.synthetic_batch(24, 6).unwrap();
         assert!(here.ctx.shares(batch.len()) > 1, "a step of several shares");

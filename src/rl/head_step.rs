@@ -28,9 +28,10 @@ struct Layer {
 
 impl Layer {
     fn of(l: &Linear) -> Option<Layer> {
-        let [k, n] = l.weight.val().dims();
+        let weight = l.weight.val();
+        let [k, n] = weight.dims();
         Some(Layer {
-            w: HostValues::of(&l.weight.val())?,
+            w: HostValues::of(&weight)?,
             b: HostValues::of(&l.bias.as_ref()?.val())?,
             k,
             n,
@@ -140,12 +141,13 @@ impl StepContext {
         let online = Head::of(&t.online, cut)?;
         let inference = Head::of(&self.inference, cut)?;
         let target = Head::of(&self.target, cut)?;
-        Some(self.share_on(t, [&online, &inference, &target], batch))
+        Some(self.share_on(t, cut, [&online, &inference, &target], batch))
     }
 
     fn share_on(
         &self,
         t: &Trainable,
+        cut: usize,
         [online, inference, target]: [&Head; 3],
         batch: &Batch,
     ) -> Result<Share> {
@@ -197,15 +199,14 @@ impl StepContext {
             (&t.online.val, &online.val, &val, g),
         ];
         for (params, layers, acts, dy) in streams {
-            for (l, [dw, db]) in Head::backward(layers, acts, dy, n).into_iter().enumerate() {
-                let p = &params[self.cut.unwrap_or(0) + l];
+            let grads_of = Head::backward(layers, acts, dy, n);
+            for ((p, layer), [dw, db]) in params[cut..].iter().zip(layers).zip(grads_of) {
                 let bias = p
                     .bias
                     .as_ref()
                     .ok_or_else(|| anyhow!("a head layer without a bias"))?;
-                let (k, m) = (layers[l].k, layers[l].n);
-                grads.register(p.weight.id, self.grad(dw, [k, m]));
-                grads.register(bias.id, self.grad(db, [m]));
+                grads.register(p.weight.id, self.grad(dw, [layer.k, layer.n]));
+                grads.register(bias.id, self.grad(db, [layer.n]));
             }
         }
         Ok(Share::of(grads, weighted * scale, td_abs))

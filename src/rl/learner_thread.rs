@@ -12,7 +12,6 @@
 
 use std::sync::mpsc::{channel, Receiver, RecvError, Sender, TryRecvError};
 use std::sync::Arc;
-use std::sync::OnceLock;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -75,9 +74,7 @@ const SPIN: Duration = Duration::from_micros(200);
 /// `rx.recv()`, spinning up to [`SPIN`] first where there is a core to spin on: on one core
 /// the spinning thread would only keep the sender from running.
 fn recv_soon<T>(rx: &Receiver<T>) -> Result<T, RecvError> {
-    static CORES: OnceLock<usize> = OnceLock::new();
-    let cores = *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if cores > 1 {
+    if crate::model::cores() > 1 {
         let start = Instant::now();
         loop {
             match rx.try_recv() {

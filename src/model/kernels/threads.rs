@@ -18,13 +18,18 @@ pub fn set_threads(n: usize) {
     THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// The threads the kernels use now.
-pub fn threads() -> usize {
+/// The cores this process may run on.
+pub fn cores() -> usize {
     // Asked once: the standard library reads the affinity mask and the cgroup's quota files
     // each time, and acting asks on every step.
     static CORES: OnceLock<usize> = OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// The threads the kernels use now.
+pub fn threads() -> usize {
     match THREADS.load(std::sync::atomic::Ordering::Relaxed) {
-        0 => *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
+        0 => cores(),
         n => n,
     }
 }
