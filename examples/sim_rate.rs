@@ -2,8 +2,14 @@
 //! simulator at a given size, drone count and renderer; `benches/vizdoom_peer.py` runs it
 //! beside ViZDoom on the same pinned core.
 //!
-//! `cargo run --release --example sim_rate -- [SIZE] [DRONES] [RENDERER] [SECONDS] [WORLD]`,
-//! defaults 227 1 cpu 5 condo. Prints one line: `env_steps_per_s=... renderer=...`.
+//! `cargo run --release --example sim_rate -- [SIZE] [DRONES] [RENDERER] [SECONDS] [WORLD]
+//! [scaling]`, defaults 227 1 cpu 5 condo. Prints one line: `env_steps_per_s=... renderer=...`.
+//!
+//! With `scaling`, the same env steps in slices of a quarter second alternately on one pinned
+//! core (a rayon pool of one thread, it and the caller pinned to the first core, as `taskset -c
+//! 0` would) and on a pool of every core, and the line gives both median slice rates and their
+//! ratio: the machine's speed drifts between runs by more than the scaling measured, within a
+//! second far less, so alternating slices compare like with like.
 
 use std::time::{Duration, Instant};
 
@@ -20,6 +26,7 @@ fn main() -> anyhow::Result<()> {
     let renderer = arg(2, "cpu");
     let seconds: f64 = arg(3, "5").parse().context("SECONDS")?;
     let world = arg(4, "condo");
+    let scaling = arg(5, "") == "scaling";
     let cfg = Config::load(
         "paper",
         &[
@@ -47,6 +54,45 @@ fn main() -> anyhow::Result<()> {
     while warm.elapsed() < Duration::from_millis(300) {
         step(&mut env)?;
     }
+    if scaling {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let pinned = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .start_handler(move |_| pin(Some(0), cores))
+            .build()?;
+        let pools = [
+            pinned,
+            rayon::ThreadPoolBuilder::new().num_threads(cores).build()?,
+        ];
+        // Per slice, its rate: the host's stalls come in bursts, and a median leaves them out
+        // where a total would not.
+        let mut rates = [vec![], vec![]];
+        let t = Instant::now();
+        while t.elapsed().as_secs_f64() < seconds {
+            for (p, pool) in pools.iter().enumerate() {
+                pin((p == 0).then_some(0), cores);
+                let (slice, mut count) = (Instant::now(), 0);
+                while slice.elapsed() < Duration::from_millis(250) {
+                    pool.install(|| step(&mut env))?;
+                    count += drones;
+                }
+                rates[p].push(count as f64 / slice.elapsed().as_secs_f64());
+            }
+        }
+        let slices = rates[0].len();
+        let [one, all] = rates.map(|mut r| {
+            r.sort_by(f64::total_cmp);
+            r[r.len() / 2]
+        });
+        println!(
+            "one_core={one:.0} cores_{cores}={all:.0} ratio={:.2} slices={} size={size} drones={drones} renderer={:?}",
+            all / one,
+            slices,
+            env.renderer_name()
+        );
+        pin(None, cores);
+        return Ok(());
+    }
     let (mut steps, mut episodes) = (0usize, 0usize);
     let t = Instant::now();
     while t.elapsed().as_secs_f64() < seconds {
@@ -60,4 +106,16 @@ fn main() -> anyhow::Result<()> {
         env.renderer_name()
     );
     Ok(())
+}
+
+/// Pins the calling thread to one core, or lets it run on all of them.
+fn pin(core: Option<usize>, cores: usize) {
+    // SAFETY: a zeroed cpu_set_t is an empty set; the calls only read the set given.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for c in core.map_or(0..cores, |c| c..c + 1) {
+            libc::CPU_SET(c, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
 }

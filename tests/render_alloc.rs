@@ -1,5 +1,5 @@
 //! The column renderer allocates nothing once warm: a step of a K-drone env renders its batch
-//! into the frames and scratch it already holds. Its own test binary, so the allocation count
+//! into the frames it already holds, with the scratch each thread already has. Its own test binary, so the allocation count
 //! sees this test alone.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use navrl::config::Config;
-use navrl::render::{Camera, ColumnRenderer, Renderer};
+use navrl::render::{Camera, ColumnRenderer, Frame, Renderer, ViewRenderer};
 use navrl::sim::{DronePose, Library, TextureSet, Vec3, World};
 
 struct Counting;
@@ -57,7 +57,12 @@ fn a_warm_column_renderer_allocates_nothing() {
         cold >= poses.len() * 2,
         "the first render made its frames: {cold} allocations"
     );
-    // Warm: frames, scratch and rayon's threads come into being here.
+    // Warm: frames, rayon's threads and every thread's scratch (whichever thread takes a view
+    // draws it) come into being here.
+    rayon::broadcast(|_| {
+        let mut frame = Frame::default();
+        r.draw(scene, &poses[0], &mut frame).unwrap();
+    });
     for _ in 0..3 {
         r.render(scene, &poses, &mut out).unwrap();
         r.render(scene, &poses[..1], &mut out[..1].to_vec())

@@ -5,7 +5,10 @@ mod common;
 use common::mismatch;
 use navrl::config::Config;
 
+use std::sync::Arc;
+
 use navrl::env::{Crash, Environment, SimEnvBuilder};
+use navrl::render::{Camera, ColumnRenderer, Frame, Renderer, SceneId};
 use navrl::sim::{parse_env, Collision, Drone, DronePose, Library, TextureSet, Vec3, World};
 
 const CORRIDOR: &str = r#"name = "corridor"
@@ -246,6 +249,93 @@ fn drones_left_out_of_a_step_hold_and_the_others_step_as_ever() {
             );
         }
     }
+}
+
+/// A renderer that hides that it could draw view by view, so the env takes its batch path.
+struct Batches(ColumnRenderer);
+
+impl Renderer for Batches {
+    fn add_scene(&mut self, world: Arc<World>) -> anyhow::Result<SceneId> {
+        self.0.add_scene(world)
+    }
+    fn render(
+        &mut self,
+        scene: SceneId,
+        poses: &[DronePose],
+        out: &mut Vec<Frame>,
+    ) -> anyhow::Result<()> {
+        self.0.render(scene, poses, out)
+    }
+    fn camera(&self) -> Camera {
+        self.0.camera()
+    }
+    fn name(&self) -> String {
+        "batches".into()
+    }
+}
+
+/// Drawn view by view (frame, reward and a reset's new frame in one pass over the drones,
+/// spread over the cores) or in batches (wgpu's way: a batch, the rewards, a batch of resets),
+/// a step is the same: rewards, crashes, poses and what the drones see through the sensor.
+#[test]
+fn a_step_drawn_view_by_view_is_the_step_drawn_in_batches() {
+    let cfg = Config::load(
+        "tiny",
+        &[
+            "camera.renderer=cpu".into(),
+            "camera.width=48".into(),
+            "camera.height=48".into(),
+            "sensor.light=0.3".into(),
+            "sensor.blur=0.3".into(),
+            "sensor.noise=4".into(),
+            "library.texture_variants=3".into(),
+        ],
+    )
+    .unwrap();
+    let k = 16;
+    assert!(navrl::render::worth_parallel(k, 48 * 48));
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let mut views = SimEnvBuilder::new(&cfg, &lib, &["gt"])
+        .unwrap()
+        .agents(k)
+        .build()
+        .unwrap();
+    let batches = Box::new(Batches(ColumnRenderer::new(
+        Camera::from_config(&cfg.camera),
+        tex.clone(),
+    )));
+    let mut batch = SimEnvBuilder::new(&cfg, &lib, &["gt"])
+        .unwrap()
+        .agents(k)
+        .renderer(batches, tex)
+        .build()
+        .unwrap();
+    assert!(views.draws_view_by_view() && !batch.draws_view_by_view());
+    let mut crashes = [0, 0];
+    for t in 0..60 {
+        let actions: Vec<usize> = (0..k).map(|i| (t * 5 + i * 11) % 25).collect();
+        let (a, b) = (views.step(&actions).unwrap(), batch.step(&actions).unwrap());
+        assert_eq!(a, b, "step {t}");
+        assert_eq!(views.poses(), batch.poses(), "step {t}");
+        for i in 0..k {
+            assert!(
+                views.observation(i) == batch.observation(i),
+                "drone {i} step {t}"
+            );
+        }
+        for s in &a {
+            match s.crash {
+                Some(Crash::TooClose) => crashes[0] += 1,
+                Some(Crash::Collision(_)) => crashes[1] += 1,
+                None => {}
+            }
+        }
+    }
+    assert!(
+        crashes[0] > 0 && crashes[1] > 0,
+        "both kinds of crash reset a drone: {crashes:?}"
+    );
 }
 
 fn vectorised_equals_singles(cfg: &Config) {

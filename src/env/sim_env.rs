@@ -7,7 +7,7 @@
 
 use std::sync::Arc;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
@@ -31,6 +31,20 @@ struct Agent {
     /// texture randomisation never changes where a drone flies).
     variant: usize,
     texture_rng: StdRng,
+}
+
+impl Agent {
+    /// Starts an episode at one of `starts`, drawn from the drone's own stream.
+    fn restart(&mut self, starts: &[DronePose], layouts: usize) {
+        self.pose = starts[self.rng.random_range(0..starts.len())];
+        self.episode_m = 0.0;
+        self.new_layout(layouts);
+    }
+
+    /// Draws the texture layout this episode sees.
+    fn new_layout(&mut self, layouts: usize) {
+        self.variant = self.texture_rng.random_range(0..layouts);
+    }
 }
 
 struct Place {
@@ -74,6 +88,30 @@ struct RewardReader {
     depth_in: Vec<f32>,
     window: Vec<f32>,
     c: f32,
+    /// Whether the frame read ended the episode, and (drawn view by view) the next
+    /// episode's first frame, kept apart until the sensor has seen the last one.
+    ended: bool,
+    next: Frame,
+}
+
+impl RewardReader {
+    /// C of a frame the renderer drew, read on the network's grid whatever size the sensor
+    /// renders at.
+    fn read(&mut self, frame: &Frame, input: (u32, u32), reward: &RewardConfig) {
+        let (w, h) = input;
+        let depth = if (frame.width, frame.height) == input {
+            &frame.depth
+        } else {
+            resample_nearest(
+                &frame.depth,
+                (frame.width, frame.height),
+                input,
+                &mut self.depth_in,
+            );
+            &self.depth_in
+        };
+        self.c = centre_depth(depth, w as usize, h as usize, reward, &mut self.window);
+    }
 }
 
 /// Keeps the texture draws apart from the action noise of the same drone.
@@ -306,12 +344,15 @@ impl SimEnv {
 
     /// Drone `i` starts an episode: new sensor settings and texture layout.
     fn new_episode(&mut self, i: usize) {
+        self.new_lens(i);
+        let p = &mut self.places[self.current];
+        p.agents[i].new_layout(p.scenes.len());
+    }
+
+    fn new_lens(&mut self, i: usize) {
         if let Some(s) = self.sensor.as_mut() {
             s.new_episode(i);
         }
-        let p = &mut self.places[self.current];
-        let a = &mut p.agents[i];
-        a.variant = a.texture_rng.random_range(0..p.scenes.len());
     }
 
     pub fn world_count(&self) -> usize {
@@ -328,6 +369,11 @@ impl SimEnv {
 
     pub fn renderer_name(&self) -> String {
         self.renderer.name()
+    }
+
+    /// Whether a step draws view by view (a CPU renderer) rather than in batches (wgpu).
+    pub fn draws_view_by_view(&self) -> bool {
+        self.renderer.views().is_some()
     }
 
     pub fn action_space(&self) -> &ActionSpace {
@@ -509,31 +555,11 @@ impl SimEnv {
                 self.reset_agent(i);
             }
         }
-        self.render_drones(&stepped)?;
-        let rendered = (self.renderer.camera().width, self.renderer.camera().height);
-        let (w, h) = self.input;
-        self.readers.resize_with(k, RewardReader::default);
-        let (frames, reward, input) = (&self.frames, &self.reward, self.input);
-        let read = |(i, r): (usize, &mut RewardReader)| {
-            if collided[i] || actions[i].is_none() {
-                return;
-            }
-            // The reward reads the network's grid whatever size the sensor renders at.
-            let depth = if rendered == input {
-                &frames[i].depth
-            } else {
-                resample_nearest(&frames[i].depth, rendered, input, &mut r.depth_in);
-                &r.depth_in
-            };
-            r.c = centre_depth(depth, w as usize, h as usize, reward, &mut r.window);
-        };
-        // Each drone's reward on its own, so many drones spread over the cores.
-        if worth_parallel(k, (w * h) as usize) {
-            self.readers.par_iter_mut().enumerate().for_each(read);
+        if self.draws_view_by_view() {
+            self.view_pass(&stepped, &collided)?;
         } else {
-            self.readers.iter_mut().enumerate().for_each(read);
+            self.batch_pass(&stepped, &collided)?;
         }
-        let mut ended = vec![];
         for (i, step) in steps.iter_mut().enumerate() {
             let Some(step) = step.as_mut().filter(|_| !collided[i]) else {
                 continue;
@@ -543,24 +569,115 @@ impl SimEnv {
             if too_close {
                 step.done = true;
                 step.crash = Some(Crash::TooClose);
-                ended.push(i);
             }
-        }
-        if !ended.is_empty() {
-            for &i in &ended {
-                self.reset_agent(i);
-            }
-            self.render_drones(&ended)?;
         }
         Ok(steps)
     }
 
     fn reset_agent(&mut self, i: usize) {
         let p = &mut self.places[self.current];
-        let a = &mut p.agents[i];
-        a.pose = p.starts[a.rng.random_range(0..p.starts.len())];
-        a.episode_m = 0.0;
-        self.new_episode(i);
+        p.agents[i].restart(&p.starts, p.scenes.len());
+        self.new_lens(i);
+    }
+
+    /// Renders the stepped drones and reads their rewards through a batch renderer: a batch
+    /// per texture layout, the rewards, then a batch for the drones whose camera showed a
+    /// crash, reset. Returns those drones.
+    fn batch_pass(&mut self, stepped: &[usize], collided: &[bool]) -> Result<Vec<usize>> {
+        self.render_drones(stepped)?;
+        let k = self.num_envs();
+        self.readers.resize_with(k, RewardReader::default);
+        let (frames, reward, input) = (&self.frames, &self.reward, self.input);
+        let read = |(i, r): (usize, &mut RewardReader)| {
+            r.ended = stepped.contains(&i) && !collided[i] && {
+                r.read(&frames[i], input, reward);
+                depth_reward(r.c, reward).1
+            };
+        };
+        // Each drone's reward on its own, so many drones spread over the cores.
+        if worth_parallel(k, (input.0 * input.1) as usize) {
+            self.readers.par_iter_mut().enumerate().for_each(read);
+        } else {
+            self.readers.iter_mut().enumerate().for_each(read);
+        }
+        let ended: Vec<usize> = (0..k).filter(|&i| self.readers[i].ended).collect();
+        if !ended.is_empty() {
+            for &i in &ended {
+                self.reset_agent(i);
+            }
+            self.render_drones(&ended)?;
+        }
+        Ok(ended)
+    }
+
+    /// The same through a renderer that draws view by view, in one pass over the drones spread
+    /// over the cores: each drone's frame, its reward while the depth image is in the cache
+    /// and, when it shows a crash, the reset and the next episode's first frame. One fork and
+    /// join a step instead of one for each, and no core idles through a reset's lone view.
+    fn view_pass(&mut self, stepped: &[usize], collided: &[bool]) -> Result<Vec<usize>> {
+        let k = self.num_envs();
+        self.readers.resize_with(k, RewardReader::default);
+        let SimEnv {
+            places,
+            current,
+            renderer,
+            frames,
+            readers,
+            reward,
+            input,
+            ..
+        } = self;
+        let views = renderer
+            .views()
+            .context("the renderer draws batches only")?;
+        let place = &mut places[*current];
+        let (scenes, starts) = (&place.scenes, &place.starts);
+        let drone =
+            |(i, ((agent, frame), r)): (usize, ((&mut Agent, &mut Frame), &mut RewardReader))| {
+                r.ended = false;
+                if !stepped.contains(&i) {
+                    return Ok(());
+                }
+                views.draw(scenes[agent.variant], &agent.pose, frame)?;
+                if collided[i] {
+                    return Ok(());
+                }
+                r.read(frame, *input, reward);
+                if depth_reward(r.c, reward).1 {
+                    agent.restart(starts, scenes.len());
+                    views.draw(scenes[agent.variant], &agent.pose, &mut r.next)?;
+                    r.ended = true;
+                }
+                anyhow::Ok(())
+            };
+        let pixels = (input.0 * input.1) as usize;
+        if worth_parallel(stepped.len(), pixels) {
+            place
+                .agents
+                .par_iter_mut()
+                .zip(frames.par_iter_mut())
+                .zip(readers.par_iter_mut())
+                .enumerate()
+                .try_for_each(drone)?;
+        } else {
+            place
+                .agents
+                .iter_mut()
+                .zip(frames.iter_mut())
+                .zip(readers.iter_mut())
+                .enumerate()
+                .try_for_each(drone)?;
+        }
+        // The sensor sees every stepped drone's frame, then an ended one's new lens its next
+        // episode's: the order a batch renderer's pass gives it.
+        self.sense(stepped.iter().copied())?;
+        let ended: Vec<usize> = (0..k).filter(|&i| self.readers[i].ended).collect();
+        for &i in &ended {
+            std::mem::swap(&mut self.frames[i], &mut self.readers[i].next);
+            self.new_lens(i);
+            self.sense([i])?;
+        }
+        Ok(ended)
     }
 }
 

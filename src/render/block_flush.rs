@@ -40,6 +40,33 @@ fn flush_row(
     rgb[(count - 1) * 3..].copy_from_slice(&c[..3]);
 }
 
+/// Asks for the cache lines a block's flush will write while its columns are shaded: with
+/// many drones a frame is long out of the cache when it is drawn again, and the flush's rows
+/// (a stride apart) are a pattern the hardware's prefetchers do not follow in time.
+#[inline(always)]
+pub fn prefetch(frame: &Frame, px0: usize, count: usize) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let w = frame.width as usize;
+        let (rgb, depth) = (frame.rgb.as_ptr(), frame.depth.as_ptr());
+        for py in 0..frame.height as usize {
+            let i = py * w + px0;
+            // The first and last byte of the row's run in each buffer: a run spans at most
+            // two lines.
+            for p in [
+                rgb.wrapping_add(i * 3),
+                rgb.wrapping_add((i + count) * 3 - 1),
+                depth.wrapping_add(i).cast(),
+                depth.wrapping_add(i + count).cast::<u8>().wrapping_sub(1),
+            ] {
+                // SAFETY: a prefetch reads nothing and cannot fault, whatever the address.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(p.cast()) };
+            }
+        }
+    }
+}
+
 /// `flush` with AVX2: a full block eight rows at a time, each 8x8 tile of depths and colours
 /// transposed in registers and a row's colours packed to three bytes a pixel by a byte
 /// shuffle; the rows left over (and a partial block) row by row. The same bytes as `flush`.

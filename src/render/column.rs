@@ -10,12 +10,12 @@
 use std::sync::Arc;
 
 use anyhow::{bail, Result};
-use rayon::prelude::*;
+use std::cell::RefCell;
 
 use super::block_flush::{self, BLOCK};
 use super::camera::{shade, Basis, Camera, AXIS_NORMALS};
 use super::plan_grid::PlanGrid;
-use super::{Frame, Renderer, SceneId};
+use super::{render_views, Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{texel_coord, Block, DronePose, TextureSet, World, TEXTURE_SIZE};
 
 /// A row's hit packed as `box << 3 | normal index`; this one for none.
@@ -31,8 +31,12 @@ pub struct ColumnRenderer {
     inv_slope: Vec<f32>,
     /// Per image row: the normal index of a top or bottom face its ray enters.
     up_code: Vec<u32>,
-    /// One per view of the largest batch so far, so a step allocates nothing.
-    scratch: Vec<ColumnScratch>,
+}
+
+thread_local! {
+    /// Each thread's scratch, grown to the largest view it drew, so a step allocates nothing.
+    /// A thread's, not a view's: views are drawn from whichever thread takes them.
+    static SCRATCH: RefCell<ColumnScratch> = RefCell::default();
 }
 
 struct Scene {
@@ -62,6 +66,9 @@ struct ColumnScratch {
     column: u32,
     /// Past this distance every row of the column has met something nearer: the walk stops.
     done: f32,
+    /// The frames this thread drew last (their RGB buffers' addresses): one of them is still
+    /// in its cache, any other is worth prefetching.
+    recent: [usize; 2],
 }
 
 /// One column's ray: origin, horizontal direction and its inverse, the camera's range.
@@ -91,7 +98,6 @@ impl ColumnRenderer {
             slope,
             inv_slope,
             up_code,
-            scratch: vec![],
         }
     }
 }
@@ -179,8 +185,14 @@ impl View<'_> {
         s.colour.resize(BLOCK * h, 0);
         s.depth.resize(BLOCK * h, 0.0);
         s.texel.resize(h, 0);
+        let at = frame.rgb.as_ptr() as usize;
+        let cold = !s.recent.contains(&at);
+        s.recent = [at, s.recent[0]];
         let basis = Basis::at(pose);
         for px in 0..w {
+            if cold && px % BLOCK == 0 {
+                block_flush::prefetch(frame, px, BLOCK.min(w - px));
+            }
             let nx = 2.0 * (px as f32 + 0.5) / w as f32 - 1.0;
             let dir = basis.forward + basis.right * (nx * cam.tan_h);
             let ray = ColumnRay {
@@ -415,36 +427,8 @@ impl Renderer for ColumnRenderer {
     }
 
     fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
-        let Some(scene) = self.scenes.get(scene.0) else {
-            bail!("unknown scene {}", scene.0)
-        };
-        out.resize_with(poses.len(), Frame::default);
-        if self.scratch.len() < poses.len() {
-            self.scratch
-                .resize_with(poses.len(), ColumnScratch::default);
-        }
-        let view = View {
-            cam: &self.camera,
-            scene,
-            slope: &self.slope,
-            inv_slope: &self.inv_slope,
-            up_code: &self.up_code,
-        };
-        let scratch = &mut self.scratch[..poses.len()];
         let pixels = (self.camera.width * self.camera.height) as usize;
-        if super::worth_parallel(poses.len(), pixels) {
-            // Views are independent, so a batch spreads over the cores with the same pictures.
-            poses
-                .par_iter()
-                .zip(out.par_iter_mut())
-                .zip(scratch.par_iter_mut())
-                .for_each(|((pose, frame), s)| view.draw(pose, frame, s));
-        } else {
-            for ((pose, frame), s) in poses.iter().zip(out.iter_mut()).zip(scratch) {
-                view.draw(pose, frame, s);
-            }
-        }
-        Ok(())
+        render_views(self, scene, poses, out, pixels)
     }
 
     fn camera(&self) -> Camera {
@@ -453,5 +437,26 @@ impl Renderer for ColumnRenderer {
 
     fn name(&self) -> String {
         "cpu column renderer".into()
+    }
+
+    fn views(&self) -> Option<&dyn ViewRenderer> {
+        Some(self)
+    }
+}
+
+impl ViewRenderer for ColumnRenderer {
+    fn draw(&self, scene: SceneId, pose: &DronePose, frame: &mut Frame) -> Result<()> {
+        let Some(scene) = self.scenes.get(scene.0) else {
+            bail!("unknown scene {}", scene.0)
+        };
+        let view = View {
+            cam: &self.camera,
+            scene,
+            slope: &self.slope,
+            inv_slope: &self.inv_slope,
+            up_code: &self.up_code,
+        };
+        SCRATCH.with_borrow_mut(|s| view.draw(pose, frame, s));
+        Ok(())
     }
 }

@@ -24,6 +24,8 @@ pub use gpu::{find_adapter, is_software, GpuRenderer};
 pub use image_out::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map};
 pub use raycast::RayCaster;
 
+use rayon::prelude::*;
+
 use crate::sim::{DronePose, TextureSet, World};
 
 /// One camera image: RGB (3 bytes per pixel, row 0 at the top) and planar depth in metres.
@@ -59,6 +61,36 @@ pub trait Renderer: Send {
     fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()>;
     fn camera(&self) -> Camera;
     fn name(&self) -> String;
+    /// The renderer as one that draws a view at a time from any thread, if it is one (both CPU
+    /// renderers; wgpu draws batches).
+    fn views(&self) -> Option<&dyn ViewRenderer> {
+        None
+    }
+}
+
+/// A renderer that draws single views from any thread: a caller spreading drones over the
+/// cores does each view's own work (its reward, a reset's new frame) in the same pass, while
+/// its frame is in the cache, instead of a parallel pass for each kind of work.
+pub trait ViewRenderer: Sync {
+    /// Draws the view from `pose` into `frame`, resized to the camera.
+    fn draw(&self, scene: SceneId, pose: &DronePose, frame: &mut Frame) -> Result<()>;
+}
+
+/// A batch drawn view by view: spread over the cores when [`worth_parallel`].
+fn render_views(
+    views: &dyn ViewRenderer,
+    scene: SceneId,
+    poses: &[DronePose],
+    out: &mut Vec<Frame>,
+    pixels: usize,
+) -> Result<()> {
+    out.resize_with(poses.len(), Frame::default);
+    let draw = |(pose, frame): (&DronePose, &mut Frame)| views.draw(scene, pose, frame);
+    if worth_parallel(poses.len(), pixels) {
+        poses.par_iter().zip(out.par_iter_mut()).try_for_each(draw)
+    } else {
+        poses.iter().zip(out.iter_mut()).try_for_each(draw)
+    }
 }
 
 /// The renderer a config gets and why: `auto` draws with wgpu on a hardware adapter and with the
@@ -149,6 +181,10 @@ impl Renderer for Chosen {
 
     fn name(&self) -> String {
         format!("{} ({})", self.renderer.name(), self.why)
+    }
+
+    fn views(&self) -> Option<&dyn ViewRenderer> {
+        self.renderer.views()
     }
 }
 

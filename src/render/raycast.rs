@@ -6,7 +6,7 @@ use std::sync::Arc;
 use anyhow::{bail, Result};
 
 use super::camera::{face_uv, shade, Basis, Camera};
-use super::{Frame, Renderer, SceneId};
+use super::{render_views, Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{Block, DronePose, TextureSet, Vec3, World};
 
 pub struct RayCaster {
@@ -24,7 +24,7 @@ impl RayCaster {
         }
     }
 
-    fn draw(&self, world: &World, pose: &DronePose, frame: &mut Frame) {
+    fn draw_view(&self, world: &World, pose: &DronePose, frame: &mut Frame) {
         let cam = &self.camera;
         let basis = Basis::at(pose);
         let (w, h) = (cam.width as usize, cam.height as usize);
@@ -101,14 +101,12 @@ impl Renderer for RayCaster {
     }
 
     fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
-        let Some(world) = self.scenes.get(scene.0).cloned() else {
-            bail!("unknown scene {}", scene.0)
-        };
-        out.resize_with(poses.len(), Frame::default);
-        for (pose, frame) in poses.iter().zip(out.iter_mut()) {
-            self.draw(&world, pose, frame);
-        }
-        Ok(())
+        let pixels = (self.camera.width * self.camera.height) as usize;
+        render_views(self, scene, poses, out, pixels)
+    }
+
+    fn views(&self) -> Option<&dyn ViewRenderer> {
+        Some(self)
     }
 
     fn camera(&self) -> Camera {
@@ -117,5 +115,15 @@ impl Renderer for RayCaster {
 
     fn name(&self) -> String {
         "ray caster (oracle)".into()
+    }
+}
+
+impl ViewRenderer for RayCaster {
+    fn draw(&self, scene: SceneId, pose: &DronePose, frame: &mut Frame) -> Result<()> {
+        let Some(world) = self.scenes.get(scene.0) else {
+            bail!("unknown scene {}", scene.0)
+        };
+        self.draw_view(world, pose, frame);
+        Ok(())
     }
 }
