@@ -21,7 +21,7 @@ pub use kernels::HostValues;
 pub use kernels::{
     conv2d_relu, cores, in_parallel, keep_large_blocks, kernels_inline, linear,
     linear_backward_weight, linear_backward_x, linear_forward, max_pool2d, on_flex, par_for_each,
-    set_threads as set_kernel_threads, threads as kernel_threads, Board,
+    set_threads as set_kernel_threads, spin_until, threads as kernel_threads, Board,
 };
 pub use net::{seeded_linear, AlexNetDuel};
 pub use q_values::q_values;

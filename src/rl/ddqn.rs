@@ -242,6 +242,16 @@ impl Learner {
         Ok(Some((stats?, batch)))
     }
 
+    /// Takes the shares of the step in flight that no thread has begun, and returns once
+    /// they are done (not waiting for the rest). Called as soon as a step starts, this lets
+    /// the learner's thread sum and apply the gradients while this thread flies the steps
+    /// before the next turn, instead of both waiting on each other in turn.
+    pub fn help_train(&self) {
+        if let Slot::InFlight(Some(b)) = &self.slot {
+            b.help();
+        }
+    }
+
     /// Whether a step is running on its thread.
     pub fn in_flight(&self) -> bool {
         matches!(self.slot, Slot::InFlight(_))

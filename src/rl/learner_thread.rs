@@ -7,18 +7,18 @@
 //! Each side waits for the other by spinning a little before it sleeps: on a virtual machine
 //! a sleeping thread's wake-up (an interrupt to an idle virtual core) took 50-150 us, twice a
 //! step, and a cached lastK step is about 400 us, so both threads spent a quarter of a
-//! fine-tune waiting (`perf sched`: 20-24 % idle per core); spinning up to [`SPIN`] took a
+//! fine-tune waiting (`perf sched`: 20-24 % idle per core); spinning up to 200 us took a
 //! fine-tune from 16.8-18.2 s to 13.5-14.6 s.
 
 use std::sync::mpsc::{channel, Receiver, RecvError, Sender, TryRecvError};
 use std::sync::Arc;
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Result};
 
 use super::replay::Batch;
 use super::step::{ShareBoard, StepContext, TrainStats, Trainable};
+use crate::model::spin_until;
 
 /// A step to run: its context, state and batch, and its shares' board when it has one.
 pub type Job = (StepContext, Box<Trainable>, Batch, Option<Arc<ShareBoard>>);
@@ -67,25 +67,18 @@ impl LearnerThread {
     }
 }
 
-/// How long a side spins for the other's message before it sleeps: longer than a wake-up,
-/// short against anything else a step waits for (a probe's launch, a checkpoint).
-const SPIN: Duration = Duration::from_micros(200);
-
-/// `rx.recv()`, spinning up to [`SPIN`] first where there is a core to spin on: on one core
-/// the spinning thread would only keep the sender from running.
+/// `rx.recv()`, spinning a little first (`model::spin_until`).
 fn recv_soon<T>(rx: &Receiver<T>) -> Result<T, RecvError> {
-    if crate::model::cores() > 1 {
-        let start = Instant::now();
-        loop {
-            match rx.try_recv() {
-                Ok(v) => return Ok(v),
-                Err(TryRecvError::Disconnected) => return Err(RecvError),
-                Err(TryRecvError::Empty) if start.elapsed() > SPIN => break,
-                Err(TryRecvError::Empty) => std::hint::spin_loop(),
-            }
-        }
-    }
-    rx.recv()
+    let mut got = None;
+    spin_until(|| {
+        got = match rx.try_recv() {
+            Ok(v) => Some(Ok(v)),
+            Err(TryRecvError::Disconnected) => Some(Err(RecvError)),
+            Err(TryRecvError::Empty) => None,
+        };
+        got.is_some()
+    });
+    got.unwrap_or_else(|| rx.recv())
 }
 
 impl Drop for LearnerThread {

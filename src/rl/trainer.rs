@@ -318,13 +318,20 @@ impl Trainer {
     }
 
     /// The overlapped update: finishes the step in flight (its weights take over, its
-    /// priorities are written) and starts the next on a batch sampled now. Returns the
-    /// finished step's report.
+    /// priorities are written), starts the next on a batch sampled now and takes its share
+    /// of that step before flying on. Returns the finished step's report.
+    ///
+    /// The share comes first and the flying after: the learner's thread then sums and
+    /// applies the gradients while this thread flies, where a share taken at the next turn
+    /// left the learner's thread waiting for it through the flying and this one waiting
+    /// through the sum and apply. The flying uses the same weights either way (those
+    /// settled here), so the run is the same.
     fn train_behind(&mut self) -> Result<Option<TrainStats>> {
         self.settle()?;
         let done = self.unreported.take();
         self.sample_batch();
         self.learner.start_train(std::mem::take(&mut self.batch))?;
+        self.learner.help_train();
         Ok(done)
     }
 

@@ -8,9 +8,10 @@
 //! comes to wait for the training step, takes a share itself.
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex, MutexGuard};
 
-use super::threads::inline;
+use super::threads::{inline, spin_until};
 
 type Item<R> = Box<dyn FnOnce() -> R + Send>;
 
@@ -25,6 +26,8 @@ struct State<R> {
 pub struct Board<R> {
     state: Mutex<State<R>>,
     finished: Condvar,
+    /// Items not yet finished, read without the lock by a thread spinning in `finish`.
+    unfinished: AtomicUsize,
 }
 
 impl<R: Send> Board<R> {
@@ -38,6 +41,7 @@ impl<R: Send> Board<R> {
                 running: 0,
             }),
             finished: Condvar::new(),
+            unfinished: AtomicUsize::new(n),
         }
     }
 
@@ -63,16 +67,19 @@ impl<R: Send> Board<R> {
             let mut s = self.lock();
             s.results[i] = Some(r);
             s.running -= 1;
+            self.unfinished.fetch_sub(1, Ordering::Release);
             drop(s);
             self.finished.notify_all();
             ran += 1;
         }
     }
 
-    /// Helps, then waits for the items others took; every result, in item order. Raises an
-    /// item's panic here.
+    /// Helps, then waits for the items others took (spinning a little before it sleeps, as
+    /// the other thread is mid-item); every result, in item order. Raises an item's panic
+    /// here.
     pub fn finish(&self) -> Vec<R> {
         self.help();
+        spin_until(|| self.unfinished.load(Ordering::Acquire) == 0);
         let mut s = self.lock();
         while s.running > 0 {
             s = self.finished.wait(s).unwrap_or_else(|e| e.into_inner());

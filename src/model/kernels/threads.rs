@@ -56,6 +56,28 @@ thread_local! {
     static INLINE: Cell<bool> = const { Cell::new(false) };
 }
 
+/// How long a thread waiting for another spins before it sleeps: longer than a wake-up (on a
+/// virtual machine an interrupt to an idle virtual core took 50-150 us), short against
+/// anything else a step waits for (a probe's launch, a checkpoint).
+const SPIN: std::time::Duration = std::time::Duration::from_micros(200);
+
+/// Spins up to [`SPIN`] for `ready` to hold, where there is a core to spin on (on one core the
+/// spinning thread would only keep the one it waits for from running); whether it held. A
+/// caller that gets `false` sleeps until it does.
+pub fn spin_until(mut ready: impl FnMut() -> bool) -> bool {
+    if cores() < 2 {
+        return ready();
+    }
+    let start = std::time::Instant::now();
+    while start.elapsed() <= SPIN {
+        if ready() {
+            return true;
+        }
+        std::hint::spin_loop();
+    }
+    ready()
+}
+
 /// Runs `f` with the kernels on the calling thread only: for a caller that already spreads
 /// coarser work over the cores (a share of a batch per thread), where a fork-join per op
 /// would only add wake-ups.
