@@ -582,8 +582,8 @@ impl SimEnv {
 
     /// Renders the stepped drones and reads their rewards through a batch renderer: a batch
     /// per texture layout, the rewards, then a batch for the drones whose camera showed a
-    /// crash, reset. Returns those drones.
-    fn batch_pass(&mut self, stepped: &[usize], collided: &[bool]) -> Result<Vec<usize>> {
+    /// crash, reset.
+    fn batch_pass(&mut self, stepped: &[usize], collided: &[bool]) -> Result<()> {
         self.render_drones(stepped)?;
         let k = self.num_envs();
         self.readers.resize_with(k, RewardReader::default);
@@ -607,14 +607,14 @@ impl SimEnv {
             }
             self.render_drones(&ended)?;
         }
-        Ok(ended)
+        Ok(())
     }
 
     /// The same through a renderer that draws view by view, in one pass over the drones spread
     /// over the cores: each drone's frame, its reward while the depth image is in the cache
     /// and, when it shows a crash, the reset and the next episode's first frame. One fork and
     /// join a step instead of one for each, and no core idles through a reset's lone view.
-    fn view_pass(&mut self, stepped: &[usize], collided: &[bool]) -> Result<Vec<usize>> {
+    fn view_pass(&mut self, stepped: &[usize], collided: &[bool]) -> Result<()> {
         let k = self.num_envs();
         self.readers.resize_with(k, RewardReader::default);
         let SimEnv {
@@ -677,7 +677,7 @@ impl SimEnv {
             self.new_lens(i);
             self.sense([i])?;
         }
-        Ok(ended)
+        Ok(())
     }
 }
 
