@@ -524,7 +524,7 @@ impl SimEnv {
         // the depth image reveals (C below the threshold) need a second, smaller render.
         let mut steps = Vec::with_capacity(k);
         let mut collided = vec![false; k];
-        let stepped: Vec<usize> = (0..k).filter(|&i| actions[i].is_some()).collect();
+        let flying: Vec<bool> = actions.iter().map(Option::is_some).collect();
         for (i, &a) in actions.iter().enumerate() {
             let Some(a) = a else {
                 steps.push(None);
@@ -555,10 +555,11 @@ impl SimEnv {
                 self.reset_agent(i);
             }
         }
+        self.readers.resize_with(k, RewardReader::default);
         if self.draws_view_by_view() {
-            self.view_pass(&stepped, &collided)?;
+            self.view_pass(&flying, &collided)?;
         } else {
-            self.batch_pass(&stepped, &collided)?;
+            self.batch_pass(&flying, &collided)?;
         }
         for (i, step) in steps.iter_mut().enumerate() {
             let Some(step) = step.as_mut().filter(|_| !collided[i]) else {
@@ -583,13 +584,13 @@ impl SimEnv {
     /// Renders the stepped drones and reads their rewards through a batch renderer: a batch
     /// per texture layout, the rewards, then a batch for the drones whose camera showed a
     /// crash, reset.
-    fn batch_pass(&mut self, stepped: &[usize], collided: &[bool]) -> Result<()> {
-        self.render_drones(stepped)?;
-        let k = self.num_envs();
-        self.readers.resize_with(k, RewardReader::default);
+    fn batch_pass(&mut self, flying: &[bool], collided: &[bool]) -> Result<()> {
+        let k = flying.len();
+        let stepped: Vec<usize> = (0..k).filter(|&i| flying[i]).collect();
+        self.render_drones(&stepped)?;
         let (frames, reward, input) = (&self.frames, &self.reward, self.input);
         let read = |(i, r): (usize, &mut RewardReader)| {
-            r.ended = stepped.contains(&i) && !collided[i] && {
+            r.ended = flying[i] && !collided[i] && {
                 r.read(&frames[i], input, reward);
                 depth_reward(r.c, reward).1
             };
@@ -614,9 +615,9 @@ impl SimEnv {
     /// over the cores: each drone's frame, its reward while the depth image is in the cache
     /// and, when it shows a crash, the reset and the next episode's first frame. One fork and
     /// join a step instead of one for each, and no core idles through a reset's lone view.
-    fn view_pass(&mut self, stepped: &[usize], collided: &[bool]) -> Result<()> {
-        let k = self.num_envs();
-        self.readers.resize_with(k, RewardReader::default);
+    fn view_pass(&mut self, flying: &[bool], collided: &[bool]) -> Result<()> {
+        let k = flying.len();
+        let stepped: Vec<usize> = (0..k).filter(|&i| flying[i]).collect();
         let SimEnv {
             places,
             current,
@@ -635,7 +636,7 @@ impl SimEnv {
         let drone =
             |(i, ((agent, frame), r)): (usize, ((&mut Agent, &mut Frame), &mut RewardReader))| {
                 r.ended = false;
-                if !stepped.contains(&i) {
+                if !flying[i] {
                     return Ok(());
                 }
                 views.draw(scenes[agent.variant], &agent.pose, frame)?;
