@@ -56,41 +56,54 @@ fn main() -> anyhow::Result<()> {
     }
     if scaling {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let pinned = rayon::ThreadPoolBuilder::new()
-            .num_threads(1)
-            .start_handler(move |_| pin(Some(0), cores))
-            .build()?;
-        let pools = [
-            pinned,
-            rayon::ThreadPoolBuilder::new().num_threads(cores).build()?,
-        ];
-        // Per slice, its rate: the host's stalls come in bursts, and a median leaves them out
-        // where a total would not.
-        let mut rates = [vec![], vec![]];
-        let t = Instant::now();
-        while t.elapsed().as_secs_f64() < seconds {
-            for (p, pool) in pools.iter().enumerate() {
-                pin((p == 0).then_some(0), cores);
+        let pinned = (0..cores)
+            .map(|c| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(1)
+                    .start_handler(move |_| pin(Some(c), cores))
+                    .build()
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let all = rayon::ThreadPoolBuilder::new().num_threads(cores).build()?;
+        // The steps run inside the pool (one hand-off a slice, not one a step: what is
+        // measured is the env's step, not a caller waking for each).
+        let mut rate = |pool: &rayon::ThreadPool, env: &mut navrl::env::SimEnv| {
+            pool.install(|| -> anyhow::Result<f64> {
                 let (slice, mut count) = (Instant::now(), 0);
                 while slice.elapsed() < Duration::from_millis(250) {
-                    pool.install(|| step(&mut env))?;
+                    step(env)?;
                     count += drones;
                 }
-                rates[p].push(count as f64 / slice.elapsed().as_secs_f64());
+                Ok(count as f64 / slice.elapsed().as_secs_f64())
+            })
+        };
+        // Per round, one slice on each core alone, each followed by one on the whole pool,
+        // and the round's ratio: the pool's mean rate to the single cores' mean. The host
+        // slows one virtual core at a time, by up to half for seconds, so a single core's
+        // figure stands for the machine only beside the others' taken at the same time.
+        let mut rounds: Vec<[f64; 3]> = vec![];
+        let t = Instant::now();
+        while t.elapsed().as_secs_f64() < seconds {
+            let (mut one, mut every) = (0.0, 0.0);
+            for p in &pinned {
+                one += rate(p, &mut env)? / cores as f64;
+                every += rate(&all, &mut env)? / cores as f64;
             }
+            rounds.push([one, every, every / one]);
         }
-        let slices = rates[0].len();
-        let [one, all] = rates.map(|mut r| {
-            r.sort_by(f64::total_cmp);
-            r[r.len() / 2]
-        });
+        let median = |i: usize| {
+            let mut v: Vec<f64> = rounds.iter().map(|r| r[i]).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
         println!(
-            "one_core={one:.0} cores_{cores}={all:.0} ratio={:.2} slices={} size={size} drones={drones} renderer={:?}",
-            all / one,
-            slices,
+            "one_core={:.0} cores_{cores}={:.0} ratio={:.2} rounds={} size={size} drones={drones} renderer={:?}",
+            median(0),
+            median(1),
+            median(2),
+            rounds.len(),
             env.renderer_name()
         );
-        pin(None, cores);
         return Ok(());
     }
     let (mut steps, mut episodes) = (0usize, 0usize);

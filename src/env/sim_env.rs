@@ -10,7 +10,6 @@ use std::sync::Arc;
 use anyhow::{bail, Context, Result};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use rayon::prelude::*;
 
 use super::actions::ActionSpace;
 use super::config::{EnvConfig, RewardConfig};
@@ -18,6 +17,7 @@ use super::depth_grid::depth_grid;
 use super::reward::{centre_depth, depth_reward};
 use super::sensor::{resample_nearest, Sensor};
 use super::{Crash, Environment, Step};
+use crate::parallel::spread;
 use crate::render::{make_renderer, worth_parallel, Frame, Renderer, SceneId};
 use crate::sim::Role;
 use crate::sim::{Drone, DronePose, EnvSpec, Library, TextureSet, Vec3, World};
@@ -589,18 +589,15 @@ impl SimEnv {
         let stepped: Vec<usize> = (0..k).filter(|&i| flying[i]).collect();
         self.render_drones(&stepped)?;
         let (frames, reward, input) = (&self.frames, &self.reward, self.input);
-        let read = |(i, r): (usize, &mut RewardReader)| {
+        // Each drone's reward on its own, so many drones spread over the cores.
+        let parallel = worth_parallel(k, (input.0 * input.1) as usize);
+        spread(&mut self.readers, parallel, |i, r| {
             r.ended = flying[i] && !collided[i] && {
                 r.read(&frames[i], input, reward);
                 depth_reward(r.c, reward).1
             };
-        };
-        // Each drone's reward on its own, so many drones spread over the cores.
-        if worth_parallel(k, (input.0 * input.1) as usize) {
-            self.readers.par_iter_mut().enumerate().for_each(read);
-        } else {
-            self.readers.iter_mut().enumerate().for_each(read);
-        }
+            Ok(())
+        })?;
         let ended: Vec<usize> = (0..k).filter(|&i| self.readers[i].ended).collect();
         if !ended.is_empty() {
             for &i in &ended {
@@ -633,8 +630,18 @@ impl SimEnv {
             .context("the renderer draws batches only")?;
         let place = &mut places[*current];
         let (scenes, starts) = (&place.scenes, &place.starts);
-        let drone =
-            |(i, ((agent, frame), r)): (usize, ((&mut Agent, &mut Frame), &mut RewardReader))| {
+        let mut drones: Vec<_> = place
+            .agents
+            .iter_mut()
+            .zip(frames.iter_mut())
+            .zip(readers.iter_mut())
+            .map(|((agent, frame), r)| (agent, frame, r))
+            .collect();
+        let pixels = (input.0 * input.1) as usize;
+        spread(
+            &mut drones,
+            worth_parallel(stepped.len(), pixels),
+            |i, (agent, frame, r)| {
                 r.ended = false;
                 if !flying[i] {
                     return Ok(());
@@ -649,26 +656,9 @@ impl SimEnv {
                     views.draw(scenes[agent.variant], &agent.pose, &mut r.next)?;
                     r.ended = true;
                 }
-                anyhow::Ok(())
-            };
-        let pixels = (input.0 * input.1) as usize;
-        if worth_parallel(stepped.len(), pixels) {
-            place
-                .agents
-                .par_iter_mut()
-                .zip(frames.par_iter_mut())
-                .zip(readers.par_iter_mut())
-                .enumerate()
-                .try_for_each(drone)?;
-        } else {
-            place
-                .agents
-                .iter_mut()
-                .zip(frames.iter_mut())
-                .zip(readers.iter_mut())
-                .enumerate()
-                .try_for_each(drone)?;
-        }
+                Ok(())
+            },
+        )?;
         // The sensor sees every stepped drone's frame, then an ended one's new lens its next
         // episode's: the order a batch renderer's pass gives it.
         self.sense(stepped.iter().copied())?;

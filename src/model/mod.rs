@@ -19,9 +19,9 @@ pub use input::{frames_to_tensor, standardize_into};
 #[cfg(feature = "flex")]
 pub use kernels::HostValues;
 pub use kernels::{
-    conv2d_relu, cores, in_parallel, keep_large_blocks, kernels_inline, linear,
-    linear_backward_weight, linear_backward_x, linear_forward, max_pool2d, on_flex, par_for_each,
-    set_threads as set_kernel_threads, spin_until, threads as kernel_threads, Board,
+    conv2d_relu, in_parallel, keep_large_blocks, kernels_inline, linear, linear_backward_weight,
+    linear_backward_x, linear_forward, max_pool2d, on_flex, par_for_each,
+    set_threads as set_kernel_threads, threads as kernel_threads, Board,
 };
 pub use net::{seeded_linear, AlexNetDuel};
 pub use q_values::q_values;

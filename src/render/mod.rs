@@ -24,7 +24,7 @@ pub use gpu::{find_adapter, is_software, GpuRenderer};
 pub use image_out::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map};
 pub use raycast::RayCaster;
 
-use rayon::prelude::*;
+use crate::parallel::spread;
 
 use crate::sim::{DronePose, TextureSet, World};
 
@@ -85,12 +85,9 @@ fn render_views(
     pixels: usize,
 ) -> Result<()> {
     out.resize_with(poses.len(), Frame::default);
-    let draw = |(pose, frame): (&DronePose, &mut Frame)| views.draw(scene, pose, frame);
-    if worth_parallel(poses.len(), pixels) {
-        poses.par_iter().zip(out.par_iter_mut()).try_for_each(draw)
-    } else {
-        poses.iter().zip(out.iter_mut()).try_for_each(draw)
-    }
+    spread(out, worth_parallel(poses.len(), pixels), |i, frame| {
+        views.draw(scene, &poses[i], frame)
+    })
 }
 
 /// The renderer a config gets and why: `auto` draws with wgpu on a hardware adapter and with the

@@ -18,7 +18,7 @@ use anyhow::{anyhow, Result};
 
 use super::replay::Batch;
 use super::step::{ShareBoard, StepContext, TrainStats, Trainable};
-use crate::model::spin_until;
+use crate::parallel::spin_until;
 
 /// A step to run: its context, state and batch, and its shares' board when it has one.
 pub type Job = (StepContext, Box<Trainable>, Batch, Option<Arc<ShareBoard>>);
@@ -67,7 +67,7 @@ impl LearnerThread {
     }
 }
 
-/// `rx.recv()`, spinning a little first (`model::spin_until`).
+/// `rx.recv()`, spinning a little first (`parallel::spin_until`).
 fn recv_soon<T>(rx: &Receiver<T>) -> Result<T, RecvError> {
     let mut got = None;
     spin_until(|| {

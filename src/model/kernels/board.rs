@@ -11,7 +11,8 @@ use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Condvar, Mutex, MutexGuard};
 
-use super::threads::{inline, spin_until};
+use super::threads::inline;
+use crate::parallel::spin_until;
 
 type Item<R> = Box<dyn FnOnce() -> R + Send>;
 

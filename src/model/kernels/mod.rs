@@ -27,8 +27,7 @@ pub use linear::{
     forward as linear_forward,
 };
 pub use threads::{
-    cores, for_each as par_for_each, in_parallel, inline as kernels_inline, set_threads,
-    spin_until, threads,
+    for_each as par_for_each, in_parallel, inline as kernels_inline, set_threads, threads,
 };
 
 /// Whether `device` is Flex (with or without autodiff): where navrl's CPU kernels run.

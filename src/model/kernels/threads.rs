@@ -4,9 +4,11 @@
 //! backend dispatch, which carries tensors, not configuration.
 
 use std::cell::{Cell, RefCell};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
+
+use crate::parallel::cores;
 
 /// The pool and the thread count it was built for (0 = every core).
 static POOL: Mutex<Option<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
@@ -16,14 +18,6 @@ static THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize:
 /// is cut by shape, not by thread count.
 pub fn set_threads(n: usize) {
     THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
-}
-
-/// The cores this process may run on.
-pub fn cores() -> usize {
-    // Asked once: the standard library reads the affinity mask and the cgroup's quota files
-    // each time, and acting asks on every step.
-    static CORES: OnceLock<usize> = OnceLock::new();
-    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
 /// The threads the kernels use now.
@@ -54,28 +48,6 @@ fn pool(n: usize) -> Option<Arc<rayon::ThreadPool>> {
 
 thread_local! {
     static INLINE: Cell<bool> = const { Cell::new(false) };
-}
-
-/// How long a thread waiting for another spins before it sleeps: longer than a wake-up (on a
-/// virtual machine an interrupt to an idle virtual core took 50-150 us), short against
-/// anything else a step waits for (a probe's launch, a checkpoint).
-const SPIN: std::time::Duration = std::time::Duration::from_micros(200);
-
-/// Spins up to `SPIN` (200 us) for `ready` to hold, where there is a core to spin on (on one core the
-/// spinning thread would only keep the one it waits for from running); whether it held. A
-/// caller that gets `false` sleeps until it does.
-pub fn spin_until(mut ready: impl FnMut() -> bool) -> bool {
-    if cores() < 2 {
-        return ready();
-    }
-    let start = std::time::Instant::now();
-    while start.elapsed() <= SPIN {
-        if ready() {
-            return true;
-        }
-        std::hint::spin_loop();
-    }
-    ready()
 }
 
 /// Runs `f` with the kernels on the calling thread only: for a caller that already spreads
