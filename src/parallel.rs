@@ -52,9 +52,10 @@ fn spin_for(limit: Duration, mut ready: impl FnMut() -> bool) -> bool {
 /// With `parallel`, and more than one thread in the current rayon pool, the caller and a job
 /// per other thread take the next untaken item until none is left (one at a time, so the
 /// threads end within an item of each other whatever each item costs), then the caller spins
-/// for the items still running: up to twice the longest item it ran itself, and [`spin_until`]'s
-/// 200 us on top. Otherwise the items run in order on the
-/// caller, and the pool is not touched; the first error stops them.
+/// for the items still running: up to twice the longest item it ran itself, plus
+/// [`spin_until`]'s 200 us. Otherwise the items run in order on the caller, the pool
+/// untouched, and the first error stops them. A panic in an item is raised here once every
+/// thread has left the items.
 pub fn spread<T: Send>(
     items: &mut [T],
     parallel: bool,
@@ -124,8 +125,9 @@ impl<T: Send> Shared<T> {
             }
             let start = Instant::now();
             // SAFETY: `fetch_add` gives index i to this thread alone, i < n is inside the
-            // slice, and `spread`'s scope, which every `work` runs in, ends before the slice's
-            // borrow does.
+            // slice, and every `work` runs inside `fan`'s joins, which `spread` (holding the
+            // slice's borrow) returns from only once both sides of each have ended, on a
+            // panic too.
             let item = unsafe { &mut *self.items.add(i) };
             if let Err(e) = f(i, item) {
                 self.failed
@@ -215,6 +217,25 @@ mod tests {
             5,
             "serial stops at it"
         );
+    }
+
+    #[test]
+    fn a_panic_in_an_item_is_raised_by_spread() {
+        for panicking in [0, 7] {
+            let mut items = vec![0u8; 8];
+            let out = pool(2).install(|| {
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    spread(&mut items, true, |i, x| {
+                        std::thread::sleep(Duration::from_millis(5));
+                        assert_ne!(i, panicking, "item {i} panics");
+                        *x = 1;
+                        Ok(())
+                    })
+                }))
+            });
+            assert!(out.is_err(), "item {panicking}'s panic reached the caller");
+            assert_eq!(items[panicking], 0);
+        }
     }
 
     #[test]
