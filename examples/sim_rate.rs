@@ -5,11 +5,12 @@
 //! `cargo run --release --example sim_rate -- [SIZE] [DRONES] [RENDERER] [SECONDS] [WORLD]
 //! [scaling]`, defaults 227 1 cpu 5 condo. Prints one line: `env_steps_per_s=... renderer=...`.
 //!
-//! With `scaling`, the same env steps in slices of a quarter second alternately on one pinned
-//! core (a rayon pool of one thread, it and the caller pinned to the first core, as `taskset -c
-//! 0` would) and on a pool of every core, and the line gives both median slice rates and their
-//! ratio: the machine's speed drifts between runs by more than the scaling measured, within a
-//! second far less, so alternating slices compare like with like.
+//! With `scaling`, the same env steps in rounds of quarter-second slices: one on each core
+//! alone (a rayon pool of one thread pinned to it), each followed by one on a pool of every
+//! core, the steps running inside the pool. The line gives the medians over the rounds of the
+//! single cores' mean rate, the pool's, and their ratio: the machine's speed drifts between
+//! runs by more than the scaling measured, within a second far less, so slices taken side by
+//! side compare like with like.
 
 use std::time::{Duration, Instant};
 
@@ -55,12 +56,12 @@ fn main() -> anyhow::Result<()> {
         step(&mut env)?;
     }
     if scaling {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let cores = navrl::parallel::cores();
         let pinned = (0..cores)
             .map(|c| {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(1)
-                    .start_handler(move |_| pin(Some(c), cores))
+                    .start_handler(move |_| pin(c))
                     .build()
             })
             .collect::<Result<Vec<_>, _>>()?;
@@ -121,14 +122,12 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Pins the calling thread to one core, or lets it run on all of them.
-fn pin(core: Option<usize>, cores: usize) {
+/// Pins the calling thread to one core.
+fn pin(core: usize) {
     // SAFETY: a zeroed cpu_set_t is an empty set; the calls only read the set given.
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        for c in core.map_or(0..cores, |c| c..c + 1) {
-            libc::CPU_SET(c, &mut set);
-        }
+        libc::CPU_SET(core, &mut set);
         libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
     }
 }

@@ -25,9 +25,9 @@ pub fn cores() -> usize {
 /// anything else a step waits for (a probe's launch, a checkpoint).
 const SPIN: Duration = Duration::from_micros(200);
 
-/// Spins up to `SPIN` (200 us) for `ready` to hold, where there is a core to spin on (on one core the
-/// spinning thread would only keep the one it waits for from running); whether it held. A
-/// caller that gets `false` sleeps until it does.
+/// Spins up to `SPIN` (200 us) for `ready` to hold, where there is a core to spin on (on one
+/// core the spinning thread would only keep the one it waits for from running); whether it
+/// held. A caller that gets `false` sleeps until it does.
 pub fn spin_until(ready: impl FnMut() -> bool) -> bool {
     spin_for(SPIN, ready)
 }

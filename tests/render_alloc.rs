@@ -1,6 +1,6 @@
 //! The column renderer allocates nothing once warm: a step of a K-drone env renders its batch
-//! into the frames it already holds, with the scratch each thread already has. Its own test binary, so the allocation count
-//! sees this test alone.
+//! into the frames it already holds, with the scratch each thread already has. Its own test
+//! binary, so the allocation count sees this test alone.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};

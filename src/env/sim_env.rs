@@ -662,8 +662,10 @@ impl SimEnv {
         // The sensor sees every stepped drone's frame, then an ended one's new lens its next
         // episode's: the order a batch renderer's pass gives it.
         self.sense(stepped.iter().copied())?;
-        let ended: Vec<usize> = (0..k).filter(|&i| self.readers[i].ended).collect();
-        for &i in &ended {
+        for i in 0..k {
+            if !self.readers[i].ended {
+                continue;
+            }
             std::mem::swap(&mut self.frames[i], &mut self.readers[i].next);
             self.new_lens(i);
             self.sense([i])?;
