@@ -32,7 +32,8 @@ fn main() {
     }
     let (w, h) = (960, 720);
     let state = free();
-    let video = VideoReceiver::start("127.0.0.1:0".parse().unwrap()).unwrap();
+    let video =
+        VideoReceiver::start("127.0.0.1:0".parse().unwrap(), [127, 0, 0, 1].into()).unwrap();
     let fake = FakeTello::start(
         state,
         FakeOptions {

@@ -1,16 +1,18 @@
 //! navrl: deep-RL indoor drone navigation with transfer learning.
 //!
-//! Layers, each importing only those below it: [`sim`], [`parallel`], [`tello`] and
-//! [`interrupt`] at the bottom; [`render`] and [`model`] over them; [`env`](mod@env) →
+//! Layers, each importing only those below it: [`sim`], [`parallel`], [`tello`], [`durable`]
+//! and [`interrupt`] at the bottom; [`render`] and [`model`] over them; [`env`](mod@env) →
 //! [`rl`]; the aggregate [`config`]; then the run layers [`store`], [`picture`], [`eval`],
 //! [`phase`] (the loop and its hooks), and at the top [`fly`] and [`pipeline`] (the
 //! commands). ARCHITECTURE.md draws the edges, and `tests/architecture.rs` holds the code to
 //! them.
 
 pub mod config;
+pub mod durable;
 pub mod env;
 pub mod eval;
 pub mod fly;
+pub mod inputs;
 pub mod interrupt;
 pub mod model;
 pub mod parallel;

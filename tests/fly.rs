@@ -15,7 +15,7 @@ use navrl::model::{self, AlexNetDuel, TrainType};
 use navrl::tello::fake::{CollisionReply, FakeLog, FakeOptions, FakeTello};
 
 mod common;
-use common::{free_port, moves, weights, WallAhead};
+use common::{free_port, moves, weights, Forger, WallAhead, CRASH_STATE, HOVER_STATE};
 
 /// The real drone's timeouts (the test preset's are shorter): no fault may wait them out.
 const REAL_TIMEOUTS: [&str; 4] = [
@@ -240,9 +240,18 @@ fn ctrl_c_during_a_flight_lands() {
 
 /// `navrl fly` with the real drone's timeouts against an emulator with `opts`' fault.
 fn fly_through_fault(opts: FakeOptions) -> (tempfile::TempDir, FakeTello, String, Duration) {
+    fly_through_fault_forged(opts, None)
+}
+
+/// The same, with a host beside the drone forging `forge` to the state port meanwhile.
+fn fly_through_fault_forged(
+    opts: FakeOptions,
+    forge: Option<&'static str>,
+) -> (tempfile::TempDir, FakeTello, String, Duration) {
     let tmp = tempfile::tempdir().unwrap();
     let ports = Ports::new();
     let drone = fake(&ports, opts);
+    let _forger = forge.map(|line| Forger::start(ports.state_to(), line));
     let child = fly_cmd(tmp.path(), drone.addr, &ports, &REAL_TIMEOUTS)
         .spawn()
         .unwrap();
@@ -270,7 +279,95 @@ fn a_one_way_fade_ends_the_flight_without_flying_a_move_twice() {
         fade_after: Some(12),
         ..Default::default()
     });
+    each_move_sent_once_flown_once(tmp.path(), &drone);
+}
+
+#[test]
+fn forged_hover_states_do_not_keep_a_silent_drone_alive() {
+    // Silent mid-flight, a host beside it forging hover samples at 20 Hz: given up on in the
+    // same bounded time (fly_through_fault's bound), nothing resent.
+    let (tmp, drone, log, _) = fly_through_fault_forged(
+        FakeOptions {
+            silent_after: Some(12),
+            ..Default::default()
+        },
+        Some(HOVER_STATE),
+    );
+    assert!(log.contains("landing NOT confirmed"), "{log}");
     let cmds = std::fs::read_to_string(tmp.path().join("fly/commands.log")).unwrap();
+    assert_eq!(cmds.matches("> land").count(), 1, "{cmds}");
+    let heard = drone.log().received.len();
+    assert!(heard <= 12, "{heard} commands reached the silent drone");
+}
+
+/// `fly` in-process on the operator's `keys`, for (steps, episodes) at most.
+fn fly_keys(
+    cfg: &Config,
+    dir: &Path,
+    ck: &Path,
+    (steps, episodes): (u64, Option<u64>),
+    keys: &str,
+) -> FlightSummary {
+    fly::fly(
+        cfg,
+        &FlyArgs {
+            checkpoint: ck,
+            train_type: None,
+            out: &dir.join("fly"),
+            max_steps: Some(steps),
+            episodes,
+            keys: Some(keys),
+            inject_panic_at: None,
+        },
+    )
+    .unwrap()
+}
+
+/// Flies the operator's keys over the flat floor, a host forging `forge` meanwhile.
+fn fly_flat(forge: Option<&'static str>) -> (FlightSummary, FakeLog) {
+    let tmp = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    let mut o = ports.overrides();
+    o.push("fly.move_timeout_ms=8000".into());
+    let mut cfg = tello_cfg(&o);
+    let drone = fake(
+        &ports,
+        FakeOptions {
+            realtime: true,
+            ..Default::default()
+        },
+    );
+    cfg.fly.drone = drone.addr;
+    let ck = checkpoint(tmp.path(), &cfg);
+    let forger = forge.map(|line| Forger::start(ports.state_to(), line));
+    let s = fly_keys(
+        &cfg,
+        tmp.path(),
+        &ck,
+        (8, None),
+        "0:w,1:w,2:d,3:w,4:a,5:w,6:w,7:d",
+    );
+    if let Some(f) = forger {
+        assert!(f.stop() > 0);
+    }
+    (s, drone.log())
+}
+
+#[test]
+fn forged_crash_states_during_a_clean_flight_change_nothing() {
+    let (clean, clean_log) = fly_flat(None);
+    let (forged, forged_log) = fly_flat(Some(CRASH_STATE));
+    assert_eq!(clean.crashes, 0, "{clean:?}");
+    assert_eq!(
+        (&forged.stop, forged.crashes, forged.landed, forged.steps),
+        (&clean.stop, clean.crashes, clean.landed, clean.steps),
+        "{forged:?}"
+    );
+    assert_eq!(forged_log.executed, clean_log.executed);
+}
+
+fn each_move_sent_once_flown_once(tmp: &Path, drone: &FakeTello) {
+    let cmds = std::fs::read_to_string(tmp.join("fly/commands.log")).unwrap();
     let sent = ["> forward", "> cw", "> ccw"]
         .iter()
         .map(|m| cmds.matches(m).count())
@@ -307,19 +404,13 @@ fn fly_into_the_wall(opts: FakeOptions, extra: &[&str]) -> (FlightSummary, FakeL
     .unwrap();
     cfg.fly.drone = drone.addr;
     let ck = checkpoint(tmp.path(), &cfg);
-    let s = fly::fly(
+    let s = fly_keys(
         &cfg,
-        &FlyArgs {
-            checkpoint: &ck,
-            train_type: None,
-            out: &tmp.path().join("fly"),
-            max_steps: Some(20),
-            episodes: Some(2),
-            keys: Some("0:t,1:w,2:w,3:w,4:w,5:w,6:w"),
-            inject_panic_at: None,
-        },
-    )
-    .unwrap();
+        tmp.path(),
+        &ck,
+        (20, Some(2)),
+        "0:t,1:w,2:w,3:w,4:w,5:w,6:w",
+    );
     (s, drone.log())
 }
 

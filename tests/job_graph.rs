@@ -12,6 +12,7 @@ use navrl::config::Config;
 use navrl::env::ActionVariant;
 use navrl::pipeline::experiment::{experiment, parse_rows, report_folder};
 use navrl::pipeline::job_graph::{run_task, tasks, Stage, STAGES};
+use navrl::store::claim_files;
 
 const SMALL: [&str; 6] = [
     "meta.steps=60",
@@ -75,7 +76,9 @@ fn tasks_stage_by_stage_give_the_one_process_table() {
         experiment(&cfg, one.path(), &rows, &seeds, false).unwrap()
     );
     assert!(
-        !graph.path().join("seed-1/meta.claim").exists(),
+        claim_files(&graph.path().join("seed-1/meta"))
+            .unwrap()
+            .is_empty(),
         "claims are released"
     );
     let merged = report_folder(graph.path(), None).unwrap();
@@ -164,8 +167,11 @@ fn a_killed_task_is_taken_over_and_its_run_resumed() {
     wait_for_step(&run, 50);
     child.kill().unwrap(); // SIGKILL: no clean-up, the claim stays behind
     child.wait().unwrap();
-    let claim = dir.path().join("meta.claim");
-    assert!(claim.exists(), "a killed task leaves its claim");
+    assert_eq!(
+        claim_files(&run).unwrap().len(),
+        1,
+        "a killed task leaves its claim"
+    );
     let at_kill = state(&run).unwrap()["step"].as_u64().unwrap();
 
     // The next task waits for the claim to go stale, takes it over and resumes the run.
@@ -193,7 +199,7 @@ fn a_killed_task_is_taken_over_and_its_run_resumed() {
     );
     let s = state(&run).unwrap();
     assert_eq!(s["finished"], true);
-    assert!(!claim.exists());
+    assert!(claim_files(&run).unwrap().is_empty());
     let episodes = std::fs::read_to_string(run.join("episodes.jsonl")).unwrap();
     // Resumed, not restarted: the episode count runs on from the killed task's.
     let numbers = episode_numbers(&episodes);

@@ -32,7 +32,23 @@ fn connect_in(
 ) -> (FakeTello, Tello) {
     let state = free_port();
     let fake = FakeTello::start_in(state, opts, world).unwrap();
-    let cfg = TelloConfig {
+    let tello = client(&fake, state, move_timeout);
+    await_state(&tello);
+    (fake, tello)
+}
+
+/// Waits for the client's first state sample.
+fn await_state(tello: &Tello) {
+    let t0 = Instant::now();
+    while tello.state().is_none() {
+        assert!(t0.elapsed() < Duration::from_secs(3), "no state stream");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The test client of `fake`, its state arriving at `state`.
+fn client(fake: &FakeTello, state: std::net::SocketAddr, move_timeout: Duration) -> Tello {
+    Tello::connect(TelloConfig {
         drone: fake.addr,
         local: "127.0.0.1:0".parse().unwrap(),
         state,
@@ -41,14 +57,8 @@ fn connect_in(
         retries: 4,
         keepalive: Duration::from_secs(5),
         link_timeout: Duration::from_millis(800),
-    };
-    let tello = Tello::connect(cfg).unwrap();
-    let t0 = Instant::now();
-    while tello.state().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(3), "no state stream");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    (fake, tello)
+    })
+    .unwrap()
 }
 
 /// The real drone's 8-second move timeout: no test below may wait it out.
@@ -190,7 +200,8 @@ fn keepalive_queries_keep_an_idle_drone_from_auto_landing() {
 fn the_camera_stream_decodes_to_the_emulated_view_and_only_the_newest_frame_is_kept() {
     use navrl::tello::fake::{BodyPose, FakeWorld, FlatWorld};
     use navrl::tello::VideoReceiver;
-    let video = VideoReceiver::start("127.0.0.1:0".parse().unwrap()).unwrap();
+    let video =
+        VideoReceiver::start("127.0.0.1:0".parse().unwrap(), [127, 0, 0, 1].into()).unwrap();
     let (fake, tello) = connect(FakeOptions {
         video_to: Some(video.addr),
         video_size: (320, 240),
@@ -243,7 +254,7 @@ fn a_stream_joined_midway_is_decoded_from_the_next_keyframe() {
     });
     tello.send(Command::StreamOn).unwrap();
     std::thread::sleep(Duration::from_millis(350));
-    let video = VideoReceiver::start(port).unwrap();
+    let video = VideoReceiver::start(port, [127, 0, 0, 1].into()).unwrap();
     let f = video
         .wait_until(Duration::from_secs(10), |_| true)
         .expect("decoding starts at the next keyframe");
@@ -392,4 +403,81 @@ fn collisions_are_crashes_whatever_the_drone_answers() {
         assert_eq!(tello.on_ground(), Some(motors_off), "{what}");
         assert_eq!(fake.log().collisions, 1, "{what}");
     }
+}
+
+#[test]
+fn forged_state_from_another_host_decides_nothing() {
+    use common::{Forger, CRASH_STATE, HOVER_STATE};
+    // The drone goes silent after takeoff while a host beside it forges hover samples: the
+    // link must still be lost within the link timeout and the move neither resent nor done.
+    let state = free_port();
+    let fake = FakeTello::start(
+        state,
+        FakeOptions {
+            realtime: true,
+            silent_after: Some(2),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let forger = Forger::start(state, HOVER_STATE);
+    let tello = client(&fake, state, REAL_MOVE_TIMEOUT);
+    tello.send(Command::Takeoff).unwrap();
+    let t0 = Instant::now();
+    let err = tello.fly_move(Command::Ccw(45)).unwrap_err();
+    assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
+    assert!(
+        t0.elapsed() < Duration::from_millis(2000),
+        "{:?}",
+        t0.elapsed()
+    );
+    assert!(tello.link_lost(), "forged samples kept the link alive");
+    assert!(forger.stop() > 10);
+    assert!(
+        tello.foreign_datagrams() > 10,
+        "{}",
+        tello.foreign_datagrams()
+    );
+    assert_eq!(fake.log().received, ["command", "takeoff"]);
+
+    // A clean flight while a host forges crash samples: the state is the drone's.
+    let state = free_port();
+    let fake = FakeTello::start(state, FakeOptions::default()).unwrap();
+    let forger = Forger::start(state, CRASH_STATE);
+    let tello = client(&fake, state, Duration::from_millis(1200));
+    await_state(&tello);
+    tello.send(Command::Takeoff).unwrap();
+    for _ in 0..3 {
+        let out = tello.fly_move(Command::Forward(20)).unwrap();
+        assert!(out.crash().is_none(), "{out:?}");
+        let s = tello.state().unwrap();
+        assert!(
+            s.pitch.abs() < 10 && s.roll.abs() < 10,
+            "a forged sample: {s:?}"
+        );
+    }
+    assert!(forger.stop() > 0);
+    assert_eq!(moves(&fake.log().executed).len(), 3);
+}
+
+#[test]
+fn the_emulator_answers_only_its_client() {
+    let (fake, tello) = connect(FakeOptions::default());
+    let intruder = UdpSocket::bind("127.0.0.2:0").unwrap();
+    intruder
+        .set_read_timeout(Some(Duration::from_millis(300)))
+        .unwrap();
+    intruder.send_to(b"takeoff", fake.addr).unwrap();
+    let mut buf = [0u8; 64];
+    assert!(
+        intruder.recv_from(&mut buf).is_err(),
+        "the intruder got an answer"
+    );
+    assert_eq!(
+        tello.send(Command::Read(Query::Battery)).unwrap(),
+        Reply::Value(87.0)
+    );
+    let l = fake.log();
+    assert!(!l.flying && l.executed.is_empty(), "{l:?}");
+    assert_eq!(l.foreign, 1);
 }

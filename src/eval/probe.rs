@@ -11,6 +11,7 @@ use anyhow::{bail, Context, Result};
 use super::msf::{fly_from, Policy};
 use super::starts::{confirm_starts_in, probe_starts_in};
 use crate::config::Config;
+use crate::durable;
 use crate::env::{SimEnv, SimEnvBuilder};
 use crate::model::{self, kernels_inline, AlexNetDuel, CheckpointHeader};
 use crate::sim::{DronePose, Library};
@@ -205,8 +206,9 @@ impl Probe {
         let Some(mark) = chosen else {
             return Ok(());
         };
-        // The candidate's file already holds the weights: a rename is atomic and writes nothing.
-        std::fs::rename(dir.candidate_weights(mark.step), dir.policy())
+        // The candidate's file already holds the weights: linked, not written. It is kept until
+        // the state names the choice, so a run killed in between confirms again.
+        durable::publish_copy(&dir.candidate_weights(mark.step), &dir.policy())
             .context("making the chosen candidate the run's policy")?;
         state.chosen = Some(mark);
         state.probe_s += t.elapsed().as_secs_f64();

@@ -12,11 +12,16 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, ensure, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use crate::durable;
 use crate::env::{Environment, Step};
 use crate::tello::TelloState;
 
 const DIR: &str = "dataset";
 const FORMAT: u32 = 1;
+/// The largest frame a dataset may declare (the paper's 227 x 227 is 51,529).
+pub const MAX_FRAME_PIXELS: u64 = 4096 * 4096;
+/// The most actions a dataset may declare.
+pub const MAX_ACTIONS: usize = 1024;
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct DatasetInfo {
@@ -104,11 +109,10 @@ impl Recorder {
         let dir = out.join(DIR);
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("cannot create {}", dir.display()))?;
-        std::fs::write(
+        durable::write_file(
             dir.join("dataset.json"),
-            serde_json::to_string_pretty(info)?,
-        )
-        .with_context(|| format!("cannot write {}", dir.display()))?;
+            serde_json::to_string_pretty(info)?.as_bytes(),
+        )?;
         let open = |name: &str| -> Result<BufWriter<File>> {
             let p = dir.join(name);
             Ok(BufWriter::new(File::create(&p).with_context(|| {
@@ -173,7 +177,20 @@ impl RecordedFlight {
                 )
             })
         };
-        let info: DatasetInfo = serde_json::from_slice(&read("dataset.json")?)
+        Self::parse(
+            &d,
+            &read("dataset.json")?,
+            &read("steps.jsonl")?,
+            read("frames.bin")?,
+        )
+    }
+
+    /// A dataset from its three files' bytes (`dir` names it in errors). Every size and index
+    /// in them is checked: a frame size past [`MAX_FRAME_PIXELS`], an action outside the
+    /// dataset's actions or too few frames is an error, not a panic later.
+    pub fn parse(dir: &Path, info: &[u8], steps: &[u8], frames: Vec<u8>) -> Result<RecordedFlight> {
+        let d = dir;
+        let info: DatasetInfo = serde_json::from_slice(info)
             .with_context(|| format!("{}: dataset.json", d.display()))?;
         if info.format != FORMAT {
             bail!(
@@ -182,29 +199,46 @@ impl RecordedFlight {
                 info.format
             );
         }
-        let mut steps = vec![];
-        for (k, line) in String::from_utf8_lossy(&read("steps.jsonl")?)
-            .lines()
+        let pixels = (info.width as u64) * (info.height as u64);
+        ensure!(
+            (1..=MAX_FRAME_PIXELS).contains(&pixels) && (1..=MAX_ACTIONS).contains(&info.actions),
+            "{}: dataset.json: a {} x {} frame and {} actions (at most {MAX_FRAME_PIXELS} pixels and {MAX_ACTIONS} actions)",
+            d.display(),
+            info.width,
+            info.height,
+            info.actions
+        );
+        let text = String::from_utf8_lossy(steps);
+        let mut records = vec![];
+        // A line cut short by a kill mid-write is the flight's end, not an error.
+        for (k, line) in durable::complete_lines(&text)
             .enumerate()
             .filter(|(_, l)| !l.trim().is_empty())
         {
             let rec: StepRecord = serde_json::from_str(line)
                 .with_context(|| format!("{}: steps.jsonl line {}", d.display(), k + 1))?;
-            steps.push(rec);
+            ensure!(
+                rec.action < info.actions,
+                "{}: steps.jsonl line {}: action {} of {}",
+                d.display(),
+                k + 1,
+                rec.action,
+                info.actions
+            );
+            records.push(rec);
         }
-        let frames = read("frames.bin")?;
-        let fb = (info.width * info.height * 3) as usize;
+        let fb = pixels as usize * 3;
         ensure!(
-            fb > 0 && frames.len() / fb > steps.len(),
+            frames.len() / fb > records.len(),
             "{}: {} frames for {} steps (one more frame than steps is needed)",
             d.display(),
-            frames.len() / fb.max(1),
-            steps.len()
+            frames.len() / fb,
+            records.len()
         );
         Ok(RecordedFlight {
-            dir: d,
+            dir: d.to_path_buf(),
             info,
-            steps,
+            steps: records,
             frames,
             cursor: 0,
         })

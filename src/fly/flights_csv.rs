@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use crate::durable;
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 
@@ -25,8 +26,13 @@ struct Row {
 /// The episodes of `dir/flights.csv`, as `navrl fly` writes them.
 pub fn read_flights(dir: &Path) -> Result<Vec<FlightLine>> {
     let p = dir.join(FILE);
-    let mut r =
-        csv::Reader::from_path(&p).with_context(|| format!("cannot read {}", p.display()))?;
+    let bytes = std::fs::read(&p).with_context(|| format!("cannot read {}", p.display()))?;
+    parse_flights(&bytes, &p)
+}
+
+/// The episodes of a `flights.csv`'s bytes (`p` names it in errors).
+pub fn parse_flights(bytes: &[u8], p: &Path) -> Result<Vec<FlightLine>> {
+    let mut r = csv::Reader::from_reader(bytes);
     let header = r
         .headers()
         .with_context(|| format!("cannot read {}", p.display()))?;
@@ -49,18 +55,18 @@ pub fn read_flights(dir: &Path) -> Result<Vec<FlightLine>> {
 /// Writes every crashed episode's safe flight, then the one the landing cut short.
 pub fn write_flights(out: &Path, crashed_m: &[f32], open_m: f32) -> Result<()> {
     let p = out.join(FILE);
-    let write = || -> Result<()> {
-        let mut w = csv::Writer::from_path(&p)?;
+    let text = || -> Result<Vec<u8>> {
+        let mut w = csv::Writer::from_writer(vec![]);
         w.write_record(HEADER)?;
         for (i, d) in crashed_m.iter().enumerate() {
             w.write_record([(i + 1).to_string(), format!("{d:.2}"), "crash".into()])?;
         }
         let last = crashed_m.len() + 1;
         w.write_record([last.to_string(), format!("{open_m:.2}"), "landing".into()])?;
-        w.flush()?;
-        Ok(())
+        Ok(w.into_inner()?)
     };
-    write().with_context(|| format!("cannot write {}", p.display()))
+    let bytes = text().with_context(|| format!("cannot write {}", p.display()))?;
+    durable::write_file(&p, bytes)
 }
 
 #[cfg(test)]

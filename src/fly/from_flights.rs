@@ -11,6 +11,7 @@ use super::dataset::RecordedFlight;
 use super::flights_csv::read_flights;
 use super::policy::TelloPolicy;
 use crate::config::Config;
+use crate::durable;
 use crate::eval::MsfResult;
 use crate::model::{self, TrainType};
 use crate::rl::Trainer;
@@ -76,7 +77,7 @@ pub fn finetune_from_flights(cfg: &Config, a: &FromFlightsArgs) -> Result<FromFl
         trainer.replay.digest(),
     );
     std::fs::create_dir_all(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
-    std::fs::write(a.out.join("config.toml"), cfg.to_toml()?)?;
+    durable::write_file(a.out.join("config.toml"), cfg.to_toml()?)?;
     let (mut first_loss, mut last_loss) = (None, None);
     for i in 1..=a.iterations {
         let loss = trainer.train_once()?.loss;

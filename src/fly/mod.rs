@@ -19,7 +19,7 @@ pub mod tui;
 
 use std::time::Duration;
 
-pub use flights_csv::{read_flights, FlightLine};
+pub use flights_csv::{parse_flights, read_flights, FlightLine};
 pub use keys::{Key, KeySource, ScriptedKeys, TerminalKeys};
 pub use policy::TelloPolicy;
 pub use safety::StopReason;

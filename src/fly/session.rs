@@ -18,6 +18,7 @@ use super::safety::{self, Airborne, StopReason};
 use super::tello_env::TelloEnv;
 use super::tui::Display;
 use crate::config::Config;
+use crate::durable;
 use crate::env::Environment;
 use crate::interrupt;
 use crate::model::TrainType;
@@ -87,9 +88,12 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
     let cfg = &cfg;
     std::fs::create_dir_all(args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    std::fs::write(args.out.join("config.toml"), cfg.to_toml()?)?;
+    durable::write_file(args.out.join("config.toml"), cfg.to_toml()?)?;
     let keys = operator_keys(args.keys)?;
-    let video = VideoReceiver::start(([0, 0, 0, 0], cfg.fly.video_port).into())?;
+    let video = VideoReceiver::start(
+        ([0, 0, 0, 0], cfg.fly.video_port).into(),
+        cfg.fly.drone.ip(),
+    )?;
     let tello = Tello::connect(super::tello_config(&cfg.fly))?;
     let log = FlightLog::create(args.out)?;
     let battery = ready_to_fly(&tello, cfg)?;

@@ -12,7 +12,10 @@ mod q_values;
 mod spec;
 mod train_type;
 
-pub use checkpoint::{load, load_conv_weights, read_header, save, CheckpointHeader};
+pub use checkpoint::{
+    header_of_bytes, load, load_bytes, load_conv_weights, read_header, save, to_bytes,
+    CheckpointHeader,
+};
 pub use config::{Backend, ModelConfig};
 pub use device::{device_for, device_of};
 pub use input::{frames_to_tensor, standardize_into};

@@ -120,7 +120,20 @@ fn build_trainer(
 ) -> Result<Trainer> {
     let device = model::device_of(&cfg.model)?;
     let model = match prior {
-        Some(_) => model::load(&dir.weights(), spec, &device)?.0,
+        Some(s) => {
+            let (m, h) = model::load(&dir.weights(), spec, &device)?;
+            if h.step != s.step {
+                // Stopped between the weights' rename and the state's: the weights are one
+                // checkpoint ahead of the state, which the run goes on from.
+                tracing::warn!(
+                    "{}: the weights are of step {} and the state of step {}; resuming at the state's",
+                    dir.path.display(),
+                    h.step,
+                    s.step
+                );
+            }
+            m
+        }
         None => initial_model(cfg, spec, &phase.init, &device)?,
     };
     let mut learner = Learner::new(model, spec.clone(), phase.train_type, &cfg.rl, &device)?;

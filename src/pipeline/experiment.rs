@@ -14,6 +14,7 @@ use super::names::{finetune_run, meta_run, seed_roots};
 use super::train::{finetune_or_reuse, finished_run, meta_phase, run_or_reuse};
 use super::{manifest, report};
 use crate::config::Config;
+use crate::durable;
 use crate::env::ActionVariant;
 use crate::eval::stats::{mean_ci95, ratio_ci95, Interval, Paired, PAPER_RATIO};
 use crate::eval::MsfResult;
@@ -135,8 +136,8 @@ pub fn merge(
     let table = Table::new(rows, &msf, roots.len());
     let (finished, total) = table.finished();
     let md = table.markdown(cfg);
-    std::fs::write(out.join("msf.md"), &md)?;
-    std::fs::write(out.join("msf.csv"), table.csv()?)?;
+    durable::write_file(out.join("msf.md"), &md)?;
+    durable::write_file(out.join("msf.csv"), table.csv()?)?;
     grouped_bar_chart(
         "Mean Safe Flight normalised to e2e (95 % bootstrap intervals)",
         &COLS,

@@ -219,7 +219,7 @@ pub fn run_task(
     if let Some(n) = needs.filter(|n| finished_run(n).is_none()) {
         bail!("{} is not finished: run its stage first", n.display());
     }
-    let _claim = Claim::acquire(&run, stale, Duration::from_secs(2))?;
+    let claim = Claim::acquire(&run, stale, Duration::from_secs(2))?;
     let state = if stage == Stage::Meta {
         let lib = Library::load(&c.library.env_dirs)?;
         run_or_reuse(c, &run, meta_phase(c, &lib, true))?
@@ -232,6 +232,9 @@ pub fn run_task(
             .context("a training task has a train type")?;
         finetune_or_reuse(&c, dir, env, *v, tt, true)?
     };
+    claim
+        .release()
+        .with_context(|| format!("{} may have been trained twice", run.display()))?;
     Ok(format!(
         "{spec}: {} finished at step {} ({})",
         run.display(),

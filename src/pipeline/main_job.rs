@@ -10,6 +10,7 @@ use super::msf_table::{msf_line, msf_of, MSF_HEADER};
 use super::names::{finetune_run, meta_run};
 use super::train::{finetune_or_reuse, meta_phase, run_or_reuse};
 use crate::config::Config;
+use crate::durable;
 use crate::model::TrainType;
 use crate::sim::Library;
 
@@ -66,6 +67,6 @@ pub fn pipeline(cfg: &Config, out: &Path, env: &str, resume: bool) -> Result<Str
             s.policy_line()
         )?;
     }
-    std::fs::write(out.join("summary.md"), &table).context("writing summary.md")?;
+    durable::write_file(out.join("summary.md"), &table).context("writing summary.md")?;
     Ok(table)
 }

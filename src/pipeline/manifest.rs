@@ -3,12 +3,12 @@
 //! finished without the command line that started it.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
+use crate::durable;
 use crate::env::ActionVariant;
 
 pub const MANIFEST: &str = "experiment.toml";
@@ -40,19 +40,18 @@ pub fn write(
     rows: &[(String, ActionVariant)],
     seeds: &[u64],
 ) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    durable::write_file(out.join(MANIFEST), to_text(cfg, rows, seeds)?)
+}
+
+/// `experiment.toml`'s text.
+pub fn to_text(cfg: &Config, rows: &[(String, ActionVariant)], seeds: &[u64]) -> Result<String> {
     let m = Manifest {
         rows: rows.to_vec(),
         seeds: seeds.to_vec(),
         config: cfg.clone(),
     };
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    let path = out.join(MANIFEST);
-    static WRITES: AtomicU64 = AtomicU64::new(0);
-    let n = WRITES.fetch_add(1, Ordering::Relaxed);
-    let tmp = out.join(format!("{MANIFEST}.{}.{n}.tmp", std::process::id()));
-    std::fs::write(&tmp, toml::to_string_pretty(&m)?)
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))
+    Ok(toml::to_string_pretty(&m)?)
 }
 
 /// The experiment a folder holds, `None` when it has no manifest (not an experiment folder).
@@ -63,13 +62,19 @@ pub fn read(out: &Path) -> Result<Option<Experiment>> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
     };
-    let m: Manifest = toml::from_str(&text)
-        .with_context(|| format!("corrupt experiment manifest {}", path.display()))?;
-    Ok(Some(Experiment {
+    parse(&text)
+        .map(Some)
+        .with_context(|| format!("corrupt experiment manifest {}", path.display()))
+}
+
+/// An experiment from `experiment.toml`'s text.
+pub fn parse(text: &str) -> Result<Experiment> {
+    let m: Manifest = toml::from_str(text)?;
+    Ok(Experiment {
         rows: m.rows,
         seeds: m.seeds,
         cfg: m.config,
-    }))
+    })
 }
 
 #[cfg(test)]

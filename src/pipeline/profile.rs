@@ -13,6 +13,7 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
+use crate::durable;
 use crate::model::{device_of, AlexNetDuel, TrainType};
 use crate::rl::{Batch, Learner};
 
@@ -267,8 +268,8 @@ pub fn profile(
         ])?;
     }
     onboard_table(&mut md, cfg_name, overrides, iterations)?;
-    std::fs::write(out.join("profile.md"), &md)?;
-    std::fs::write(out.join("profile.csv"), csv.into_inner()?)?;
+    durable::write_file(out.join("profile.md"), &md)?;
+    durable::write_file(out.join("profile.csv"), csv.into_inner()?)?;
     let bars: Vec<(String, f64)> = results
         .iter()
         .map(|r| {

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
+use crate::durable;
 use crate::picture::{line_chart, panels};
 use crate::store::{moving_average, RunDir};
 
@@ -144,6 +145,6 @@ pub fn report(dir: &Path, window: usize) -> Result<String> {
              train type; the best probe's weights are the run's policy."
         )?;
     }
-    std::fs::write(dir.join("report.md"), &md)?;
+    durable::write_file(dir.join("report.md"), &md)?;
     Ok(md)
 }

@@ -15,7 +15,7 @@ macro_rules! builtin {
 
 /// Built-in environment files: 8 meta environments (named as in the original code) and the
 /// 3 test environments of the paper.
-const BUILTIN: &[(&str, &str)] = builtin!(
+pub const BUILTIN: &[(&str, &str)] = builtin!(
     "pyramid",
     "frogeyes",
     "updown",

@@ -13,7 +13,7 @@ pub use drone::{Collision, Drone, DronePose, MoveOutcome};
 pub use envfile::{
     default_legend, parse_env, BlockSpec, EnvFileError, EnvSpec, Furniture, Light, Role, StartSpec,
 };
-pub use library::Library;
+pub use library::{Library, BUILTIN as BUILTIN_ENVS};
 pub use parry3d::math::Vec3;
 pub use texture::{
     texel_coord, texel_coords, TextureSet, CEILING_LAYER, FLOOR_LAYER, TEXTURE_SIZE,

@@ -1,12 +1,12 @@
 //! A run's metrics as JSON lines (`episodes.jsonl`, `steps.jsonl`), and the moving averages
 //! the phases and reports take over them.
 
-use std::fs::File;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
+
+use crate::durable;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct EpisodeLine {
@@ -32,15 +32,20 @@ pub struct StepLine {
 }
 
 pub(super) fn read_lines<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
-    let Ok(f) = File::open(path) else {
-        return Ok(vec![]);
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
     };
-    BufReader::new(f)
-        .lines()
+    parse_lines(&text, path)
+}
+
+/// JSON lines, a last line cut short by a kill left out (see [`crate::durable`]).
+pub fn parse_lines<T: for<'de> Deserialize<'de>>(text: &str, path: &Path) -> Result<Vec<T>> {
+    durable::complete_lines(text)
         .enumerate()
         .map(|(i, l)| {
-            let l = l?;
-            serde_json::from_str(&l)
+            serde_json::from_str(l)
                 .with_context(|| format!("{}:{}: bad metrics line", path.display(), i + 1))
         })
         .collect()

@@ -7,8 +7,8 @@ mod run_dir;
 mod state;
 mod weights;
 
-pub use claim::Claim;
-pub use metrics::{moving_average, peak_moving_average, EpisodeLine, StepLine};
-pub use run_dir::{policy_weights, RunDir, BEST, POLICY, WEIGHTS};
+pub use claim::{claim_files, parse_generation, Claim};
+pub use metrics::{moving_average, parse_lines, peak_moving_average, EpisodeLine, StepLine};
+pub use run_dir::{parse_state, policy_weights, RunDir, BEST, POLICY, WEIGHTS};
 pub use state::{Confirmed, PhaseKind, ProbeMark, RunState, RunStop};
 pub use weights::{header, load_model, load_policy};

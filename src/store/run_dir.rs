@@ -1,8 +1,6 @@
 //! A run's directory: the resolved config, the weights, the run state (for `--resume`) and
 //! metrics as JSON lines. Everything needed to regenerate its tables and plots.
 
-use std::fs::OpenOptions;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
@@ -11,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::metrics::{read_lines, EpisodeLine, StepLine};
 use super::state::{Confirmed, ProbeMark, RunState};
 use crate::config::Config;
+use crate::durable;
 use crate::rl::EpisodeRecord;
 
 pub const WEIGHTS: &str = "weights.safetensors";
@@ -36,6 +35,11 @@ pub fn policy_weights(run: &Path) -> PathBuf {
         .unwrap_or_else(|| run.join(WEIGHTS))
 }
 
+/// A run state from `state.json`'s text.
+pub fn parse_state(text: &str) -> Result<RunState> {
+    Ok(serde_json::from_str(text)?)
+}
+
 pub struct RunDir {
     pub path: PathBuf,
 }
@@ -46,7 +50,7 @@ impl RunDir {
         let dir = RunDir {
             path: path.to_path_buf(),
         };
-        let state = dir.state().ok();
+        let state = dir.state_if_any()?;
         match (&state, resume) {
             (Some(s), false) if !s.finished => {
                 bail!("{} holds an unfinished run (step {}): pass --resume to continue it, or choose another --out", path.display(), s.step)
@@ -55,6 +59,13 @@ impl RunDir {
                 "{} already holds a finished run; choose another --out or delete it",
                 path.display()
             ),
+            // A task killed between its first weights and its first state: nothing to go on.
+            (None, true) if path.join(WEIGHTS).exists() && path.join(CONFIG).exists() => {
+                tracing::warn!(
+                    "{} has weights but no run state (stopped before its first checkpoint was complete): starting it over",
+                    path.display()
+                )
+            }
             (None, true) if path.join(WEIGHTS).exists() => bail!(
                 "{} has weights but no run state; cannot resume",
                 path.display()
@@ -63,9 +74,13 @@ impl RunDir {
         }
         std::fs::create_dir_all(path)
             .with_context(|| format!("cannot create run directory {}", path.display()))?;
+        durable::remove_stale_parts(path)?;
         match &state {
             None => {
-                std::fs::write(path.join(CONFIG), cfg.to_toml()?)
+                for f in [WEIGHTS, STATE] {
+                    let _ = std::fs::remove_file(path.join(f));
+                }
+                durable::write_file(path.join(CONFIG), cfg.to_toml()?.as_bytes())
                     .context("writing the resolved config")?;
                 for f in [EPISODES, STEPS, PROBES, CONFIRMS, BEST, POLICY] {
                     let _ = std::fs::remove_file(path.join(f));
@@ -108,16 +123,35 @@ impl RunDir {
 
     pub fn state(&self) -> Result<RunState> {
         let p = self.path.join(STATE);
-        let text = std::fs::read_to_string(&p)
-            .with_context(|| format!("no run state at {}", p.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("corrupt run state {}", p.display()))
+        self.state_if_any()?
+            .with_context(|| format!("no run state at {}", p.display()))
     }
 
-    /// Written beside and renamed, so a crash never leaves a half-written state.
+    /// The run state, None when the run has none yet; a state that does not parse is an
+    /// error (a run is never started over on top of one).
+    pub fn state_if_any(&self) -> Result<Option<RunState>> {
+        let p = self.path.join(STATE);
+        let text = match std::fs::read_to_string(&p) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(e).with_context(|| format!("cannot read {}", p.display())),
+        };
+        parse_state(&text)
+            .map(Some)
+            .with_context(|| format!("corrupt run state {}", p.display()))
+    }
+
+    /// Written beside, synced and renamed, so a crash never leaves a half-written state; the
+    /// metrics logged up to it are synced first, so a state on disk never runs ahead of them.
     pub fn save_state(&self, s: &RunState) -> Result<()> {
-        let tmp = self.path.join(format!("{STATE}.tmp"));
-        std::fs::write(&tmp, serde_json::to_string_pretty(s)?)?;
-        std::fs::rename(&tmp, self.path.join(STATE)).context("saving the run state")
+        for f in [EPISODES, STEPS, PROBES, CONFIRMS] {
+            durable::sync_file(&self.path.join(f))?;
+        }
+        durable::write_file(
+            self.path.join(STATE),
+            serde_json::to_string_pretty(s)?.as_bytes(),
+        )
+        .context("saving the run state")
     }
 
     pub fn config(&self) -> Result<Config> {
@@ -128,12 +162,7 @@ impl RunDir {
     }
 
     fn append(&self, file: &str, line: &impl Serialize) -> Result<()> {
-        let mut f = OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(self.path.join(file))?;
-        writeln!(f, "{}", serde_json::to_string(line)?)?;
-        Ok(())
+        durable::append_line(&self.path.join(file), &serde_json::to_string(line)?, false)
     }
 
     pub fn log_episode(&self, e: &EpisodeRecord, env: &str) -> Result<()> {
@@ -185,15 +214,13 @@ impl RunDir {
             let Ok(text) = std::fs::read_to_string(&p) else {
                 continue;
             };
-            let kept: String = text
-                .lines()
+            let kept: String = durable::complete_lines(&text)
                 .filter(|l| serde_json::from_str::<At>(l).is_ok_and(|a| a.step <= step))
                 .map(|l| format!("{l}\n"))
                 .collect();
             if kept.len() != text.len() {
-                let tmp = self.path.join(format!("{f}.tmp"));
-                std::fs::write(&tmp, kept)?;
-                std::fs::rename(&tmp, &p).with_context(|| format!("truncating {}", p.display()))?;
+                durable::write_file(&p, kept.as_bytes())
+                    .with_context(|| format!("truncating {}", p.display()))?;
             }
         }
         Ok(())

@@ -10,7 +10,7 @@
 
 use std::collections::VecDeque;
 use std::net::{SocketAddr, UdpSocket};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -18,6 +18,7 @@ use anyhow::{bail, Context, Result};
 
 use super::motion::{evidence, Answer, Evidence, Expect, MoveOutcome};
 use super::protocol::{parse_reply, Command, ProtocolError, Query, Reply};
+use super::sender::SenderFilter;
 use super::state::{parse_state, TelloState};
 
 #[derive(Debug, Clone)]
@@ -26,7 +27,8 @@ pub struct TelloConfig {
     pub drone: SocketAddr,
     /// Local address for commands (port 0 = any free port; the drone answers the sender).
     pub local: SocketAddr,
-    /// Local address where the drone's state stream arrives (8890 on a real drone).
+    /// Local address where the drone's state stream arrives (8890 on a real drone). Only
+    /// samples sent from `drone`'s IP address are used.
     pub state: SocketAddr,
     /// How long to wait for a reply to a query or mode command; also how long fresh state
     /// samples must show no motion before a move counts as never received.
@@ -81,6 +83,8 @@ struct Shared {
     stop: AtomicBool,
     /// One exchange (send + its reply) at a time: the keepalive never steals a reply.
     exchange: Mutex<()>,
+    /// State datagrams and command replies from other senders than the drone, refused.
+    foreign: Arc<AtomicU64>,
 }
 
 impl Shared {
@@ -134,6 +138,7 @@ impl Tello {
         let state_socket = UdpSocket::bind(cfg.state)
             .with_context(|| format!("cannot bind the state socket {}", cfg.state))?;
         state_socket.set_read_timeout(Some(Duration::from_millis(200)))?;
+        let mut senders = SenderFilter::new(cfg.drone.ip(), "state");
         let shared = Arc::new(Shared {
             socket,
             epoch: Instant::now(),
@@ -143,6 +148,7 @@ impl Tello {
             link_timeout: cfg.link_timeout,
             stop: AtomicBool::new(false),
             exchange: Mutex::new(()),
+            foreign: senders.counter(),
         });
         let log: Arc<Mutex<Vec<String>>> = Arc::default();
         let mut threads = vec![];
@@ -150,7 +156,11 @@ impl Tello {
         threads.push(std::thread::spawn(move || {
             let mut buf = [0u8; 1024];
             while !s.stop.load(Ordering::Relaxed) {
-                if let Ok((n, _)) = state_socket.recv_from(&mut buf) {
+                if let Ok((n, from)) = state_socket.recv_from(&mut buf) {
+                    // A forged sample must decide no move, no crash and no link liveness.
+                    if !senders.accept(from) {
+                        continue;
+                    }
                     if let Ok(mut lines) = s.state_lines.lock() {
                         // Bounded, for a caller that never takes the log.
                         if lines.len() < 100_000 {
@@ -203,6 +213,12 @@ impl Tello {
     /// The newest state sample.
     pub fn state(&self) -> Option<TelloState> {
         self.shared.newest()
+    }
+
+    /// Datagrams refused because another sender than the drone sent them (state samples and
+    /// command replies).
+    pub fn foreign_datagrams(&self) -> u64 {
+        self.shared.foreign.load(Ordering::Relaxed)
     }
 
     /// Time since the last state sample (None before the first).
@@ -454,7 +470,10 @@ fn exchange<T>(
                 }
                 return Ok(Waited::Reply(parse_reply(&buf[..n])));
             }
-            Ok(_) => continue,
+            Ok(_) => {
+                s.foreign.fetch_add(1, Ordering::Relaxed);
+                continue;
+            }
             Err(e)
                 if matches!(
                     e.kind(),

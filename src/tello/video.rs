@@ -4,7 +4,7 @@
 //! cut at its last SPS (a new group of pictures), so a slow consumer never sees old frames.
 //! Garbage before the first SPS (a stream joined mid-GOP) is skipped, not an error.
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::{IpAddr, SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -12,6 +12,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use openh264::decoder::Decoder;
 use openh264::formats::YUVSource;
+
+use super::sender::SenderFilter;
 
 /// The size of the Tello's video datagrams; a shorter one ends an access unit.
 pub const PACKET_BYTES: usize = 1460;
@@ -42,6 +44,8 @@ pub struct VideoStats {
     pub skipped: u64,
     /// Seconds spent in the decoder and the YUV to RGB conversion.
     pub decode_s: f64,
+    /// Datagrams refused because another sender than the drone sent them.
+    pub foreign: u64,
 }
 
 struct Shared {
@@ -58,20 +62,22 @@ pub struct VideoReceiver {
 }
 
 impl VideoReceiver {
-    /// Binds `bind` (0.0.0.0:11111 for a real drone) and starts decoding.
-    pub fn start(bind: SocketAddr) -> Result<VideoReceiver> {
+    /// Binds `bind` (0.0.0.0:11111 for a real drone) and starts decoding the datagrams sent
+    /// from `drone` (the drone's IP address); others are counted in `foreign` and dropped.
+    pub fn start(bind: SocketAddr, drone: IpAddr) -> Result<VideoReceiver> {
         let socket = UdpSocket::bind(bind)
             .with_context(|| format!("cannot bind the video socket {bind}"))?;
         socket.set_read_timeout(Some(Duration::from_millis(100)))?;
         let addr = socket.local_addr()?;
-        let decoder = Decoder::new().context("cannot start the H.264 decoder")?;
+        let stream = Reassembler::new()?;
+        let senders = SenderFilter::new(drone, "video");
         let shared = Arc::new(Shared {
             newest: Mutex::new(None),
             stats: Mutex::new(VideoStats::default()),
             stop: AtomicBool::new(false),
         });
         let s = shared.clone();
-        let thread = std::thread::spawn(move || receive_loop(socket, decoder, &s));
+        let thread = std::thread::spawn(move || receive_loop(socket, stream, senders, &s));
         Ok(VideoReceiver {
             shared,
             thread: Some(thread),
@@ -162,28 +168,49 @@ fn split_nals(buf: &[u8], ends_unit: bool) -> (Vec<(usize, usize)>, usize) {
     (units, rest)
 }
 
-fn receive_loop(socket: UdpSocket, mut decoder: Decoder, s: &Shared) {
-    let mut pending: Vec<u8> = Vec::with_capacity(1 << 20);
-    let mut packet = vec![0u8; 65536];
-    let mut seen_sps = false;
-    let mut seq = 0u64;
-    while !s.stop.load(Ordering::Relaxed) {
-        let Ok(n) = socket.recv(&mut packet) else {
-            continue;
-        };
-        let mut last_len = n;
-        pending.extend_from_slice(&packet[..n]);
-        let mut count = (1u64, n as u64);
-        // Drain what queued up meanwhile: the newest picture is what matters.
-        let _ = socket.set_nonblocking(true);
-        while let Ok(m) = socket.recv(&mut packet) {
-            pending.extend_from_slice(&packet[..m]);
-            last_len = m;
-            count.0 += 1;
-            count.1 += m as u64;
+/// The most bytes of one unfinished NAL unit kept while its end has not come: a Tello
+/// I-frame is well under 1 MB, and a stream that never ends a unit (garbage, a forger) must
+/// not grow the buffer without bound.
+pub const MAX_PENDING: usize = 4 << 20;
+/// The largest picture converted to RGB (a forged SPS may claim any size; the Tello's is
+/// 960 x 720).
+pub const MAX_PIXELS: usize = 4096 * 2304;
+
+/// Datagrams in, pictures out: NAL units reassembled across datagrams and decoded.
+pub struct Reassembler {
+    decoder: Decoder,
+    pending: Vec<u8>,
+    seen_sps: bool,
+    seq: u64,
+}
+
+impl Reassembler {
+    pub fn new() -> Result<Reassembler> {
+        Ok(Reassembler {
+            decoder: Decoder::new().context("cannot start the H.264 decoder")?,
+            pending: Vec::with_capacity(1 << 20),
+            seen_sps: false,
+            seq: 0,
+        })
+    }
+
+    /// Takes the datagrams that arrived together and decodes the complete units among them;
+    /// `publish` gets the newest picture, if any was decoded.
+    pub fn feed<'p>(
+        &mut self,
+        packets: impl IntoIterator<Item = &'p [u8]>,
+        mut publish: impl FnMut(VideoFrame),
+    ) -> VideoStats {
+        let mut local = VideoStats::default();
+        let mut last_len = PACKET_BYTES;
+        for p in packets {
+            self.pending.extend_from_slice(p);
+            last_len = p.len();
+            local.packets += 1;
+            local.bytes += p.len() as u64;
         }
-        let _ = socket.set_nonblocking(false);
-        let (units, rest) = split_nals(&pending, last_len < PACKET_BYTES);
+        let (units, rest) = split_nals(&self.pending, last_len < PACKET_BYTES);
+        let pending = &self.pending;
         let types: Vec<u8> = units
             .iter()
             .map(|&(a, b)| nal_type(&pending[a..b]))
@@ -194,49 +221,78 @@ fn receive_loop(socket: UdpSocket, mut decoder: Decoder, s: &Shared) {
             .rposition(|&t| t == SPS)
             .filter(|&k| types[..k].iter().filter(|&&t| is_slice(t)).count() > 1)
             .unwrap_or(0);
-        let mut local = VideoStats {
-            packets: count.0,
-            bytes: count.1,
-            skipped: first as u64,
-            ..Default::default()
-        };
+        local.skipped = first as u64;
         let t0 = Instant::now();
         for (k, &(a, b)) in units.iter().enumerate().skip(first) {
             if types[k] == SPS {
-                seen_sps = true;
+                self.seen_sps = true;
             }
-            if !seen_sps {
+            if !self.seen_sps {
                 local.skipped += 1;
                 continue;
             }
             let last_picture = !types[k + 1..].iter().any(|&t| is_slice(t));
-            match decoder.decode(&pending[a..b]) {
+            match self.decoder.decode(&pending[a..b]) {
                 Ok(Some(yuv)) => {
                     local.decoded += 1;
-                    if last_picture {
-                        let (w, h) = yuv.dimensions();
+                    let (w, h) = yuv.dimensions();
+                    if w.saturating_mul(h) > MAX_PIXELS {
+                        local.errors += 1;
+                    } else if last_picture {
                         let mut rgb = vec![0u8; w * h * 3];
                         yuv.write_rgb8(&mut rgb);
-                        let frame = VideoFrame {
+                        publish(VideoFrame {
                             width: w as u32,
                             height: h as u32,
                             rgb,
-                            seq,
+                            seq: self.seq,
                             decoded_at: Instant::now(),
-                        };
-                        if let Ok(mut g) = s.newest.lock() {
-                            *g = Some(Arc::new(frame));
-                        }
+                        });
                         local.published += 1;
                     }
-                    seq += 1;
+                    self.seq += 1;
                 }
                 Ok(None) => {}
                 Err(_) => local.errors += 1,
             }
         }
         local.decode_s = t0.elapsed().as_secs_f64();
-        pending.drain(..rest);
+        self.pending.drain(..rest);
+        if self.pending.len() > MAX_PENDING {
+            local.skipped += 1;
+            self.pending.clear();
+        }
+        local
+    }
+}
+
+fn receive_loop(socket: UdpSocket, mut stream: Reassembler, mut senders: SenderFilter, s: &Shared) {
+    let mut packets: Vec<Vec<u8>> = vec![];
+    let mut packet = vec![0u8; 65536];
+    while !s.stop.load(Ordering::Relaxed) {
+        packets.clear();
+        let Ok((n, from)) = socket.recv_from(&mut packet) else {
+            continue;
+        };
+        if senders.accept(from) {
+            packets.push(packet[..n].to_vec());
+        }
+        // Drain what queued up meanwhile: the newest picture is what matters.
+        let _ = socket.set_nonblocking(true);
+        while let Ok((m, from)) = socket.recv_from(&mut packet) {
+            if senders.accept(from) {
+                packets.push(packet[..m].to_vec());
+            }
+        }
+        let _ = socket.set_nonblocking(false);
+        if packets.is_empty() {
+            continue;
+        }
+        let local = stream.feed(packets.iter().map(Vec::as_slice), |frame| {
+            if let Ok(mut g) = s.newest.lock() {
+                *g = Some(Arc::new(frame));
+            }
+        });
         if let Ok(mut st) = s.stats.lock() {
             st.packets += local.packets;
             st.bytes += local.bytes;
@@ -245,6 +301,7 @@ fn receive_loop(socket: UdpSocket, mut decoder: Decoder, s: &Shared) {
             st.errors += local.errors;
             st.skipped += local.skipped;
             st.decode_s += local.decode_s;
+            st.foreign = senders.foreign();
         }
     }
 }

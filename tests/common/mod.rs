@@ -82,3 +82,49 @@ impl navrl::tello::fake::FakeWorld for WallAhead {
         navrl::tello::fake::FlatWorld.render(pose, width, height)
     }
 }
+
+/// A hover sample as a Tello sends it (SDK 1.3): level, still, 80 cm up, motors on.
+pub const HOVER_STATE: &str = "pitch:0;roll:0;yaw:0;vgx:0;vgy:0;vgz:0;templ:60;temph:63;tof:80;h:80;bat:87;baro:12.5;time:20;agx:0.00;agy:0.00;agz:-1000.00;\r\n";
+/// A crash sample: tipped 45 degrees, on the floor, motors off.
+pub const CRASH_STATE: &str = "pitch:45;roll:45;yaw:0;vgx:0;vgy:0;vgz:0;templ:60;temph:63;tof:10;h:0;bat:87;baro:12.5;time:0;agx:700.00;agy:700.00;agz:-300.00;\r\n";
+
+/// Another host on the drone's network (127.0.0.2 on loopback) forging datagrams to `to` at
+/// 20 Hz until dropped.
+pub struct Forger {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<u64>>,
+}
+
+impl Forger {
+    pub fn start(to: std::net::SocketAddr, line: &'static str) -> Forger {
+        let sock = std::net::UdpSocket::bind("127.0.0.2:0").expect("127.0.0.2 is loopback");
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::spawn(move || {
+            let mut sent = 0;
+            while !flag.load(std::sync::atomic::Ordering::Relaxed) {
+                if sock.send_to(line.as_bytes(), to).is_ok() {
+                    sent += 1;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+            sent
+        });
+        Forger {
+            stop,
+            thread: Some(thread),
+        }
+    }
+
+    /// Stops forging; returns how many datagrams went out.
+    pub fn stop(mut self) -> u64 {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread.take().map_or(0, |t| t.join().unwrap_or(0))
+    }
+}
+
+impl Drop for Forger {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}

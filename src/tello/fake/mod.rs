@@ -6,7 +6,8 @@
 //! (commands still arrive and execute, nothing comes back), and collisions answered by a plain
 //! `error`, by nothing or by `ok`, with the drone hovering on or its motors stopped on the
 //! floor (what a Tello answers to a hit is undocumented; SPEC section 8). It sends only to the
-//! addresses it is given.
+//! addresses it is given, and answers one client: the sender of its first datagram (others
+//! are counted in [`FakeLog::foreign`] and ignored).
 
 mod body;
 mod stream;
@@ -22,7 +23,9 @@ use anyhow::{bail, Context, Result};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
+use super::sender::SenderFilter;
 use body::Body;
+pub use stream::encoded_stream;
 pub use world::{BodyPose, FakeWorld, FlatWorld};
 
 /// What the emulated drone answers to a move that hits something.
@@ -123,6 +126,8 @@ pub struct FakeLog {
     pub frames_sent: u64,
     pub frame_times: VecDeque<(u64, Instant)>,
     pub pose: BodyPose,
+    /// Datagrams from other senders than the drone's client, ignored.
+    pub foreign: u64,
 }
 
 struct Shared {
@@ -201,10 +206,20 @@ fn command_loop(sock: &UdpSocket, s: &Shared, opts: &FakeOptions) {
     let mut rng = StdRng::seed_from_u64(opts.seed);
     let mut buf = [0u8; 512];
     let mut count = 0usize;
+    // The drone's one client: the address of the first datagram (the SDK's "command"). A
+    // client restarted on the same host comes back from another port and is answered there.
+    let mut client: Option<SenderFilter> = None;
     while !s.stop.load(Ordering::Relaxed) {
         let Ok((n, from)) = sock.recv_from(&mut buf) else {
             continue;
         };
+        let senders = client.get_or_insert_with(|| SenderFilter::new(from.ip(), "command"));
+        if !senders.accept(from) {
+            if let Ok(mut l) = s.log.lock() {
+                l.foreign = senders.foreign();
+            }
+            continue;
+        }
         let text = String::from_utf8_lossy(&buf[..n]).trim().to_string();
         if opts.drop_commands > 0.0 && rng.random::<f64>() < opts.drop_commands {
             continue;
