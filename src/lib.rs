@@ -1,7 +1,7 @@
 //! navrl: deep-RL indoor drone navigation with transfer learning.
 //!
-//! Layers, each importing only those below it: [`sim`], [`parallel`], [`tello`], [`durable`]
-//! and [`interrupt`] at the bottom; [`render`] and [`model`] over them; [`env`](mod@env) →
+//! Layers, each importing only those below it: [`sim`], [`parallel`], [`tello`], [`durable`],
+//! [`wire`], [`tfevents`] and [`interrupt`] at the bottom; [`render`] and [`model`] over them; [`env`](mod@env) →
 //! [`rl`]; the aggregate [`config`]; then the run layers [`store`], [`picture`], [`eval`],
 //! [`phase`] (the loop and its hooks), and at the top [`fly`] and [`pipeline`] (the
 //! commands). ARCHITECTURE.md draws the edges, and `tests/architecture.rs` holds the code to
@@ -24,3 +24,5 @@ pub mod rl;
 pub mod sim;
 pub mod store;
 pub mod tello;
+pub mod tfevents;
+pub mod wire;

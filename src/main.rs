@@ -25,6 +25,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Profile(a) => run::profile(a),
         Command::ProfileCase(a) => run::profile_case(a),
         Command::Drive(a) => run::drive(a),
+        Command::Export(a) => run::export(a),
     }
 }
 

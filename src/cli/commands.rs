@@ -6,6 +6,7 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use navrl::fly::{self, StopReason};
 use navrl::picture::record_flight;
+use navrl::pipeline::export::{self, export_onnx, Source};
 use navrl::pipeline::{
     self, experiment, job_graph, manifest, model_info, names, profile, sim_tools, submit,
 };
@@ -16,6 +17,31 @@ use super::flags::*;
 
 pub fn envs(cfg: ConfigArgs) -> Result<()> {
     print!("{}", sim_tools::envs_table(&cfg.load()?)?);
+    Ok(())
+}
+
+pub fn export(a: ExportArgs) -> Result<()> {
+    let from = match (&a.run, &a.checkpoint) {
+        (Some(run), _) => Source::Run(run),
+        (None, Some(p)) => Source::Checkpoint(p),
+        (None, None) => bail!("give --run DIR or --checkpoint FILE"),
+    };
+    let (weights, h) = export_onnx(from, &a.onnx)?;
+    if let Some(n) = a.fixture {
+        let (frames, q) = export::fixture(&weights, n)?;
+        std::fs::write(a.onnx.with_extension("frames.u8"), frames)?;
+        let q: Vec<u8> = q.iter().flat_map(|v| v.to_le_bytes()).collect();
+        std::fs::write(a.onnx.with_extension("q.f32"), q)?;
+    }
+    println!(
+        "wrote {} from {} ({} preset, {} actions, {}, step {})",
+        a.onnx.display(),
+        weights.display(),
+        h.preset,
+        h.actions,
+        h.train_type,
+        h.step
+    );
     Ok(())
 }
 

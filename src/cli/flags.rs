@@ -93,6 +93,29 @@ pub enum Command {
     ProfileCase(ProfileCaseArgs),
     /// Fly a list of actions from a start pose; writes the frames as a GIF (or a PNG strip).
     Drive(DriveArgs),
+    /// A run's policy (or a checkpoint) as an ONNX graph: uint8 frames in, Q-values out.
+    Export(ExportArgs),
+}
+
+#[derive(Args)]
+pub struct ExportArgs {
+    /// Where the ONNX model goes.
+    #[arg(long, value_name = "OUT.onnx")]
+    pub onnx: PathBuf,
+    /// A run directory: its policy (policy.safetensors, else best, else the last weights).
+    #[arg(
+        long,
+        required_unless_present = "checkpoint",
+        conflicts_with = "checkpoint"
+    )]
+    pub run: Option<PathBuf>,
+    /// A checkpoint file.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Also write N seeded frames (OUT.frames.u8) and navrl's Q-values for them (OUT.q.f32),
+    /// for another runtime to be checked against.
+    #[arg(long, hide = true, value_name = "N")]
+    pub fixture: Option<usize>,
 }
 
 #[derive(Args)]
@@ -206,7 +229,7 @@ pub struct ExperimentArgs {
     pub claim_stale_s: u64,
     /// Hand the job graph to an engine: "slurm" writes OUT/slurm/<stage>.sbatch and submits
     /// them with sbatch, each stage after the last (afterok); "k8s" writes Indexed Job
-    /// manifests and apply.sh into OUT/k8s without applying them.
+    /// manifests (JSON) and apply.sh into OUT/k8s without applying them.
     #[arg(long, value_parser = ["slurm", "k8s"], conflicts_with_all = ["plan", "task"])]
     pub submit: Option<String>,
     /// Extra sbatch options for every stage, e.g. --sbatch-args=--partition=gpu (repeatable).

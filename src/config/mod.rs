@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 pub use fly::FlyConfig;
 pub use preset::BUILTIN_PRESETS;
-pub use run::{EvalConfig, FinetuneConfig, MetaConfig};
+pub use run::{EvalConfig, FinetuneConfig, LogConfig, MetaConfig};
 
 use crate::env::{ActionConfig, EnvConfig, RewardConfig, SensorConfig};
 use crate::model::{ModelConfig, NetSpec};
@@ -50,6 +50,9 @@ pub struct Config {
     /// What a real camera adds to the simulator's frames (off: the paper's clean frames).
     #[serde(default)]
     pub sensor: SensorConfig,
+    /// TensorBoard (defaulted, so run directories written before it load).
+    #[serde(default)]
+    pub log: LogConfig,
 }
 
 impl Config {

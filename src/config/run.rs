@@ -87,6 +87,26 @@ pub struct EvalConfig {
     pub max_distance_m: f32,
 }
 
+/// What a run writes beside its JSON lines for people and tools to watch.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LogConfig {
+    /// A TensorBoard event file in each run directory, appended as the run goes.
+    pub tensorboard: bool,
+    /// The camera frame with its Q-values beside it, as a TensorBoard image, every this many
+    /// episodes (0: none).
+    pub image_every: u64,
+}
+
+impl Default for LogConfig {
+    fn default() -> Self {
+        LogConfig {
+            tensorboard: true,
+            image_every: 100,
+        }
+    }
+}
+
 impl MetaConfig {
     pub fn validate(&self) -> Result<()> {
         if !(self.aux_depth >= 0.0 && self.aux_depth.is_finite()) {

@@ -17,10 +17,13 @@ use super::tui::{Display, Status};
 use crate::config::{Config, FlyConfig};
 use crate::env::Environment;
 use crate::model::{self, NetSpec, TrainType};
-use crate::phase::{Checkpointer, Driver, Next, PhaseLoop, Recorder, Round, StepBudget, StopRule};
+use crate::phase::{
+    Board, Checkpointer, Driver, Next, PhaseLoop, Recorder, Round, StepBudget, StopRule,
+};
 use crate::rl::{StepReport, Trainer};
 use crate::store;
 use crate::tello::Tello;
+use crate::tfevents::Value;
 
 /// What a flight's hooks share.
 #[derive(Default)]
@@ -142,6 +145,9 @@ impl FlightLog {
     }
 }
 
+/// Steps of a flight's TensorBoard window (a flight's steps take a second each).
+const FLIGHT_WINDOW: u64 = 10;
+
 /// Every step into the dataset, every crash into the tally, every round onto the board.
 pub(super) struct FlightRecorder<'a> {
     pub tello: &'a Tello,
@@ -149,6 +155,9 @@ pub(super) struct FlightRecorder<'a> {
     pub dataset: Dataset,
     pub display: Display,
     pub log: FlightLog,
+    /// TensorBoard (`log.tensorboard`): the flight's episodes, battery and link age.
+    pub board: Option<Board>,
+    pub lr: f64,
 }
 
 impl FlightRecorder<'_> {
@@ -180,6 +189,27 @@ impl FlightRecorder<'_> {
         for e in &report.episodes {
             tracing::info!("crash after {:.1} m ({} steps)", e.distance_m, e.steps);
             l.flights_m.push(e.distance_m);
+            if let Some(b) = &mut self.board {
+                b.episode(e, "tello", None)?;
+                b.camera(t, env, e.episode)?;
+            }
+        }
+        if let Some(b) = &mut self.board {
+            b.report(report);
+            if let Some(s) = self.tello.state() {
+                b.events
+                    .add(t.step, "flight/battery", Value::Scalar(s.bat as f32))?;
+                b.events
+                    .add(t.step, "flight/height_cm", Value::Scalar(s.h as f32))?;
+            }
+            if let Some(age) = self.tello.link_age() {
+                let age = age.as_secs_f32();
+                b.events
+                    .add(t.step, "flight/link_age_s", Value::Scalar(age))?;
+            }
+            if t.step.is_multiple_of(FLIGHT_WINDOW) {
+                b.window(t, report, self.lr, l.loss)?;
+            }
         }
         Ok(())
     }

@@ -16,6 +16,7 @@ use crate::eval::MsfResult;
 use crate::model::{self, TrainType};
 use crate::rl::Trainer;
 use crate::store;
+use crate::tfevents::{EventFile, Value};
 
 /// Every step of `flights` (run directories of `navrl fly`, or their `dataset/`) stored in a
 /// trainer over `policy`, in flight order, the operator's steps pinned; no training.
@@ -78,11 +79,22 @@ pub fn finetune_from_flights(cfg: &Config, a: &FromFlightsArgs) -> Result<FromFl
     );
     std::fs::create_dir_all(a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     durable::write_file(a.out.join("config.toml"), cfg.to_toml()?)?;
+    let mut events = cfg
+        .log
+        .tensorboard
+        .then(|| EventFile::open(a.out))
+        .transpose()?;
     let (mut first_loss, mut last_loss) = (None, None);
     for i in 1..=a.iterations {
-        let loss = trainer.train_once()?.loss;
+        let stats = trainer.train_once()?;
+        let loss = stats.loss;
         first_loss.get_or_insert(loss);
         last_loss = Some(loss);
+        if let Some(ev) = &mut events {
+            let td = stats.td_abs.iter().sum::<f32>() / stats.td_abs.len().max(1) as f32;
+            ev.add(i, "train/loss", Value::Scalar(loss))?;
+            ev.add(i, "train/td_abs", Value::Scalar(td))?;
+        }
         if i.is_multiple_of(cfg.rl.target_every.max(1)) {
             trainer.learner.sync_target()?;
         }
@@ -90,6 +102,9 @@ pub fn finetune_from_flights(cfg: &Config, a: &FromFlightsArgs) -> Result<FromFl
     let weights = a.out.join("weights.safetensors");
     let h = store::header(&cfg, &spec, a.train_type, a.iterations);
     model::save(trainer.learner.model(), &h, &weights)?;
+    if let Some(ev) = &events {
+        ev.sync()?;
+    }
     Ok(FromFlightsSummary {
         transitions,
         expert,

@@ -22,9 +22,11 @@ use crate::durable;
 use crate::env::Environment;
 use crate::interrupt;
 use crate::model::TrainType;
+use crate::phase::Board;
 use crate::phase::{Checkpointer, StepBudget};
 use crate::rl::Trainer;
 use crate::tello::{Command, Tello, VideoReceiver};
+use crate::tfevents::EventFile;
 
 pub struct FlyArgs<'a> {
     pub checkpoint: &'a Path,
@@ -118,6 +120,13 @@ pub fn fly(cfg: &Config, args: &FlyArgs) -> Result<FlightSummary> {
             dataset,
             display: Display::new(args.out.join("live.png")),
             log,
+            board: cfg
+                .log
+                .tensorboard
+                .then(|| EventFile::fresh(args.out))
+                .transpose()?
+                .map(|ev| Board::new(ev, cfg.log.image_every, cfg.actions.grid as usize, 0)),
+            lr: cfg.rl.lr,
         },
         safety: Safety {
             tello: &tello,

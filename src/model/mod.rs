@@ -8,6 +8,7 @@ mod device;
 mod input;
 mod kernels;
 mod net;
+pub mod onnx;
 mod q_values;
 mod spec;
 mod train_type;

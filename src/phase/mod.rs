@@ -3,6 +3,7 @@
 //! metrics, probes, Ctrl-C, lastK's threshold) and `--resume`. `fly` runs the same loop with
 //! a drone's hooks.
 
+mod board;
 pub mod hooks;
 mod rules;
 mod run_hooks;
@@ -16,6 +17,7 @@ pub use hooks::{
     Checkpointer, Driver, Evaluator, Next, PhaseLoop, Recorder, Round, StepBudget, StopRule,
 };
 
+pub use board::Board;
 pub use rules::{CtrlC, Threshold};
 use run_hooks::{world_at, RunHooks, RunParts};
 
@@ -74,6 +76,8 @@ pub struct Schedule {
 pub struct RunLedger {
     pub state: RunState,
     pub returns: Vec<f32>,
+    /// The run's TensorBoard file (`log.tensorboard`).
+    pub board: Option<Board>,
 }
 
 fn initial_model(
@@ -177,6 +181,14 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     let mut ledger = RunLedger {
         state: prior.unwrap_or_else(|| RunState::start(phase.kind, phase.train_type, &phase.envs)),
         returns: dir.episodes()?.iter().map(|e| e.ret).collect(),
+        board: dir.events(cfg)?.map(|ev| {
+            Board::new(
+                ev,
+                cfg.log.image_every,
+                cfg.actions.grid as usize,
+                trainer.step,
+            )
+        }),
     };
     let run = RunParts {
         cfg,

@@ -14,12 +14,13 @@ use super::hooks::{
 use super::rules::{CtrlC, ThresholdRule};
 use super::{Phase, RunLedger};
 use crate::config::Config;
-use crate::env::SimEnv;
+use crate::env::{Environment, SimEnv};
 use crate::eval::Probe;
 use crate::model::{self, NetSpec, TrainType};
 use crate::rl::{StepReport, Trainer};
 use crate::sim::Library;
 use crate::store::{header, moving_average, RunDir, RunStop, StepLine};
+use crate::tfevents::Value;
 
 /// The world a step trains in: the next every `switch_every` steps (0: the first only).
 pub(super) fn world_at(step: u64, switch_every: u64, worlds: usize) -> usize {
@@ -55,6 +56,8 @@ pub(super) struct RunRecorder<'a> {
     pub envs: &'a [String],
     pub window: usize,
     pub bar: ProgressBar,
+    /// The learning rate, for TensorBoard.
+    pub lr: f64,
     since: (Instant, u64),
     last_loss: Option<f32>,
     last_aux: Option<f32>,
@@ -123,6 +126,7 @@ impl<'a> RunRecorder<'a> {
             envs,
             window,
             bar,
+            lr: 0.0,
             since: (Instant::now(), at),
             last_loss: None,
             last_aux: None,
@@ -134,8 +138,8 @@ impl<'a> RunRecorder<'a> {
 /// Step lines and the bar's message every this many steps.
 const LOG_EVERY: u64 = 200;
 
-impl<E> Recorder<E, RunLedger> for RunRecorder<'_> {
-    fn record(&mut self, t: &Trainer, _: &E, l: &mut RunLedger, round: Round<'_>) -> Result<()> {
+impl<E: Environment> Recorder<E, RunLedger> for RunRecorder<'_> {
+    fn record(&mut self, t: &Trainer, env: &E, l: &mut RunLedger, round: Round<'_>) -> Result<()> {
         let Some(report) = round.report else {
             return Ok(());
         };
@@ -144,8 +148,19 @@ impl<E> Recorder<E, RunLedger> for RunRecorder<'_> {
         for e in &report.episodes {
             self.dir.log_episode(e, &self.envs[e.context])?;
             l.returns.push(e.ret);
+            if let Some(b) = &mut l.board {
+                let ma = moving_average(&l.returns, self.window);
+                b.episode(e, &self.envs[e.context], ma)?;
+                b.camera(t, env, e.episode)?;
+            }
+        }
+        if let Some(b) = &mut l.board {
+            b.report(report);
         }
         if t.step.is_multiple_of(LOG_EVERY) {
+            if let Some(b) = &mut l.board {
+                b.window(t, report, self.lr, self.last_loss)?;
+            }
             let ma = moving_average(&l.returns, self.window);
             let (at, step) = self.since;
             let sps = (t.step - step) as f32 / at.elapsed().as_secs_f32().max(1e-6);
@@ -192,6 +207,10 @@ impl ProbeEvaluator<'_> {
             .settle(self.run.cfg, self.run.dir, &mut l.state)?
         {
             tracing::debug!("probe at step {}: {:.1} m", m.step, m.msf_m);
+            if let Some(b) = &mut l.board {
+                b.events
+                    .add(m.step, "probe/msf_m", Value::Scalar(m.msf_m))?;
+            }
         }
         Ok(())
     }
@@ -312,14 +331,17 @@ impl<'a> RunHooks<'a> {
             schedule: WorldSchedule {
                 switch_every: phase.switch_every,
             },
-            recorder: RunRecorder::new(
-                run.dir,
-                &phase.envs,
-                phase.return_window,
-                phase.steps,
-                prefix,
-                at,
-            ),
+            recorder: RunRecorder {
+                lr: run.cfg.rl.lr,
+                ..RunRecorder::new(
+                    run.dir,
+                    &phase.envs,
+                    phase.return_window,
+                    phase.steps,
+                    prefix,
+                    at,
+                )
+            },
             saver: Saver {
                 run,
                 train_type: phase.train_type,
@@ -386,6 +408,10 @@ impl<'a> RunHooks<'a> {
                 p.evaluate(t, l, true)?;
                 p.probe
                     .confirm(self.run.cfg, self.run.lib, self.run.dir, &mut l.state)?;
+                if let (Some(b), Some(c)) = (&mut l.board, l.state.chosen) {
+                    b.events
+                        .add(t.step, "confirm/msf_m", Value::Scalar(c.confirm_m))?;
+                }
             }
         }
         self.saver.save(t, l, done)

@@ -7,4 +7,4 @@ mod record;
 
 pub use heat_map::heat_map;
 pub use plot::{bar_chart, grouped_bar_chart, line_chart, panels};
-pub use record::record_flight;
+pub use record::{action_grid, frame_and_q, png, record_flight};

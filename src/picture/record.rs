@@ -16,6 +16,46 @@ use crate::render::top_down_map;
 use crate::rl::argmax;
 use crate::sim::{DronePose, Library};
 
+/// The camera frame (RGB, `w` x `h`) scaled to `size` beside the Q-values' heat map over the
+/// action grid (`rows` x `cols`): what the drone saw and what it made of it.
+pub fn frame_and_q(
+    frame: Vec<u8>,
+    (w, h): (u32, u32),
+    q: &[f32],
+    (rows, cols): (usize, usize),
+    size: u32,
+) -> Result<RgbImage> {
+    let cam = imageops::resize(
+        &RgbImage::from_raw(w, h, frame).context("frame size")?,
+        size,
+        size,
+        FilterType::Nearest,
+    );
+    let heat = heat_map(q, rows, cols, size);
+    let mut canvas =
+        RgbImage::from_pixel(cam.width() + heat.width() + 4, size, Rgb([255, 255, 255]));
+    imageops::replace(&mut canvas, &cam, 0, 0);
+    imageops::replace(&mut canvas, &heat, (cam.width() + 4) as i64, 0);
+    Ok(canvas)
+}
+
+/// The action grid Q-values are drawn over: the Tello's three moves in a row, else N x N.
+pub fn action_grid(actions: usize, grid: usize) -> (usize, usize) {
+    if actions == 3 {
+        (1, 3)
+    } else {
+        (grid, grid)
+    }
+}
+
+/// An image as PNG bytes.
+pub fn png(img: &RgbImage) -> Result<Vec<u8>> {
+    let mut out = std::io::Cursor::new(vec![]);
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .context("encoding a PNG")?;
+    Ok(out.into_inner())
+}
+
 /// Flies the greedy policy from start `start` of `env` until the first crash (or `max_steps`)
 /// and writes the GIF; returns (distance flown, steps).
 pub fn record_flight(
@@ -36,11 +76,7 @@ pub fn record_flight(
     let (w, h) = env.frame_size();
     let device = crate::model::device_of(&cfg.model)?;
     let n = env.num_actions();
-    let (rows, cols) = if n == 3 {
-        (1, 3)
-    } else {
-        (cfg.actions.grid as usize, cfg.actions.grid as usize)
-    };
+    let (rows, cols) = action_grid(n, cfg.actions.grid as usize);
     let size = h.max(96);
     let mut path: Vec<DronePose> = vec![pose];
     let file =
@@ -56,13 +92,7 @@ pub fn record_flight(
             .into_data()
             .try_to_vec::<f32>()
             .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let cam = imageops::resize(
-            &RgbImage::from_raw(w, h, frame).context("frame size")?,
-            size,
-            size,
-            FilterType::Nearest,
-        );
-        let heat = heat_map(&q, rows, cols, size);
+        let seen = frame_and_q(frame, (w, h), &q, (rows, cols), size)?;
         let map = top_down_map(env.world(), &[pose], &path, 8.0);
         let map = imageops::resize(
             &map,
@@ -70,19 +100,10 @@ pub fn record_flight(
             size,
             FilterType::Triangle,
         );
-        let mut canvas = RgbImage::from_pixel(
-            cam.width() + heat.width() + map.width() + 8,
-            size,
-            Rgb([255, 255, 255]),
-        );
-        imageops::replace(&mut canvas, &cam, 0, 0);
-        imageops::replace(&mut canvas, &heat, (cam.width() + 4) as i64, 0);
-        imageops::replace(
-            &mut canvas,
-            &map,
-            (cam.width() + heat.width() + 8) as i64,
-            0,
-        );
+        let mut canvas =
+            RgbImage::from_pixel(seen.width() + map.width() + 4, size, Rgb([255, 255, 255]));
+        imageops::replace(&mut canvas, &seen, 0, 0);
+        imageops::replace(&mut canvas, &map, (seen.width() + 4) as i64, 0);
         let rgba = image::DynamicImage::ImageRgb8(canvas).into_rgba8();
         gif.encode_frame(image::Frame::from_parts(
             rgba,

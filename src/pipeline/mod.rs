@@ -2,6 +2,7 @@
 //! call them without spawning the binary.
 
 pub mod experiment;
+pub mod export;
 pub mod job_graph;
 pub mod main_job;
 pub mod manifest;

@@ -10,7 +10,7 @@ use rand::{Rng, SeedableRng};
 use super::ddqn::{argmax, Learner, TrainStats};
 use super::replay::{Batch, FrameId, Replay, ReplayConfig, Transition};
 use super::schedule::{greedy_probability, per_beta};
-use crate::env::Environment;
+use crate::env::{Crash, Environment};
 use crate::rl::RlConfig;
 
 /// One finished episode (crash to crash).
@@ -27,6 +27,8 @@ pub struct EpisodeRecord {
     pub drone: usize,
     /// Which world (context) it flew in.
     pub context: usize,
+    /// What ended it.
+    pub crash: Option<Crash>,
 }
 
 /// What a call to [`Trainer::step`] did.
@@ -38,6 +40,8 @@ pub struct StepReport {
     pub loss: Option<f32>,
     /// The auxiliary depth loss of that training step, when the learner has one.
     pub aux_loss: Option<f32>,
+    /// The mean |TD error| over that training step's batch.
+    pub td_abs: Option<f32>,
     pub greedy: f32,
 }
 
@@ -223,6 +227,8 @@ impl Trainer {
                 if let Some(stats) = stats {
                     report.loss = Some(stats.loss);
                     report.aux_loss = stats.aux_loss;
+                    let n = stats.td_abs.len().max(1) as f32;
+                    report.td_abs = Some(stats.td_abs.iter().sum::<f32>() / n);
                 }
             }
             if self.step.is_multiple_of(self.cfg.target_every) {
@@ -296,6 +302,7 @@ impl Trainer {
                     steps: run.steps,
                     drone: i,
                     context: self.context,
+                    crash: s.crash,
                 });
                 *run = Running::default();
             }

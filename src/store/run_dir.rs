@@ -11,6 +11,7 @@ use super::state::{Confirmed, ProbeMark, RunState};
 use crate::config::Config;
 use crate::durable;
 use crate::rl::EpisodeRecord;
+use crate::tfevents::{EventFile, EVENTS_PREFIX};
 
 pub const WEIGHTS: &str = "weights.safetensors";
 /// The weights of the best probe (`finetune.probe_every`), the run's policy when present.
@@ -33,6 +34,20 @@ pub fn policy_weights(run: &Path) -> PathBuf {
         .map(|f| run.join(f))
         .find(|p| p.exists())
         .unwrap_or_else(|| run.join(WEIGHTS))
+}
+
+/// The TensorBoard event files in a run directory.
+fn event_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(vec![]);
+    };
+    Ok(entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(EVENTS_PREFIX))
+        })
+        .collect())
 }
 
 /// A run state from `state.json`'s text.
@@ -84,6 +99,9 @@ impl RunDir {
                     .context("writing the resolved config")?;
                 for f in [EPISODES, STEPS, PROBES, CONFIRMS, BEST, POLICY] {
                     let _ = std::fs::remove_file(path.join(f));
+                }
+                for f in event_files(path)? {
+                    let _ = std::fs::remove_file(f);
                 }
                 dir.remove_candidates()?;
             }
@@ -147,6 +165,9 @@ impl RunDir {
         for f in [EPISODES, STEPS, PROBES, CONFIRMS] {
             durable::sync_file(&self.path.join(f))?;
         }
+        for f in event_files(&self.path)? {
+            durable::sync_file(&f)?;
+        }
         durable::write_file(
             self.path.join(STATE),
             serde_json::to_string_pretty(s)?.as_bytes(),
@@ -203,8 +224,19 @@ impl RunDir {
         read_lines(&self.path.join(EPISODES))
     }
 
-    /// Drops metric lines past `step` (written beside and renamed).
+    /// The run's TensorBoard event file (`log.tensorboard`), appended from where it is.
+    pub fn events(&self, cfg: &Config) -> Result<Option<EventFile>> {
+        cfg.log
+            .tensorboard
+            .then(|| EventFile::open(&self.path))
+            .transpose()
+    }
+
+    /// Drops metric lines and events past `step` (written beside and renamed).
     fn truncate_metrics(&self, step: u64) -> Result<()> {
+        if !event_files(&self.path)?.is_empty() {
+            EventFile::open(&self.path)?.keep_until(step)?;
+        }
         #[derive(Deserialize)]
         struct At {
             step: u64,

@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# navrl's files in the Python tools people read them with: TensorBoard's EventAccumulator on a
+# training run's event file (killed and resumed once), onnx's checker and onnxruntime on the
+# exported tiny, cpu and lastK policies. Installs tensorboard, onnx, onnxruntime and numpy
+# from PyPI into target/python-venv (once) and takes the binary `cargo test` built.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv=target/python-venv
+if [ ! -x "$venv/bin/python" ]; then
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install -q "tensorboard==2.21.*" "onnx==1.24.*" "onnxruntime==1.31.*" numpy
+fi
+cargo test --locked --quiet --no-run
+navrl=target/debug/navrl
+work=$(mktemp -d)
+pid=
+log="$work/navrl.log"
+trap 'rc=$?; [ -n "$pid" ] && kill -9 "$pid" 2>/dev/null; [ $rc -ne 0 ] && tail -n 30 "$log" >&2; rm -rf "$work"' EXIT
+tiny=(-c tiny --set camera.renderer=cpu --set log.image_every=5)
+# The run's step as its state.json says (0 before the first checkpoint).
+step_of() { sed -n 's/^  "step": \([0-9]*\).*/\1/p' "$1/state.json" 2>/dev/null | head -n 1 || true; }
+
+# A meta run killed between checkpoints and resumed, and a lastK fine-tune from it.
+"$navrl" train-meta "${tiny[@]}" --set meta.steps=100000 --set meta.checkpoint_every=50 \
+  --out "$work/meta" >/dev/null 2>>"$log" &
+pid=$!
+for _ in $(seq 1200); do
+  [ "$(step_of "$work/meta")" -ge 250 ] 2>/dev/null && break
+  sleep 0.1
+done
+sleep 0.3
+kill -9 "$pid"
+wait "$pid" 2>/dev/null || true
+pid=
+step=$(step_of "$work/meta")
+[ "${step:-0}" -ge 250 ] || { echo "python.sh: the meta run never reached step 250" >&2; exit 1; }
+"$navrl" train-meta "${tiny[@]}" --set meta.steps=$((step + 400)) --set meta.checkpoint_every=50 \
+  --out "$work/meta" --resume >/dev/null 2>>"$log"
+"$navrl" finetune "${tiny[@]}" --set finetune.steps=300 --meta "$work/meta" --env condo \
+  --train-type last2 --out "$work/last2" >/dev/null 2>>"$log"
+"$venv/bin/python" tests/python_check.py tensorboard "$work/meta" "$work/last2"
+
+"$navrl" export --onnx "$work/last2.onnx" --run "$work/last2" --fixture 32 >/dev/null
+"$navrl" export --onnx "$work/meta.onnx" --run "$work/meta" --fixture 32 >/dev/null
+"$venv/bin/python" tests/python_check.py onnx "$work/last2.onnx" "$work/meta.onnx"
