@@ -204,9 +204,13 @@ fn video_seeds() -> Result<Vec<Vec<u8>>> {
 
 fn env_file(data: &[u8]) -> Result<()> {
     let spec = parse_env("fuzz.toml", &text(data))?;
-    // Small worlds only: the file's own size bounds the rest, the map's cells included.
-    let textures = TextureSet::builtin()?;
-    let w = World::build(&spec, &textures);
+    // The textures are the same for every case: built once.
+    static TEXTURES: std::sync::OnceLock<TextureSet> = std::sync::OnceLock::new();
+    let textures = match TEXTURES.get() {
+        Some(t) => t,
+        None => TEXTURES.get_or_init(|| TextureSet::builtin().expect("the built-in textures")),
+    };
+    let w = World::build(&spec, textures);
     let _ = w.wall_count();
     Ok(())
 }

@@ -293,10 +293,14 @@ impl EventFile {
     }
 }
 
-/// The newest event file in `dir`.
-fn existing(dir: &Path) -> Result<Option<PathBuf>> {
-    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot list {}", dir.display()))?
+/// The event files in `dir`, oldest name first (none when `dir` does not exist).
+pub fn event_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(vec![]),
+        Err(e) => return Err(e).with_context(|| format!("cannot list {}", dir.display())),
+    };
+    let mut found: Vec<PathBuf> = entries
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| {
             p.file_name()
@@ -304,7 +308,12 @@ fn existing(dir: &Path) -> Result<Option<PathBuf>> {
         })
         .collect();
     found.sort();
-    Ok(found.pop())
+    Ok(found)
+}
+
+/// The newest event file in `dir`.
+fn existing(dir: &Path) -> Result<Option<PathBuf>> {
+    Ok(event_files(dir)?.pop())
 }
 
 fn wall() -> f64 {

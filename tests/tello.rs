@@ -61,6 +61,19 @@ fn client(fake: &FakeTello, state: std::net::SocketAddr, move_timeout: Duration)
     .unwrap()
 }
 
+/// A turn on a drone that hears nothing back ends as a lost link within the link timeout
+/// (0.8 s) and a state period, not the move timeout times the tries.
+fn turn_is_lost_within_the_link_timeout(tello: &Tello) {
+    let t0 = Instant::now();
+    let err = tello.fly_move(Command::Ccw(45)).unwrap_err();
+    assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
+    assert!(
+        t0.elapsed() < Duration::from_millis(2000),
+        "{:?}",
+        t0.elapsed()
+    );
+}
+
 /// The real drone's 8-second move timeout: no test below may wait it out.
 const REAL_MOVE_TIMEOUT: Duration = Duration::from_secs(8);
 
@@ -305,14 +318,7 @@ fn a_one_way_fade_never_flies_a_move_twice_and_still_lands() {
     );
     tello.send(Command::Takeoff).unwrap();
     tello.send(Command::Forward(20)).unwrap();
-    let t0 = Instant::now();
-    let err = tello.fly_move(Command::Ccw(45)).unwrap_err();
-    assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
-    assert!(
-        t0.elapsed() < Duration::from_millis(2000),
-        "{:?}",
-        t0.elapsed()
-    );
+    turn_is_lost_within_the_link_timeout(&tello);
     assert!(
         tello.fly_move(Command::Land).is_err(),
         "unconfirmed on a dead link"
@@ -423,14 +429,7 @@ fn forged_state_from_another_host_decides_nothing() {
     let forger = Forger::start(state, HOVER_STATE);
     let tello = client(&fake, state, REAL_MOVE_TIMEOUT);
     tello.send(Command::Takeoff).unwrap();
-    let t0 = Instant::now();
-    let err = tello.fly_move(Command::Ccw(45)).unwrap_err();
-    assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
-    assert!(
-        t0.elapsed() < Duration::from_millis(2000),
-        "{:?}",
-        t0.elapsed()
-    );
+    turn_is_lost_within_the_link_timeout(&tello);
     assert!(tello.link_lost(), "forged samples kept the link alive");
     assert!(forger.stop() > 10);
     assert!(

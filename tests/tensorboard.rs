@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use navrl::tfevents::{read_values, Read, EVENTS_PREFIX};
+use navrl::tfevents::{event_files, read_values, Read};
 
 mod common;
 use common::{state, wait_for_step};
@@ -33,16 +33,7 @@ fn train_meta(out: &Path, extra: &[&str]) -> Command {
 }
 
 fn event_file(run: &Path) -> PathBuf {
-    let files: Vec<PathBuf> = std::fs::read_dir(run)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.file_name()
-                .unwrap()
-                .to_string_lossy()
-                .starts_with(EVENTS_PREFIX)
-        })
-        .collect();
+    let files = event_files(run).unwrap();
     assert_eq!(files.len(), 1, "one event file per run: {files:?}");
     files[0].clone()
 }

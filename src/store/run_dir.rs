@@ -11,7 +11,7 @@ use super::state::{Confirmed, ProbeMark, RunState};
 use crate::config::Config;
 use crate::durable;
 use crate::rl::EpisodeRecord;
-use crate::tfevents::{EventFile, EVENTS_PREFIX};
+use crate::tfevents::{event_files, EventFile};
 
 pub const WEIGHTS: &str = "weights.safetensors";
 /// The weights of the best probe (`finetune.probe_every`), the run's policy when present.
@@ -34,20 +34,6 @@ pub fn policy_weights(run: &Path) -> PathBuf {
         .map(|f| run.join(f))
         .find(|p| p.exists())
         .unwrap_or_else(|| run.join(WEIGHTS))
-}
-
-/// The TensorBoard event files in a run directory.
-fn event_files(dir: &Path) -> Result<Vec<PathBuf>> {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return Ok(vec![]);
-    };
-    Ok(entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with(EVENTS_PREFIX))
-        })
-        .collect())
 }
 
 /// A run state from `state.json`'s text.
