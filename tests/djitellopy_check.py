@@ -8,6 +8,7 @@ the drone, so the emulator listens on another port and the script points djitell
 Everything stays on 127.0.0.1.
 """
 
+import os
 import signal
 import socket
 import subprocess
@@ -17,12 +18,24 @@ import time
 from djitellopy import Tello
 
 
+_NEXT = [os.getpid() * 97 % 12000]
+
+
 def free_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+    """A free loopback port below the ephemeral range (32768-60999), so that no socket bound
+    to port 0 meanwhile (the emulator's, djitellopy's) can take it; distinct on every call."""
+    for _ in range(12000):
+        port = 20000 + _NEXT[0] % 12000
+        _NEXT[0] += 1
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(("127.0.0.1", port))
+            return port
+        except OSError:
+            continue
+        finally:
+            s.close()
+    raise RuntimeError("no free loopback port in 20000..32000")
 
 
 def main():

@@ -12,12 +12,9 @@ use navrl::tello::{Answer, Command, LinkLost, Query, Reply, Tello, TelloConfig};
 mod common;
 use common::moves;
 
-/// A free loopback port for the client's state socket.
+/// A free loopback address for the client's state socket.
 fn free_port() -> std::net::SocketAddr {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
+    ([127, 0, 0, 1], common::free_port()).into()
 }
 
 fn connect(opts: FakeOptions) -> (FakeTello, Tello) {

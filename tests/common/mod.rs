@@ -34,13 +34,28 @@ pub fn mismatch(a: &[u8], b: &[u8], tol: u8) -> f32 {
     bad as f32 / (a.len() / 3) as f32
 }
 
-/// A free loopback UDP port (free when this returns; tests race only with each other).
+/// A free loopback UDP port, taken below the kernel's ephemeral range (32768-60999) so that
+/// no socket bound to port 0 (a client's, an emulator's) can take it between this check and
+/// the test's own bind; an atomic counter keeps this binary's tests apart, the process id
+/// keeps concurrent test processes apart.
 pub fn free_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+    use std::sync::atomic::{AtomicU32, Ordering};
+    const LOW: u32 = 20_000;
+    const SPAN: u32 = 12_000;
+    static NEXT: AtomicU32 = AtomicU32::new(u32::MAX);
+    let _ = NEXT.compare_exchange(
+        u32::MAX,
+        (std::process::id() * 97) % SPAN,
+        Ordering::SeqCst,
+        Ordering::SeqCst,
+    );
+    for _ in 0..SPAN {
+        let port = (LOW + NEXT.fetch_add(1, Ordering::SeqCst) % SPAN) as u16;
+        if std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
+    panic!("no free loopback port in {LOW}..{}", LOW + SPAN)
 }
 
 /// The moves an emulated drone executed: everything but takeoff and land.
