@@ -12,5 +12,5 @@ fi
 # The binary `cargo test` builds (and links to target/debug/navrl again when fresh): a plain
 # `cargo build` resolves the dependencies' features without the dev-dependencies and so
 # compiles burn, wgpu and parry a second time.
-cargo test --locked --quiet --no-run
+cargo test --workspace --locked --quiet --no-run
 timeout 180 "$venv/bin/python" tests/djitellopy_check.py target/debug/navrl

@@ -1,16 +1,24 @@
 #!/usr/bin/env bash
-# navrl's files in the Python tools people read them with: TensorBoard's EventAccumulator on a
-# training run's event file (killed and resumed once), onnx's checker and onnxruntime on the
-# exported tiny, cpu and lastK policies. Installs tensorboard, onnx, onnxruntime and numpy
-# from PyPI into target/python-venv (once) and takes the binary `cargo test` built.
+# navrl from Python: the package in python/ (pytest: Gymnasium's contract, determinism against
+# the Rust API, policies), then navrl's files in the Python tools people read them with:
+# TensorBoard's EventAccumulator on a training run's event file (killed and resumed once),
+# onnx's checker and onnxruntime on the exported tiny, cpu and lastK policies. Installs
+# tensorboard, onnx, onnxruntime, numpy, gymnasium and pytest from PyPI into
+# target/python-venv (once) and takes what `cargo test --workspace` built: the binary, the
+# sim_trace example and the native module (no second compile).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=target/python-venv
-if [ ! -x "$venv/bin/python" ]; then
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install -q "tensorboard==2.21.*" "onnx==1.24.*" "onnxruntime==1.31.*" numpy
-fi
-cargo test --locked --quiet --no-run
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+"$venv/bin/python" -c "import tensorboard, onnx, onnxruntime, gymnasium, pytest" 2>/dev/null ||
+  "$venv/bin/pip" install -q "tensorboard==2.21.*" "onnx==1.24.*" "onnxruntime==1.31.*" numpy \
+    "gymnasium==1.*" "pytest==8.*"
+cargo test --workspace --locked --quiet --no-run
+# The native module as `pip install ./python` would place it, from the build above (a
+# `maturin develop` build beside it would be imported first: it goes).
+rm -f python/navrl/_navrl.cpython-*.so python/navrl/_navrl.abi3.so
+ln -sf ../../target/debug/deps/lib_navrl.so python/navrl/_navrl.so
+PYTHONPATH=python "$venv/bin/python" -m pytest -q -p no:cacheprovider python/tests
 navrl=target/debug/navrl
 work=$(mktemp -d)
 pid=

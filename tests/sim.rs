@@ -564,3 +564,85 @@ fn texture_variants_change_what_meta_drones_see_not_where_they_fly() {
     assert!(differ > 0, "no drone ever saw another texture layout");
     assert!(differ < 120, "some episodes keep the file's own textures");
 }
+
+/// Kept final views change nothing about the flights: the same steps, poses and frames as
+/// without, for both kinds of renderer pass; every ended episode leaves its last view, and a
+/// drone that collided is shown where it stopped, not at its next start.
+#[test]
+fn kept_final_views_leave_the_flights_as_they_were() {
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    // The column renderer's pass view by view and wgpu's in batches (lavapipe serves here).
+    let mut renderers = vec!["cpu"];
+    if std::env::var_os("NAVRL_SKIP_GPU").is_none() {
+        renderers.push("gpu");
+    }
+    for renderer in renderers {
+        let cfg = Config::load("tiny", &[format!("camera.renderer={renderer}")]).unwrap();
+        let build = |keep: bool| {
+            SimEnvBuilder::new(&cfg, &lib, &["condo"])
+                .unwrap()
+                .agents(4)
+                .keep_final(keep)
+                .build()
+                .unwrap()
+        };
+        let (mut plain, mut kept) = (build(false), build(true));
+        let n = plain.num_actions();
+        let (mut collisions, mut too_close) = (0, 0);
+        for t in 0..300 {
+            let actions: Vec<usize> = (0..4).map(|i| (7 * t + 3 * i) % n).collect();
+            let before = kept.poses();
+            let a = plain.step(&actions).unwrap();
+            let b = kept.step(&actions).unwrap();
+            assert_eq!(a, b, "{renderer} step {t}");
+            assert_eq!(plain.poses(), kept.poses(), "{renderer} step {t}");
+            for (i, s) in b.iter().enumerate() {
+                assert_eq!(plain.observation(i), kept.observation(i));
+                assert!(plain.final_view(i).is_none());
+                let last = kept.final_view(i);
+                assert_eq!(last.is_some(), s.done, "{renderer} step {t} drone {i}");
+                let Some(last) = last else { continue };
+                assert_eq!(last.observation.len(), kept.observation(i).len());
+                assert_ne!(
+                    last.observation,
+                    kept.observation(i),
+                    "the next start's view"
+                );
+                match s.crash {
+                    Some(Crash::Collision(_)) => {
+                        collisions += 1;
+                        // Drawn where it stopped: its depth is what a view from there shows.
+                        let min = last.depth.iter().cloned().fold(f32::INFINITY, f32::min);
+                        assert!(min < 1.0, "a collided drone's view is close to something");
+                        assert_ne!(before[i], kept.poses()[i]);
+                    }
+                    _ => too_close += 1,
+                }
+            }
+        }
+        assert!(
+            collisions > 0 && too_close > 0,
+            "{renderer}: {collisions} collisions and {too_close} views too close: both kinds of end must be seen"
+        );
+    }
+}
+
+/// A time limit's restart starts the drone's next episode from a start pose: no distance yet,
+/// a listed start, and the next start's view.
+#[test]
+fn a_restarted_drone_begins_again_at_a_start() {
+    let cfg = cfg_cpu();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let mut env = SimEnvBuilder::new(&cfg, &lib, &["condo"])
+        .unwrap()
+        .agents(2)
+        .build()
+        .unwrap();
+    for _ in 0..3 {
+        env.step(&[0, 0]).unwrap();
+    }
+    env.restart_drone(1).unwrap();
+    assert_eq!(env.episode_m(1), 0.0);
+    assert!(env.starts().contains(&env.poses()[1]));
+    assert!(env.restart_drone(2).is_err());
+}

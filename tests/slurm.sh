@@ -20,7 +20,7 @@ fi
 # The binary `cargo test` builds (and links to target/debug/navrl again when fresh): a plain
 # `cargo build` resolves the dependencies' features without the dev-dependencies and so
 # compiles burn, wgpu and parry a second time.
-cargo test --locked --quiet --no-run
+cargo test --workspace --locked --quiet --no-run
 NAVRL="$PWD/target/debug/navrl"
 WORK=$(mktemp -d /tmp/navrl-slurm.XXXXXX)
 HOST=$(hostname -s)

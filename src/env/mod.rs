@@ -7,6 +7,7 @@ mod depth_grid;
 mod reward;
 pub mod sensor;
 mod sim_env;
+mod views;
 
 use anyhow::Result;
 
@@ -16,6 +17,7 @@ pub use depth_grid::depth_grid;
 pub use reward::{centre_depth, depth_reward};
 pub use sensor::{resize_rgb, Sensor};
 pub use sim_env::{SimEnv, SimEnvBuilder};
+pub use views::{depth_on_grid, FinalView};
 
 /// Why an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,6 +26,19 @@ pub enum Crash {
     TooClose,
     /// The drone's collider touched something, left the plan or got stuck.
     Collision(crate::sim::Collision),
+}
+
+impl Crash {
+    /// The crash kind's name in logs, tags and the Python package's `info["crash"]`.
+    pub fn name(self) -> &'static str {
+        use crate::sim::Collision;
+        match self {
+            Crash::TooClose => "too_close",
+            Crash::Collision(Collision::Contact) => "contact",
+            Crash::Collision(Collision::OutOfBounds) => "out_of_bounds",
+            Crash::Collision(Collision::Stuck) => "stuck",
+        }
+    }
 }
 
 /// The result of one step of one drone.

@@ -16,6 +16,7 @@ use super::config::{EnvConfig, RewardConfig};
 use super::depth_grid::depth_grid;
 use super::reward::{centre_depth, depth_reward};
 use super::sensor::{resample_nearest, Sensor};
+use super::views::{depth_on_grid, FinalView};
 use super::{Crash, Environment, Step};
 use crate::parallel::spread;
 use crate::render::{make_renderer, worth_parallel, Frame, Renderer, SceneId};
@@ -81,6 +82,10 @@ pub struct SimEnv {
     sensor: Option<Sensor>,
     /// What each drone sees through the sensor.
     seen: Vec<Vec<u8>>,
+    /// Whether a crashed drone's last view is kept (see [`SimEnvBuilder::keep_final`]).
+    keep_final: bool,
+    /// Per drone, the last view of the episode it ended in the latest step.
+    finals: Vec<Option<FinalView>>,
 }
 
 #[derive(Default)]
@@ -114,6 +119,15 @@ impl RewardReader {
     }
 }
 
+/// Which drones a step moved, which it reset before drawing (collided), and which collided
+/// but are drawn where they stopped before their reset (kept final views).
+#[derive(Clone, Copy)]
+struct Drones<'a> {
+    flying: &'a [bool],
+    collided: &'a [bool],
+    stopped: &'a [bool],
+}
+
 /// Keeps the texture draws apart from the action noise of the same drone.
 const TEXTURE_STREAM: u64 = 0x7E57_0000_7E57_0000;
 
@@ -131,6 +145,7 @@ pub struct SimEnvBuilder<'a> {
     pub agent_base: usize,
     pub renderer: Option<Box<dyn Renderer>>,
     pub textures: Option<Arc<TextureSet>>,
+    pub keep_final: bool,
 }
 
 impl<'a> SimEnvBuilder<'a> {
@@ -150,6 +165,7 @@ impl<'a> SimEnvBuilder<'a> {
             agent_base: 0,
             renderer: None,
             textures: None,
+            keep_final: false,
         })
     }
 
@@ -160,6 +176,15 @@ impl<'a> SimEnvBuilder<'a> {
 
     pub fn agent_base(mut self, base: usize) -> Self {
         self.agent_base = base;
+        self
+    }
+
+    /// Keeps the last view of every episode that ends ([`SimEnv::final_view`]): a drone that
+    /// collides is then drawn where it stopped before it is reset, one more view per collision.
+    /// Where the drones fly, and every reward and end, stay the same; with an active sensor its
+    /// noise stream moves on by that view.
+    pub fn keep_final(mut self, keep: bool) -> Self {
+        self.keep_final = keep;
         self
     }
 
@@ -287,6 +312,8 @@ impl<'a> SimEnvBuilder<'a> {
             input,
             sensor,
             seen: vec![vec![]; self.agents],
+            keep_final: self.keep_final,
+            finals: vec![None; self.agents],
         };
         env.render_current()?;
         Ok(env)
@@ -504,6 +531,38 @@ impl SimEnv {
         self.places[self.current].starts.extend_from_slice(poses);
     }
 
+    /// Drone `i`'s last view of the episode it ended in the latest step (only with
+    /// [`SimEnvBuilder::keep_final`]); None when it did not end one.
+    pub fn final_view(&self, i: usize) -> Option<&FinalView> {
+        self.finals.get(i)?.as_ref()
+    }
+
+    /// Drone `i`'s planar depth in metres on the observation's grid, written into `out`.
+    pub fn depth_into(&self, i: usize, out: &mut Vec<f32>) {
+        depth_on_grid(&self.frames[i], self.input, out);
+    }
+
+    /// Ends drone `i`'s episode where it is (a time limit) and starts the next one from a
+    /// start pose drawn from its own stream, as a crash would.
+    pub fn restart_drone(&mut self, i: usize) -> Result<()> {
+        if i >= self.num_envs() {
+            bail!("drone {i} out of range (have {})", self.num_envs());
+        }
+        self.reset_agent(i);
+        self.render_drones(&[i])
+    }
+
+    fn keep_final_view(&mut self, i: usize) {
+        if self.keep_final {
+            let mut depth = vec![];
+            self.depth_into(i, &mut depth);
+            self.finals[i] = Some(FinalView {
+                observation: self.observation(i).to_vec(),
+                depth,
+            });
+        }
+    }
+
     /// Steps the drones given an action and leaves the others as they are: not moved, not
     /// rendered, their draws untouched. A drone's step depends on its own state and draws
     /// alone, so each stepped drone's is the one a full step gives it; flights use this to
@@ -524,6 +583,9 @@ impl SimEnv {
         // the depth image reveals (C below the threshold) need a second, smaller render.
         let mut steps = Vec::with_capacity(k);
         let mut collided = vec![false; k];
+        // Kept final views: a collided drone is drawn where it stopped, then reset.
+        let mut stopped = vec![false; k];
+        self.finals.iter_mut().for_each(|f| *f = None);
         let flying: Vec<bool> = actions.iter().map(Option::is_some).collect();
         for (i, &a) in actions.iter().enumerate() {
             let Some(a) = a else {
@@ -550,19 +612,26 @@ impl SimEnv {
                 distance_m: out.horizontal_m,
                 episode_m: agent.episode_m,
             }));
-            if crash.is_some() {
+            if crash.is_some() && self.keep_final {
+                stopped[i] = true;
+            } else if crash.is_some() {
                 collided[i] = true;
                 self.reset_agent(i);
             }
         }
         self.readers.resize_with(k, RewardReader::default);
+        let drones = Drones {
+            flying: &flying,
+            collided: &collided,
+            stopped: &stopped,
+        };
         if self.draws_view_by_view() {
-            self.view_pass(&flying, &collided)?;
+            self.view_pass(drones)?;
         } else {
-            self.batch_pass(&flying, &collided)?;
+            self.batch_pass(drones)?;
         }
         for (i, step) in steps.iter_mut().enumerate() {
-            let Some(step) = step.as_mut().filter(|_| !collided[i]) else {
+            let Some(step) = step.as_mut().filter(|s| s.crash.is_none()) else {
                 continue;
             };
             let (reward, too_close) = depth_reward(self.readers[i].c, &self.reward);
@@ -584,7 +653,12 @@ impl SimEnv {
     /// Renders the stepped drones and reads their rewards through a batch renderer: a batch
     /// per texture layout, the rewards, then a batch for the drones whose camera showed a
     /// crash, reset.
-    fn batch_pass(&mut self, flying: &[bool], collided: &[bool]) -> Result<()> {
+    fn batch_pass(&mut self, d: Drones) -> Result<()> {
+        let Drones {
+            flying,
+            collided,
+            stopped,
+        } = d;
         let k = flying.len();
         let stepped: Vec<usize> = (0..k).filter(|&i| flying[i]).collect();
         self.render_drones(&stepped)?;
@@ -592,15 +666,18 @@ impl SimEnv {
         // Each drone's reward on its own, so many drones spread over the cores.
         let parallel = worth_parallel(k, (input.0 * input.1) as usize);
         spread(&mut self.readers, parallel, |i, r| {
-            r.ended = flying[i] && !collided[i] && {
-                r.read(&frames[i], input, reward);
-                depth_reward(r.c, reward).1
-            };
+            r.ended = flying[i]
+                && !collided[i]
+                && (stopped[i] || {
+                    r.read(&frames[i], input, reward);
+                    depth_reward(r.c, reward).1
+                });
             Ok(())
         })?;
         let ended: Vec<usize> = (0..k).filter(|&i| self.readers[i].ended).collect();
         if !ended.is_empty() {
             for &i in &ended {
+                self.keep_final_view(i);
                 self.reset_agent(i);
             }
             self.render_drones(&ended)?;
@@ -612,7 +689,12 @@ impl SimEnv {
     /// over the cores: each drone's frame, its reward while the depth image is in the cache
     /// and, when it shows a crash, the reset and the next episode's first frame. One fork and
     /// join a step instead of one for each, and no core idles through a reset's lone view.
-    fn view_pass(&mut self, flying: &[bool], collided: &[bool]) -> Result<()> {
+    fn view_pass(&mut self, d: Drones) -> Result<()> {
+        let Drones {
+            flying,
+            collided,
+            stopped,
+        } = d;
         let k = flying.len();
         let stepped: Vec<usize> = (0..k).filter(|&i| flying[i]).collect();
         let SimEnv {
@@ -650,8 +732,10 @@ impl SimEnv {
                 if collided[i] {
                     return Ok(());
                 }
-                r.read(frame, *input, reward);
-                if depth_reward(r.c, reward).1 {
+                if stopped[i] || {
+                    r.read(frame, *input, reward);
+                    depth_reward(r.c, reward).1
+                } {
                     agent.restart(starts, scenes.len());
                     views.draw(scenes[agent.variant], &agent.pose, &mut r.next)?;
                     r.ended = true;
@@ -666,6 +750,7 @@ impl SimEnv {
             if !self.readers[i].ended {
                 continue;
             }
+            self.keep_final_view(i);
             std::mem::swap(&mut self.frames[i], &mut self.readers[i].next);
             self.new_lens(i);
             self.sense([i])?;

@@ -13,6 +13,8 @@ mod q_values;
 mod spec;
 mod train_type;
 
+/// The device a model's tensors live on (the backend picked at run time).
+pub use burn::prelude::Device;
 pub use checkpoint::{
     header_of_bytes, load, load_bytes, load_conv_weights, read_header, save, to_bytes,
     CheckpointHeader,

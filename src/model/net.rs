@@ -66,6 +66,47 @@ impl AlexNetDuel {
         out
     }
 
+    /// Every parameter with its name and shape in PyTorch's layout: `convs.{i}.weight`
+    /// [out, in, k, k] and `.bias`, then `adv.{l}` and `val.{l}` `.weight` [out, in] (stored
+    /// here as [in, out]) and `.bias` for fc6..fc10 (what a PyTorch twin of the network loads).
+    pub fn named_weights(&self) -> Vec<(String, Vec<usize>, Vec<f32>)> {
+        let values = |t: burn::tensor::TensorData| t.iter::<f32>().collect::<Vec<f32>>();
+        let mut out = vec![];
+        for (i, c) in self.convs.iter().enumerate() {
+            let w = c.weight.val();
+            out.push((
+                format!("convs.{i}.weight"),
+                w.dims().to_vec(),
+                values(w.into_data()),
+            ));
+            if let Some(b) = &c.bias {
+                let b = b.val();
+                out.push((
+                    format!("convs.{i}.bias"),
+                    b.dims().to_vec(),
+                    values(b.into_data()),
+                ));
+            }
+        }
+        for (stream, layers) in [("adv", &self.adv), ("val", &self.val)] {
+            for (l, lin) in layers.iter().enumerate() {
+                let w = lin.weight.val();
+                let [i, o] = w.dims();
+                let t = values(w.transpose().into_data());
+                out.push((format!("{stream}.{l}.weight"), vec![o, i], t));
+                if let Some(b) = &lin.bias {
+                    let b = b.val();
+                    out.push((
+                        format!("{stream}.{l}.bias"),
+                        b.dims().to_vec(),
+                        values(b.into_data()),
+                    ));
+                }
+            }
+        }
+        out
+    }
+
     pub fn init(spec: &NetSpec, seed: u64, device: &Device) -> Self {
         let mut rng = StdRng::seed_from_u64(seed);
         let mut ch = 3;
