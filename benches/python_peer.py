@@ -12,7 +12,7 @@ them alike; medians and ratios are printed at the end.
 
 navrl: condo, paper preset at 64 and 227 px with the column renderer, random actions,
 observations RGB + depth handed to numpy each step (Python) against `examples/sim_rate`
-(Rust, the same drones, no observation handed anywhere). ViZDoom: `VizdoomBasic-v0` (its
+(Rust, the same drones, no observation handed anywhere). ViZDoom: `VizdoomBasic-v1` (its
 Gymnasium wrapper, 256x192 RGB with depth) in Gymnasium's SyncVectorEnv on one core and
 AsyncVectorEnv (one process per env) on every core, with the same number of envs.
 """
@@ -28,14 +28,32 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from vizdoom_peer import rate  # noqa: E402  (one way to run a pinned child and read its rate)
 
 
-def steps_per_s(envs, seconds: float) -> float:
-    envs.reset(seed=1)
+def lcg_actions(num: int, n_actions: int):
+    """examples/sim_rate's action sequence (its LCG, drone by drone), so both sides fly the
+    same flights and pay for the same crashes."""
+    import numpy as np
+
+    x = 0x2545F4914F6CDD1D
+    mask = (1 << 64) - 1
+    while True:
+        out = np.empty(num, dtype=np.int64)
+        for i in range(num):
+            x = (x * 6364136223846793005 + 1) & mask
+            out[i] = (x >> 33) % n_actions
+        yield out
+
+
+def steps_per_s(envs, seconds: float, actions=None) -> float:
+    if actions is None:
+        actions = (envs.action_space.sample() for _ in iter(int, 1))
+        envs.reset(seed=1)
+    # navrl's drones stand at their starts once built, as sim_rate's do: no reset re-draws them.
     warm = time.perf_counter()
     while time.perf_counter() - warm < 0.3:
-        envs.step(envs.action_space.sample())
+        envs.step(next(actions))
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
-        envs.step(envs.action_space.sample())
+        envs.step(next(actions))
         n += envs.num_envs
     return n / (time.perf_counter() - t0)
 
@@ -45,18 +63,19 @@ def navrl_child(size: int, envs: int, seconds: float) -> None:
 
     v = navrl.VectorEnv(env="condo", num_envs=envs, preset="paper",
                         config={"camera.renderer": "cpu", "camera.width": size, "camera.height": size})
-    print(f"env_steps_per_s={steps_per_s(v, seconds):.0f}")
+    actions = lcg_actions(envs, v.single_action_space.n)
+    print(f"env_steps_per_s={steps_per_s(v, seconds, actions):.0f}")
 
 
 def vizdoom_child(envs: int, seconds: float, asynchronous: bool) -> None:
     import tempfile
 
     import gymnasium as gym
-    from vizdoom import gymnasium_wrapper  # noqa: F401  (registers Vizdoom*-v0)
+    from vizdoom import gymnasium_wrapper  # noqa: F401  (registers Vizdoom*-v1)
 
     os.chdir(tempfile.gettempdir())  # ViZDoom writes its _vizdoom.ini into the working folder
     make = gym.vector.AsyncVectorEnv if asynchronous else gym.vector.SyncVectorEnv
-    v = make([lambda: gym.make("VizdoomBasic-v0") for _ in range(envs)])
+    v = make([lambda: gym.make("VizdoomBasic-v1") for _ in range(envs)])
     print(f"env_steps_per_s={steps_per_s(v, seconds):.0f}")
     v.close()
 

@@ -15,6 +15,10 @@ fn py_err(e: anyhow::Error) -> PyErr {
 
 #[pymodule]
 fn _navrl(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // Each step hands numpy new batches of a few hundred kB: glibc would map and unmap each
+    // one, a page fault per 4 kB (16 drones' depth at 64 px cost 30 % of the step). Kept in
+    // the heap, as the navrl binary keeps its blocks, a freed batch serves the next step.
+    navrl::model::keep_large_blocks();
     m.add_class::<sim::Sim>()?;
     m.add_class::<policy::Policy>()?;
     m.add_function(wrap_pyfunction!(sim::environments, m)?)?;

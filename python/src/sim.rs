@@ -175,21 +175,16 @@ impl Core {
         let px = (w * h) as usize;
         out.rgb.reserve(3 * px * n);
         let mut depth = self.depth.then(|| Vec::with_capacity(px * n));
-        let mut scratch = Vec::new();
         for (i, &last) in last_view.iter().enumerate() {
             let final_view = self.sim.final_view(i).filter(|_| last);
             match final_view {
                 Some(v) => out.rgb.extend_from_slice(&v.observation),
                 None => out.rgb.extend_from_slice(self.sim.observation(i)),
             }
-            if let Some(d) = depth.as_mut() {
-                match final_view {
-                    Some(v) => d.extend_from_slice(&v.depth),
-                    None => {
-                        self.sim.depth_into(i, &mut scratch);
-                        d.extend_from_slice(&scratch);
-                    }
-                }
+            match (depth.as_mut(), final_view) {
+                (Some(d), Some(v)) => d.extend_from_slice(&v.depth),
+                (Some(d), None) => self.sim.append_depth(i, d),
+                (None, _) => {}
             }
         }
         out.depth = depth;
@@ -237,10 +232,9 @@ impl Core {
         let mut rgb = Vec::new();
         let mut depth = self.depth.then(Vec::new);
         for i in 0..self.num {
-            let (r, d) = self.current(i);
-            rgb.extend_from_slice(&r);
-            if let (Some(all), Some(d)) = (depth.as_mut(), d) {
-                all.extend_from_slice(&d);
+            rgb.extend_from_slice(self.sim.observation(i));
+            if let Some(d) = depth.as_mut() {
+                self.sim.append_depth(i, d);
             }
         }
         (rgb, depth)

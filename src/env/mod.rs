@@ -17,7 +17,7 @@ pub use depth_grid::depth_grid;
 pub use reward::{centre_depth, depth_reward};
 pub use sensor::{resize_rgb, Sensor};
 pub use sim_env::{SimEnv, SimEnvBuilder};
-pub use views::{depth_on_grid, FinalView};
+pub use views::{append_depth_on_grid, depth_on_grid, FinalView};
 
 /// Why an episode ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

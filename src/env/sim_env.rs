@@ -16,7 +16,7 @@ use super::config::{EnvConfig, RewardConfig};
 use super::depth_grid::depth_grid;
 use super::reward::{centre_depth, depth_reward};
 use super::sensor::{resample_nearest, Sensor};
-use super::views::{depth_on_grid, FinalView};
+use super::views::{append_depth_on_grid, depth_on_grid, FinalView};
 use super::{Crash, Environment, Step};
 use crate::parallel::spread;
 use crate::render::{make_renderer, worth_parallel, Frame, Renderer, SceneId};
@@ -540,6 +540,11 @@ impl SimEnv {
     /// Drone `i`'s planar depth in metres on the observation's grid, written into `out`.
     pub fn depth_into(&self, i: usize, out: &mut Vec<f32>) {
         depth_on_grid(&self.frames[i], self.input, out);
+    }
+
+    /// [`depth_into`](Self::depth_into) appended to `out`.
+    pub fn append_depth(&self, i: usize, out: &mut Vec<f32>) {
+        append_depth_on_grid(&self.frames[i], self.input, out);
     }
 
     /// Ends drone `i`'s episode where it is (a time limit) and starts the next one from a

@@ -10,11 +10,18 @@ use super::sensor::resample_nearest;
 /// Planar depth of `frame` in metres on the `input` grid: the frame's own when the renderer
 /// drew at that size, else sampled at the grid's pixel centres (what the reward reads).
 pub fn depth_on_grid(frame: &Frame, input: (u32, u32), out: &mut Vec<f32>) {
+    out.clear();
+    append_depth_on_grid(frame, input, out);
+}
+
+/// [`depth_on_grid`] appended to `out` (a batch of drones' depth, gathered in one pass).
+pub fn append_depth_on_grid(frame: &Frame, input: (u32, u32), out: &mut Vec<f32>) {
     if (frame.width, frame.height) == input {
-        out.clear();
         out.extend_from_slice(&frame.depth);
     } else {
-        resample_nearest(&frame.depth, (frame.width, frame.height), input, out);
+        let mut grid = Vec::new();
+        resample_nearest(&frame.depth, (frame.width, frame.height), input, &mut grid);
+        out.extend_from_slice(&grid);
     }
 }
 
