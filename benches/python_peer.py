@@ -19,13 +19,11 @@ AsyncVectorEnv (one process per env) on every core, with the same number of envs
 
 import argparse
 import os
-import statistics
-import subprocess
 import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from vizdoom_peer import rate  # noqa: E402  (one way to run a pinned child and read its rate)
+from vizdoom_peer import alternate  # noqa: E402  (the same rounds, medians and printout)
 
 
 def lcg_actions(num: int, n_actions: int):
@@ -109,17 +107,7 @@ def main() -> None:
         cases[f"vizdoom async 256x192, {e} envs, all cores"] = (me + ["vizdoom-async"], None)
     else:
         print("vizdoom not installed (pip install vizdoom): not measured")
-    got = {k: [] for k in cases}
-    for r in range(a.rounds):
-        for name, (cmd, core) in cases.items():
-            v = rate(cmd, core)
-            if v is not None:
-                got[name].append(v)
-        print(f"round {r + 1}/{a.rounds}: " + " | ".join(f"{k}: {v[-1]:.0f}" for k, v in got.items() if v))
-    med = {k: statistics.median(v) for k, v in got.items() if v}
-    print(f"\nmedians over {a.rounds} rounds ({a.seconds} s each), env steps/s:")
-    for k, v in med.items():
-        print(f"  {k:<44} {v:>8.0f}   (min {min(got[k]):.0f}, max {max(got[k]):.0f})")
+    med = alternate(cases, a.rounds, a.seconds)
     for size in (64, 227):
         for where in ("1 core", "all cores"):
             py = med.get(f"navrl python {size}px, {e} drones, {where}")

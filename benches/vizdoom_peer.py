@@ -93,6 +93,24 @@ def rate(cmd: list, core: str | None) -> float | None:
     return None
 
 
+def alternate(cases: dict, rounds: int, seconds: float) -> dict:
+    """Runs every case once a round, alternating, and prints each round and the medians;
+    returns the medians (cases that never printed a rate are left out)."""
+    got = {k: [] for k in cases}
+    for r in range(rounds):
+        for name, (cmd, core) in cases.items():
+            v = rate(cmd, core)
+            if v is not None:
+                got[name].append(v)
+        print(f"round {r + 1}/{rounds}: " + " | ".join(f"{k}: {v[-1]:.0f}" for k, v in got.items() if v))
+    med = {k: statistics.median(v) for k, v in got.items() if v}
+    width = max(map(len, med), default=0)
+    print(f"\nmedians over {rounds} rounds ({seconds} s each), env steps/s:")
+    for k, v in med.items():
+        print(f"  {k:<{width}} {v:>8.0f}   (min {min(got[k]):.0f}, max {max(got[k]):.0f})")
+    return med
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
@@ -121,17 +139,7 @@ def main() -> None:
         cases["miniworld hallway 227x227, 1 core"] = (me + ["miniworld"], a.core)
     else:
         print("miniworld not installed (pip install miniworld): not measured")
-    got = {k: [] for k in cases}
-    for r in range(a.rounds):
-        for name, (cmd, core) in cases.items():
-            v = rate(cmd, core)
-            if v is not None:
-                got[name].append(v)
-        print(f"round {r + 1}/{a.rounds}: " + " | ".join(f"{k}: {v[-1]:.0f}" for k, v in got.items() if v))
-    med = {k: statistics.median(v) for k, v in got.items() if v}
-    print(f"\nmedians over {a.rounds} rounds ({a.seconds} s each), env steps/s:")
-    for k, v in med.items():
-        print(f"  {k:<40} {v:>8.0f}   (min {min(got[k]):.0f}, max {max(got[k]):.0f})")
+    med = alternate(cases, a.rounds, a.seconds)
     vz = med.get("vizdoom 256x192 rgb+depth, 1 core")
     n227 = med.get("navrl 227x227 rgb+depth, 1 core")
     if vz and n227:

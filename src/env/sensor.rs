@@ -40,6 +40,11 @@ pub fn resize_rgb(rgb: &[u8], from: (u32, u32), to: (u32, u32)) -> Result<Vec<u8
 /// a reward read from a stream-size depth image sees the network's grid.
 pub fn resample_nearest(src: &[f32], from: (u32, u32), to: (u32, u32), out: &mut Vec<f32>) {
     out.clear();
+    append_nearest(src, from, to, out);
+}
+
+/// [`resample_nearest`] appended to `out`.
+pub fn append_nearest(src: &[f32], from: (u32, u32), to: (u32, u32), out: &mut Vec<f32>) {
     let pick = |j: u32, n_to: u32, n_from: u32| {
         (((j as f32 + 0.5) * n_from as f32 / n_to as f32) as u32).min(n_from - 1) as usize
     };

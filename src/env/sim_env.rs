@@ -84,8 +84,10 @@ pub struct SimEnv {
     seen: Vec<Vec<u8>>,
     /// Whether a crashed drone's last view is kept (see [`SimEnvBuilder::keep_final`]).
     keep_final: bool,
-    /// Per drone, the last view of the episode it ended in the latest step.
-    finals: Vec<Option<FinalView>>,
+    /// Per drone, the last view of the episode it ended in the latest step, and whether it
+    /// ended one (the buffers are kept, so a crash's view costs no allocation).
+    finals: Vec<FinalView>,
+    ended: Vec<bool>,
 }
 
 #[derive(Default)]
@@ -313,7 +315,8 @@ impl<'a> SimEnvBuilder<'a> {
             sensor,
             seen: vec![vec![]; self.agents],
             keep_final: self.keep_final,
-            finals: vec![None; self.agents],
+            finals: vec![FinalView::default(); self.agents],
+            ended: vec![false; self.agents],
         };
         env.render_current()?;
         Ok(env)
@@ -534,7 +537,7 @@ impl SimEnv {
     /// Drone `i`'s last view of the episode it ended in the latest step (only with
     /// [`SimEnvBuilder::keep_final`]); None when it did not end one.
     pub fn final_view(&self, i: usize) -> Option<&FinalView> {
-        self.finals.get(i)?.as_ref()
+        self.finals.get(i).filter(|_| self.ended[i])
     }
 
     /// Drone `i`'s planar depth in metres on the observation's grid, written into `out`.
@@ -559,12 +562,12 @@ impl SimEnv {
 
     fn keep_final_view(&mut self, i: usize) {
         if self.keep_final {
-            let mut depth = vec![];
-            self.depth_into(i, &mut depth);
-            self.finals[i] = Some(FinalView {
-                observation: self.observation(i).to_vec(),
-                depth,
-            });
+            let mut view = std::mem::take(&mut self.finals[i]);
+            self.depth_into(i, &mut view.depth);
+            view.observation.clear();
+            view.observation.extend_from_slice(self.observation(i));
+            self.finals[i] = view;
+            self.ended[i] = true;
         }
     }
 
@@ -590,7 +593,7 @@ impl SimEnv {
         let mut collided = vec![false; k];
         // Kept final views: a collided drone is drawn where it stopped, then reset.
         let mut stopped = vec![false; k];
-        self.finals.iter_mut().for_each(|f| *f = None);
+        self.ended.fill(false);
         let flying: Vec<bool> = actions.iter().map(Option::is_some).collect();
         for (i, &a) in actions.iter().enumerate() {
             let Some(a) = a else {

@@ -5,7 +5,7 @@
 
 use crate::render::Frame;
 
-use super::sensor::resample_nearest;
+use super::sensor::append_nearest;
 
 /// Planar depth of `frame` in metres on the `input` grid: the frame's own when the renderer
 /// drew at that size, else sampled at the grid's pixel centres (what the reward reads).
@@ -19,9 +19,7 @@ pub fn append_depth_on_grid(frame: &Frame, input: (u32, u32), out: &mut Vec<f32>
     if (frame.width, frame.height) == input {
         out.extend_from_slice(&frame.depth);
     } else {
-        let mut grid = Vec::new();
-        resample_nearest(&frame.depth, (frame.width, frame.height), input, &mut grid);
-        out.extend_from_slice(&grid);
+        append_nearest(&frame.depth, (frame.width, frame.height), input, out);
     }
 }
 
