@@ -8,6 +8,11 @@
 //! tasks that find the same stale claim exactly one wins (the other's create fails and it
 //! sees a fresh claim), and nobody removes a file to take over. The winner then removes the
 //! generations below its own; a holder releases only the file that still holds its token.
+//! A released claim's file is gone, so its generation number can be made again: a taker
+//! whose judgment predates that (it found a stale claim, then slept) may create a generation
+//! above a fresh claim made since. So after its create a taker backs off when any claim below
+//! its own is live, as it does when one above exists: of two claims made at once, the later
+//! create's listing sees the earlier one.
 //!
 //! On NFS (v3 and later) the exclusive create is decided by the server, so the race above
 //! holds there too. A client's cached directory listing may be behind: after its create a
@@ -193,13 +198,25 @@ impl Claim {
                 continue;
             };
             let after = claim_files(run)?;
-            if after.iter().any(|&(g, _)| g > next) {
-                // A listing that was behind: a later generation is in force.
+            let below: Vec<&PathBuf> = after
+                .iter()
+                .filter(|&&(g, _)| g < next)
+                .map(|(_, p)| p)
+                .collect();
+            // A take-over acts on a judgment made before its create: meanwhile the stale claim
+            // may have been taken over, released and its generations removed, and a fresh
+            // claim made at a lower generation (this one's number reused). A live claim below
+            // means that judgment is out of date; it stands, and this task backs off.
+            let live_below = below
+                .iter()
+                .any(|p| matches!(read_claim(p), Ok(Some((_, age))) if age <= stale));
+            if live_below || after.iter().any(|&(g, _)| g > next) {
+                // Or a listing that was behind: a later generation is in force.
                 remove_own(&path, &token);
                 continue;
             }
-            for (_, lower) in after.iter().filter(|&&(g, _)| g < next) {
-                // Superseded: stale, or released and not yet removed.
+            for lower in below {
+                // Superseded: stale.
                 let _ = std::fs::remove_file(lower);
             }
             return Ok(Claim::hold(run, path, token, stale));
@@ -343,10 +360,11 @@ mod tests {
     fn a_held_claim_keeps_its_heartbeat() {
         let dir = tempfile::tempdir().unwrap();
         let run = dir.path().join("e2e");
-        let stale = Duration::from_millis(400);
+        let stale = Duration::from_secs(2);
         let c = Claim::acquire(&run, stale, Duration::from_millis(20)).unwrap();
-        // Several heartbeats (every stale / 4); then the file must be younger than `stale`.
-        std::thread::sleep(Duration::from_millis(900));
+        // Several heartbeats (every stale / 4); then the file must be younger than `stale`,
+        // which leaves a loaded machine 1.5 s to run the heartbeat's thread.
+        std::thread::sleep(Duration::from_millis(2500));
         let (_, age) = read_claim(c.path()).unwrap().unwrap();
         assert!(age < stale, "heartbeat {age:?} old");
         assert!(!c.lost());
