@@ -22,6 +22,7 @@ pub mod pipeline;
 pub mod render;
 pub mod rl;
 pub mod sim;
+pub mod simd;
 pub mod store;
 pub mod tello;
 pub mod tfevents;

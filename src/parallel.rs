@@ -1,13 +1,13 @@
 //! The cores this process may run on, a wait that spins before it sleeps, and a pass over
-//! items that the calling thread shares with rayon's.
+//! items shared by the threads of a rayon pool.
 //!
-//! On a virtual machine an idle virtual core takes 50-150 us (up to 400) to wake, against a
-//! 227 px view's 240 us: a fork-join whose threads fall asleep between and within passes
-//! loses a view's time a pass to wake-ups. [`spread`] keeps the caller working and has it spin
-//! for the last items instead of sleeping in a join.
+//! Waking a sleeping thread costs an interrupt to its core: tens of microseconds on bare
+//! metal, up to a few hundred on a virtual machine, as long as a view takes to draw. A thread
+//! that waits for another's result soon spins for it first, for [`spin_limit`]: a bound taken
+//! from this machine's own wake-up, measured once.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
@@ -20,16 +20,79 @@ pub fn cores() -> usize {
     *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
-/// How long a thread waiting for another spins before it sleeps: longer than a wake-up (on a
-/// virtual machine an interrupt to an idle virtual core took 50-150 us), short against
-/// anything else a step waits for (a probe's launch, a checkpoint).
-const SPIN: Duration = Duration::from_micros(200);
+/// Spin bounds below this are not worth a measurement's noise; above it a spinning thread
+/// takes more from the machine than a wake-up costs anywhere we know of.
+const SPIN_FLOOR: Duration = Duration::from_micros(20);
+const SPIN_CEILING: Duration = Duration::from_millis(1);
 
-/// Spins up to `SPIN` (200 us) for `ready` to hold, where there is a core to spin on (on one
-/// core the spinning thread would only keep the one it waits for from running); whether it
-/// held. A caller that gets `false` sleeps until it does.
+/// How long a thread waiting for another spins before it sleeps: `NAVRL_SPIN_US` if set,
+/// else twice the median wake-up of a sleeping thread on this machine (measured once, about
+/// 20 ms at first use), within 20 us - 1 ms. Zero on one core, where the spinning thread
+/// would only keep the one it waits for from running.
+pub fn spin_limit() -> Duration {
+    static LIMIT: OnceLock<Duration> = OnceLock::new();
+    *LIMIT.get_or_init(|| {
+        if cores() < 2 {
+            return Duration::ZERO;
+        }
+        let set = std::env::var("NAVRL_SPIN_US").ok();
+        if let Some(us) = set.as_deref().and_then(|v| v.trim().parse::<u64>().ok()) {
+            return Duration::from_micros(us);
+        }
+        if let Some(v) = set {
+            tracing::warn!("NAVRL_SPIN_US={v:?} is not a number of microseconds: measuring");
+        }
+        let limit = measured_wake_up().map_or(SPIN_CEILING / 5, |w| {
+            (2 * w).clamp(SPIN_FLOOR, SPIN_CEILING)
+        });
+        tracing::debug!("waits spin up to {limit:?} before they sleep");
+        limit
+    })
+}
+
+/// The median time from `unpark` to the parked thread running, over a few hand-offs that
+/// each let the other thread fall asleep first; `None` if no thread could be started.
+fn measured_wake_up() -> Option<Duration> {
+    const ROUNDS: usize = 15;
+    let sent: Arc<Mutex<Option<Instant>>> = Arc::new(Mutex::new(None));
+    let woke = Arc::new(AtomicBool::new(false));
+    let (tx, rx) = std::sync::mpsc::channel();
+    let sleeper = {
+        let (sent, woke) = (sent.clone(), woke.clone());
+        std::thread::Builder::new()
+            .name("navrl-wake-probe".into())
+            .spawn(move || {
+                for _ in 0..ROUNDS {
+                    // `park` may return early: only a round's flag ends the wait.
+                    while !woke.swap(false, Ordering::Acquire) {
+                        std::thread::park();
+                    }
+                    let t = sent.lock().unwrap_or_else(|e| e.into_inner()).take();
+                    if tx.send(t.map(|t| t.elapsed())).is_err() {
+                        return;
+                    }
+                }
+            })
+            .ok()?
+    };
+    let mut waits = Vec::with_capacity(ROUNDS);
+    for _ in 0..ROUNDS {
+        // Long enough for the sleeper's core to go idle, as a waiting thread's does.
+        std::thread::sleep(Duration::from_millis(1));
+        *sent.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
+        woke.store(true, Ordering::Release);
+        sleeper.thread().unpark();
+        waits.push(rx.recv().ok().flatten()?);
+    }
+    sleeper.join().ok()?;
+    waits.sort();
+    Some(waits[ROUNDS / 2])
+}
+
+/// Spins up to [`spin_limit`] for `ready` to hold; whether it held. A caller that gets
+/// `false` sleeps until it does.
 pub fn spin_until(ready: impl FnMut() -> bool) -> bool {
-    spin_for(SPIN, ready)
+    spin_for(spin_limit(), ready)
 }
 
 /// [`spin_until`] with a limit of its own.
@@ -49,11 +112,14 @@ fn spin_for(limit: Duration, mut ready: impl FnMut() -> bool) -> bool {
 
 /// Runs `f` on every item, each once, and gives the first error one returned.
 ///
-/// With `parallel`, and more than one thread in the current rayon pool, the caller and a job
-/// per other thread take the next untaken item until none is left (one at a time, so the
-/// threads end within an item of each other whatever each item costs), then the caller spins
-/// for the items still running: up to twice the longest item it ran itself, plus
-/// [`spin_until`]'s 200 us. Otherwise the items run in order on the caller, the pool
+/// With `parallel`, and more than one thread in the current rayon pool (the global one for a
+/// thread outside any pool), every thread of the pool takes the next untaken item until none
+/// is left (one at a time, so the threads end within an item of each other whatever each item
+/// costs); the one that forked then spins for the items still running, up to twice the
+/// longest item it ran itself plus [`spin_limit`], before rayon's join sleeps. A caller inside
+/// the pool is one of those threads; a caller outside it waits in rayon's join, asleep, while
+/// the pool's threads run the pass (rayon hands work from outside to its own threads). That
+/// keeps the pass free of allocation. Otherwise the items run in order on the caller, the pool
 /// untouched, and the first error stops them. A panic in an item is raised here once every
 /// thread has left the items.
 pub fn spread<T: Send>(
@@ -102,7 +168,7 @@ impl<T: Send> Shared<T> {
             let longest = self.work(f);
             // Before join's own wait, which sleeps: a helper's last item started before the
             // caller found none left, so it ends within about an item's time.
-            spin_for(SPIN + 2 * longest, || {
+            spin_for(spin_limit() + 2 * longest, || {
                 self.unfinished.load(Ordering::Acquire) == 0
             });
             return;
@@ -173,12 +239,19 @@ mod tests {
 
     #[test]
     fn items_of_uneven_cost_spread_over_the_threads() {
-        // Two threads, items that sleep: the caller cannot run them all before the helper
-        // starts, so both threads take some.
+        // Two threads, items that sleep; the first waits (boundedly) until another item has
+        // started, so however late a loaded machine runs the helper, both threads take some.
+        let started = AtomicUsize::new(0);
         let mut items: Vec<Option<std::thread::ThreadId>> = vec![None; 8];
         pool(2)
             .install(|| {
                 spread(&mut items, true, |i, who| {
+                    started.fetch_add(1, Ordering::SeqCst);
+                    let t0 = Instant::now();
+                    while i == 0 && started.load(Ordering::SeqCst) < 2 {
+                        assert!(t0.elapsed() < Duration::from_secs(30), "no helper came");
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
                     std::thread::sleep(Duration::from_millis(if i % 3 == 0 { 30 } else { 10 }));
                     *who = Some(std::thread::current().id());
                     Ok(())
@@ -235,6 +308,43 @@ mod tests {
             });
             assert!(out.is_err(), "item {panicking}'s panic reached the caller");
             assert_eq!(items[panicking], 0);
+        }
+    }
+
+    /// Which threads run a pass: the pool's, with a caller inside it among them; a caller
+    /// outside any pool takes no item (rayon runs work from outside on its own threads), as
+    /// the doc of `spread` says.
+    #[test]
+    fn a_pass_runs_on_the_pools_threads() {
+        let p = pool(2);
+        let workers: Vec<_> = p.broadcast(|_| std::thread::current().id());
+        let outside = std::thread::current().id();
+        let run = |items: &mut Vec<Option<std::thread::ThreadId>>| {
+            spread(items, true, |_, who| {
+                std::thread::sleep(Duration::from_millis(5));
+                *who = Some(std::thread::current().id());
+                Ok(())
+            })
+            .expect("no item failed")
+        };
+        let mut inside = vec![None; 6];
+        p.install(|| run(&mut inside));
+        assert!(inside.iter().flatten().all(|t| workers.contains(t)));
+        let mut global = vec![None; 6];
+        run(&mut global);
+        assert_eq!(global.iter().flatten().count(), 6);
+        assert!(!global.contains(&Some(outside)), "the caller took an item");
+    }
+
+    #[test]
+    fn the_spin_bound_comes_from_a_measured_wake_up() {
+        let w = measured_wake_up().expect("a thread to measure with");
+        assert!(w > Duration::ZERO && w < Duration::from_secs(1), "{w:?}");
+        let limit = spin_limit();
+        if cores() < 2 {
+            assert_eq!(limit, Duration::ZERO);
+        } else if std::env::var_os("NAVRL_SPIN_US").is_none() {
+            assert!((SPIN_FLOOR..=SPIN_CEILING).contains(&limit), "{limit:?}");
         }
     }
 

@@ -161,6 +161,19 @@ fn column_renderer_draws_the_ray_casters_pictures_in_every_world() {
             let mut single = vec![];
             column.render(sc, &poses[..1], &mut single).unwrap();
             assert_eq!(single[0], fc[0], "{}: a batch changed a frame", spec.name);
+            // The fallbacks (a view alone is drawn on the calling thread, where the cap holds)
+            // draw the same pictures as the widest path the CPU has.
+            for cap in [navrl::simd::Level::Scalar, navrl::simd::Level::Avx2] {
+                for k in (0..poses.len()).step_by(7) {
+                    navrl::simd::capped(cap, || column.render(sc, &poses[k..=k], &mut single))
+                        .unwrap();
+                    assert!(
+                        single[0] == fc[k],
+                        "{w}x{h} {} pose {k}: the {cap:?} path drew another picture",
+                        spec.name
+                    );
+                }
+            }
         }
     }
 }

@@ -148,8 +148,8 @@ impl View<'_> {
     /// way, so the same pictures.
     fn draw(&self, pose: &DronePose, frame: &mut Frame, s: &mut ColumnScratch) {
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU was just checked to have AVX2.
+        if crate::simd::level() >= crate::simd::Level::Avx2 {
+            // SAFETY: `simd::level` is never above what the CPU has: here AVX2.
             unsafe { self.draw_avx2(pose, frame, s) };
             return;
         }

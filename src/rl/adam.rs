@@ -10,6 +10,8 @@ use burn::prelude::*;
 
 use super::step::to_vec;
 use crate::model::{on_flex, par_for_each};
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Level;
 
 /// Elements a thread takes at a time; a function of nothing but this constant, so results
 /// never depend on the thread count (they would not anyway: every element is independent).
@@ -18,7 +20,7 @@ const CHUNK: usize = 1 << 16;
 /// Below these the moments and gradients count as zero, so that no operation meets or makes a
 /// subnormal float: x86 takes a microcode assist of about a hundred cycles for each, and the
 /// first moment of a unit whose gradient stopped decays through that range for about 150
-/// steps (b1 = 0.9), which made this loop a third of a meta run's time. What it drops moves a
+/// steps (b1 = 0.9), with an assist per element per step. What it drops moves a
 /// weight by less than 1e-22 * lr (the update divides by at least eps).
 const TINY_MOMENT: f32 = 1e-30;
 const TINY_GRAD: f32 = 1e-15;
@@ -47,12 +49,13 @@ impl Moments {
     fn update(&self, p: &mut [f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx512f") {
-                // SAFETY: the CPU was just checked to have AVX-512F.
+            let level = crate::simd::level();
+            if level >= Level::Avx512 {
+                // SAFETY: `simd::level` is never above what the CPU has: here AVX-512F.
                 return unsafe { self.update_avx512(p, m1, m2, g) };
             }
-            if std::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU was just checked to have AVX2.
+            if level >= Level::Avx2 {
+                // SAFETY: `simd::level` is never above what the CPU has: here AVX2.
                 return unsafe { self.update_avx2(p, m1, m2, g) };
             }
         }
@@ -210,6 +213,32 @@ mod tests {
             assert!((x - y).abs() <= 1e-6 * y.abs().max(1.0), "{x} vs {y}");
         }
         assert_eq!(ours.1.to_record().len(), theirs.1.to_record().len());
+    }
+
+    /// The scalar, AVX2 and AVX-512 updates of one chunk (an odd length, so every path has a
+    /// tail) give the same floats.
+    #[test]
+    fn every_vector_width_updates_to_the_same_floats() {
+        let moments = Moments {
+            b1: 0.9,
+            b2: 0.999,
+            factor: 0.37,
+            eps: 1e-8,
+            lr: 1e-3,
+        };
+        let n = 1003;
+        let wave = |f: f32| (0..n).map(|i| (i as f32 * f).sin()).collect::<Vec<f32>>();
+        let run = |cap| {
+            let (mut p, mut m1, mut m2) = (wave(0.1), wave(0.2), wave(0.3));
+            m2.iter_mut().for_each(|v| *v = v.abs());
+            let g: Vec<f32> = wave(0.7).iter().map(|v| v * 1e-2).collect();
+            crate::simd::capped(cap, || moments.update(&mut p, &mut m1, &mut m2, &g));
+            (p, m1, m2)
+        };
+        let scalar = run(crate::simd::Level::Scalar);
+        for cap in crate::simd::Level::ALL {
+            assert!(run(cap) == scalar, "{cap:?} differs from the scalar update");
+        }
     }
 
     #[test]

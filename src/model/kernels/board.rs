@@ -1,11 +1,9 @@
 //! Items of work that any thread may take: the thread that owns them and whoever would
 //! otherwise sit waiting for their result.
 //!
-//! [`in_parallel`](super::in_parallel) starts a thread per item, and the scheduler may leave a
-//! fresh thread queued behind a busy core for milliseconds while the other core goes idle (a
-//! training step's second share, queued behind acting, began up to 5 ms late in a meta run).
-//! A board needs no thread of its own: the acting thread, once it has flown its steps and
-//! comes to wait for the training step, takes a share itself.
+//! Items handed to a pool wait, queued, for a pool thread, while the thread that will wait
+//! for their results may be idle. A board needs no thread of its own: the acting thread, once
+//! it has flown its steps and comes to wait for the training step, takes a share itself.
 
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicUsize, Ordering};

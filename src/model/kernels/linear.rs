@@ -5,6 +5,8 @@
 
 use super::gemm::{matmul, Mat};
 use super::threads::for_each;
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Level;
 
 /// Rows of a block: about an eighth of the dimension, at least 64.
 fn block(dim: usize) -> usize {
@@ -31,8 +33,8 @@ pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) ->
 
 /// Rows at most which a forward pass reads the weights straight instead of through gemm.
 /// Acting asks for one row per drone: gemm packs the whole weight block before it multiplies,
-/// and for a row or two that packing is most of the work (a fifth of a cpu fine-tune's acting
-/// thread). Each weight row is read once for all the rows.
+/// and for a row or two that packing is most of the work. Each weight row is read once for
+/// all the rows.
 const FEW_ROWS: usize = 4;
 
 /// dst [m][cols] = x [m][k] · w [k][cols], `w`'s rows `stride` apart: for each k, every row's
@@ -41,12 +43,13 @@ const FEW_ROWS: usize = 4;
 fn few_rows(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: usize) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU was just checked to have AVX-512F and FMA.
+        let level = crate::simd::level();
+        if level >= Level::Avx512 {
+            // SAFETY: `simd::level` is never above what the CPU has: here AVX-512F and FMA.
             return unsafe { few_rows_avx512(dst, x, w, m, k, stride) };
         }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU was just checked to have AVX2 and FMA.
+        if level >= Level::Avx2 {
+            // SAFETY: `simd::level` is never above what the CPU has: here AVX2 and FMA.
             return unsafe { few_rows_avx2(dst, x, w, m, k, stride) };
         }
     }
@@ -183,6 +186,13 @@ mod tests {
             let w: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.13).cos()).collect();
             let b: Vec<f32> = (0..n).map(|i| i as f32 * 0.02).collect();
             let y = forward(&x, &w, &b, m, k, n);
+            for cap in crate::simd::Level::ALL {
+                let capped = crate::simd::capped(cap, || forward(&x, &w, &b, m, k, n));
+                assert!(
+                    capped == y,
+                    "{m}x{k}x{n}: {cap:?} differs from the widest path"
+                );
+            }
             let mut want = vec![0.0; m * n];
             matmul(&mut want, Mat::rows(&x, m, k), Mat::rows(&w, k, n));
             for (i, (got, want)) in y.iter().zip(&want).enumerate() {

@@ -4,25 +4,26 @@
 //! backend dispatch, which carries tensors, not configuration.
 
 use std::cell::{Cell, RefCell};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
-use crate::parallel::cores;
+use crate::parallel::{cores, spin_until};
 
 /// The pool and the thread count it was built for (0 = every core).
 static POOL: Mutex<Option<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
-static THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+static THREADS: AtomicUsize = AtomicUsize::new(0);
 
 /// Caps the threads of the kernels (`0` = every core). Results do not depend on it: the work
 /// is cut by shape, not by thread count.
 pub fn set_threads(n: usize) {
-    THREADS.store(n, std::sync::atomic::Ordering::Relaxed);
+    THREADS.store(n, Ordering::Relaxed);
 }
 
 /// The threads the kernels use now.
 pub fn threads() -> usize {
-    match THREADS.load(std::sync::atomic::Ordering::Relaxed) {
+    match THREADS.load(Ordering::Relaxed) {
         0 => cores(),
         n => n,
     }
@@ -80,12 +81,18 @@ pub fn for_each<I: Send>(items: Vec<I>, work: usize, f: impl Fn(I) + Sync + Send
 
 /// `f` of every item, in item order: one item per thread with the kernels inline when the
 /// threads are no more than the items, else the kernels spread each item over the cores.
-/// Inside [`inline`], one item after the other on the calling thread.
+/// The caller runs the first item and the kernels' pool the others, whose threads live as
+/// long as the process (and so keep their scratch and allocator caches between calls); the
+/// caller then spins for the others before it sleeps. Inside [`inline`], one item after the
+/// other on the calling thread. A panic in an item is raised here once all have ended.
 pub fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -> Vec<R> {
     let threads = threads();
-    if threads < 2 || INLINE.get() {
+    let pool = (threads >= 2 && items.len() >= 2 && !INLINE.get())
+        .then(|| pool(threads))
+        .flatten();
+    let Some(pool) = pool else {
         return items.into_iter().map(f).collect();
-    }
+    };
     let one_each = threads <= items.len();
     let run = |item: I| {
         if one_each {
@@ -94,19 +101,26 @@ pub fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -
             f(item)
         }
     };
-    std::thread::scope(|s| {
+    let mut out: Vec<Option<R>> = items.iter().map(|_| None).collect();
+    let left = AtomicUsize::new(items.len() - 1);
+    pool.in_place_scope(|s| {
         let mut items = items.into_iter();
-        let first = items.next();
-        let others: Vec<_> = items.map(|item| s.spawn(|| run(item))).collect();
-        let mut out: Vec<R> = first.into_iter().map(&run).collect();
-        for h in others {
-            match h.join() {
-                Ok(r) => out.push(r),
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
+        let mine = items.next();
+        let (first, rest) = out.split_first_mut().expect("two items or more");
+        for (item, slot) in items.zip(rest) {
+            let (run, left) = (&run, &left);
+            s.spawn(move |_| {
+                *slot = Some(run(item));
+                left.fetch_sub(1, Ordering::Release);
+            });
         }
-        out
-    })
+        *first = mine.map(&run);
+        // Before the scope's own wait, which sleeps.
+        spin_until(|| left.load(Ordering::Acquire) == 0);
+    });
+    out.into_iter()
+        .map(|r| r.expect("every item ran: a panic would have been raised by the scope"))
+        .collect()
 }
 
 thread_local! {
@@ -168,4 +182,49 @@ pub fn per_chunk<'a, T>(
         rest = tail;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shares of a batch run on the caller and the kernels' pool, never on a thread
+    /// started for the call, in item order, with the kernels inline when each has a thread.
+    #[test]
+    fn shares_run_on_the_caller_and_the_pool_in_item_order() {
+        if threads() < 2 {
+            return;
+        }
+        let me = std::thread::current().id();
+        for n in [2, 5] {
+            let out = in_parallel((0..n).collect(), |i: usize| {
+                let t = std::thread::current();
+                let known =
+                    t.id() == me || t.name().is_some_and(|n| n.starts_with("navrl-kernel-"));
+                (i, known, INLINE.get())
+            });
+            assert_eq!(
+                out.iter().map(|r| r.0).collect::<Vec<_>>(),
+                (0..n).collect::<Vec<_>>()
+            );
+            assert!(
+                out.iter().all(|r| r.1),
+                "{n} items: a share ran on a fresh thread"
+            );
+            assert!(
+                out.iter().all(|r| r.2 == (threads() <= n)),
+                "{n} items: {out:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_panic_in_a_share_reaches_the_caller() {
+        let out = std::panic::catch_unwind(|| {
+            in_parallel(vec![0, 1, 2], |i: usize| {
+                assert_ne!(i, 2, "share {i} panics")
+            })
+        });
+        assert!(out.is_err());
+    }
 }

@@ -1,0 +1,110 @@
+//! Which vector instructions navrl's own kernels use (the column renderer, the fc rows of
+//! acting, the fused Adam): the widest the CPU has, capped by `NAVRL_SIMD` for the process or
+//! by [`capped`] for one thread. Every path does the same float operations in the same order,
+//! so a cap changes speed, never a result; the cap exists so tests and users on an AVX-512
+//! machine can run (and compare) the AVX2 and scalar fallbacks. The `gemm` crate dispatches
+//! on its own and is not capped.
+
+use std::cell::Cell;
+use std::sync::OnceLock;
+
+/// A set of vector instructions, ordered: each includes the ones below it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Level {
+    /// Plain Rust, no target features.
+    Scalar,
+    /// AVX2 and FMA.
+    Avx2,
+    /// AVX-512F, with AVX2 and FMA.
+    Avx512,
+}
+
+impl Level {
+    /// Every level, narrowest first.
+    pub const ALL: [Level; 3] = [Level::Scalar, Level::Avx2, Level::Avx512];
+
+    /// The name `NAVRL_SIMD` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Scalar => "scalar",
+            Level::Avx2 => "avx2",
+            Level::Avx512 => "avx512",
+        }
+    }
+
+    fn parse(s: &str) -> Option<Level> {
+        Level::ALL.into_iter().find(|l| l.name() == s.trim())
+    }
+}
+
+/// What this CPU has.
+pub fn detected() -> Level {
+    static DETECTED: OnceLock<Level> = OnceLock::new();
+    *DETECTED.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx2 =
+                std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+            if avx2 && std::is_x86_feature_detected!("avx512f") {
+                return Level::Avx512;
+            }
+            if avx2 {
+                return Level::Avx2;
+            }
+        }
+        Level::Scalar
+    })
+}
+
+/// The process's cap from `NAVRL_SIMD` (`scalar`, `avx2` or `avx512`), read once; an unknown
+/// value is warned about and ignored.
+fn process_cap() -> Level {
+    static CAP: OnceLock<Level> = OnceLock::new();
+    *CAP.get_or_init(|| match std::env::var("NAVRL_SIMD") {
+        Ok(v) => Level::parse(&v).unwrap_or_else(|| {
+            tracing::warn!("NAVRL_SIMD={v:?} is not scalar, avx2 or avx512: ignored");
+            Level::Avx512
+        }),
+        Err(_) => Level::Avx512,
+    })
+}
+
+thread_local! {
+    static THREAD_CAP: Cell<Level> = const { Cell::new(Level::Avx512) };
+}
+
+/// The level the kernels use on this thread: never above what the CPU has, so a kernel that
+/// checks `level() >= Level::Avx2` may call its AVX2 and FMA code.
+pub fn level() -> Level {
+    detected().min(process_cap()).min(THREAD_CAP.get())
+}
+
+/// Runs `f` with this thread's kernels capped at `cap` (other threads are untouched).
+pub fn capped<R>(cap: Level, f: impl FnOnce() -> R) -> R {
+    let before = THREAD_CAP.replace(cap);
+    let out = f();
+    THREAD_CAP.set(before);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cap_lowers_the_level_on_its_thread_only_and_never_raises_it() {
+        let full = level();
+        assert!(full <= detected());
+        for cap in Level::ALL {
+            let inside = capped(cap, || {
+                let other = std::thread::spawn(level).join().expect("a thread");
+                assert_eq!(other, full, "another thread keeps the process's level");
+                level()
+            });
+            assert_eq!(inside, cap.min(full));
+        }
+        assert_eq!(level(), full, "the cap ends with the call");
+        assert_eq!(Level::parse(" avx2 "), Some(Level::Avx2));
+        assert_eq!(Level::parse("sse"), None);
+    }
+}
