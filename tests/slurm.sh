@@ -9,6 +9,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 SUDO=$(command -v sudo || true)
 [ "$(id -u)" = 0 ] && SUDO=
+# Installing packages and starting daemons needs root: a newcomer's account without it (or
+# with a sudo that asks for a password) skips this check rather than failing the test command.
+if [ "$(id -u)" != 0 ] && { [ -z "$SUDO" ] || ! $SUDO -n true 2>/dev/null; }; then
+  echo "tests/slurm.sh: skipped: needs root or password-less sudo to install and start Slurm's daemons" >&2
+  exit 0
+fi
 
 if ! command -v slurmctld >/dev/null || ! command -v slurmd >/dev/null || ! command -v sbatch >/dev/null \
   || ! command -v munged >/dev/null; then

@@ -16,7 +16,7 @@ fn py_err(e: anyhow::Error) -> PyErr {
 #[pymodule]
 fn _navrl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // Each step hands numpy new batches of a few hundred kB: glibc would map and unmap each
-    // one, a page fault per 4 kB (16 drones' depth at 64 px cost 30 % of the step). Kept in
+    // one, a page fault per 4 kB, a large part of a small step. Kept in
     // the heap, as the navrl binary keeps its blocks, a freed batch serves the next step.
     navrl::model::keep_large_blocks();
     m.add_class::<sim::Sim>()?;

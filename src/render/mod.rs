@@ -3,6 +3,13 @@
 //! Three renderers draw the same images: [`GpuRenderer`] (wgpu, for real GPUs: batches of
 //! views per submit), [`ColumnRenderer`] (one ray per image column through the plan grid, for
 //! CPUs) and [`RayCaster`] (one ray per pixel through every box), the test oracle.
+//!
+//! One camera for all (`camera.rs`, `shader.wgsl`): level on the drone's heading, horizontal
+//! and vertical field of view set apart, nearest texels by world-space UV, Lambert plus
+//! ambient light, back faces culled (box faces wind counter-clockwise from outside). Depth is
+//! planar, along the view axis: wgpu copies the z-buffer out and un-projects it on Vulkan, and
+//! writes it as f32 bits into an integer target on GL, which cannot copy depth out. The column
+//! renderer's pictures are the ray caster's bit for bit; wgpu's differ at triangle edges.
 
 mod block_flush;
 mod camera;
@@ -38,11 +45,8 @@ pub struct Frame {
 }
 
 /// Pixels a batch of views needs before it is spread over the cores: below it the fork-join
-/// costs more than it saves, since waking a sleeping worker (and then the caller) took
-/// 50-150 us on a virtual machine, while a whole 64-px env step (physics and reward with the
-/// view) takes 28 us on one core. A meta run's two drones at 64 px made four such wake-ups a
-/// step (render and reward) on the acting thread; 8 or more 64-px views, or two 227-px ones,
-/// still spread.
+/// costs more than it saves, since waking a sleeping worker (and then the caller) can take
+/// longer than a small view's whole env step. 8 or more 64-px views, or two 227-px ones, spread.
 pub const PARALLEL_PIXELS: usize = 1 << 15;
 
 /// Whether `views` images of `pixels` each are worth spreading over the cores.

@@ -4,11 +4,9 @@
 //! which a fresh thread builds again: with lastK's small cached steps that cost more than the
 //! overlap won.
 //!
-//! Each side waits for the other by spinning a little before it sleeps: on a virtual machine
-//! a sleeping thread's wake-up (an interrupt to an idle virtual core) took 50-150 us, twice a
-//! step, and a cached lastK step is about 400 us, so both threads spent a quarter of a
-//! fine-tune waiting (`perf sched`: 20-24 % idle per core); spinning up to 200 us took a
-//! fine-tune from 16.8-18.2 s to 13.5-14.6 s.
+//! Each side waits for the other by spinning a little before it sleeps
+//! ([`spin_until`]): a wake-up comes twice a step, and beside a cached lastK step's fraction
+//! of a millisecond it would keep both threads waiting a good part of a fine-tune.
 
 use std::sync::mpsc::{channel, Receiver, RecvError, Sender, TryRecvError};
 use std::sync::Arc;

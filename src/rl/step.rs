@@ -123,10 +123,9 @@ impl StepContext {
 
     /// How many shares a batch of `n` is cut into, each trained on its own thread with the
     /// kernels inline: two when the whole network runs on frames and each share gets at
-    /// least [`MIN_SHARE`] rows. At the cpu preset's sizes the fork-join of every small op
-    /// costs more than it gains and a share per core does not (e2e 12-14 ms against 19-22);
-    /// at the paper preset's the two are even (2.56-2.97 s against 2.72-2.83 s). A cached
-    /// head is too small to share. The count depends on the batch alone, so a seed fixes the
+    /// least [`MIN_SHARE`] rows. At small sizes the fork-join of every small op costs more
+    /// than it gains and a share per core does not; at the paper preset's they are even. A
+    /// cached head is too small to share. The count depends on the batch alone, so a seed fixes the
     /// step whatever the number of threads.
     pub(super) fn shares(&self, n: usize) -> usize {
         if self.cut.is_none() && n >= 2 * MIN_SHARE {

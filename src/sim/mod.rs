@@ -1,5 +1,8 @@
 //! The simulator: environment files, worlds of boxes with parry colliders, textures, and a
 //! drone that moves by swept steps. Deterministic: nothing here reads a clock or global RNG.
+//!
+//! World coordinates: x east, y north, z up, in metres; yaw counter-clockwise from +x. The
+//! first line of a floor plan is its northmost row.
 
 mod config;
 mod drone;

@@ -1,7 +1,7 @@
 //! navrl's convolution (with its ReLU) and max-pool as a burn backend extension on Flex
-//! (burn's pure-Rust CPU backend), with their own backward passes under autodiff. Flex's
-//! kernels for the network's shapes ran at a fraction of the core's speed (conv1's three input
-//! channels took a per-tap path, a 3x3 pool cost as much as a convolution).
+//! (burn's pure-Rust CPU backend), with their own backward passes under autodiff: Flex's
+//! generic kernels do not fit the network's shapes (conv1's three input channels take a
+//! per-tap path, and a 3x3 pool costs as much as a convolution there).
 
 use std::borrow::Cow;
 use std::sync::Arc;

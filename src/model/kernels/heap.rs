@@ -2,8 +2,7 @@
 //! activations and gradients are 20-40 MB apiece; glibc serves blocks that large with a fresh
 //! `mmap` each time (its threshold stops at 32 MB), so every step faulted in and zeroed them
 //! page by page and gave them back with `munmap`, whose TLB shootdown interrupts every other
-//! core running the process. A max-pool's forward and backward spent three quarters of its
-//! time in the kernel. Kept in the heap, a freed block serves the next step's request.
+//! core running the process. Kept in the heap, a freed block serves the next step's request.
 
 /// Makes glibc serve large blocks from the heap and keep freed memory for reuse: the process
 /// holds on to its peak (what the next step needs again). Once, before the work starts; a

@@ -14,8 +14,7 @@ pub fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
         return;
     }
     // A band of BAND source rows at a time, read in step, so each dst row gets a run of BAND
-    // from one pass instead of one strided store per element: 3-4x the element-wise loop on
-    // the conv layers' shapes (16x49 to 96x3025).
+    // from one pass instead of one strided store per element.
     let mut r0 = 0;
     while r0 < rows {
         let t = BAND.min(rows - r0);
