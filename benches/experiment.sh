@@ -60,4 +60,4 @@ done
 status=0
 for p in "${pids[@]}"; do wait "$p" || status=1; done
 [ "$status" = 0 ] || exit 1
-"${exp[@]}" --task report
+"${exp[@]}" --task report:0
