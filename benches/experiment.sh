@@ -17,19 +17,17 @@ shift $(($# < 3 ? $# : 3))
 NAVRL=${NAVRL:-target/release/navrl}
 exp=("$NAVRL" experiment --seeds "$SEEDS" --out "$OUT" "$@")
 
-mkdir -p "$OUT"
-# Task counts per stage from the plan ("stage meta: 5 tasks, after nothing").
-count() { "${exp[@]}" --plan | sed -n "s/^stage $1: \([0-9]*\) task.*/\1/p"; }
-metas=$(count meta)
-rows=$(($(count e2e) / metas))
-# Seed by seed: the next seed's meta run early, so a stream waiting for one seed's e2e runs
-# has a meta to train; within a seed every e2e run before the lastK runs that need them.
+# Each seed's tasks as the plan lists them ("  e2e:3  trains OUT/seed-1/... (seed 1)"):
+# the next seed's meta run early, so a stream waiting for one seed's e2e runs has a meta to
+# train; within a seed every e2e run before the lastK runs that need them.
+plan=$("${exp[@]}" --plan)
+tasks_of() { sed -n "s/^  \($1:[0-9]*\)  trains .* (seed $2)\$/\1/p" <<<"$plan"; }
+mapfile -t seeds < <(sed -n 's/^  meta:[0-9]*  trains .* (seed \([0-9]*\))$/\1/p' <<<"$plan")
 order=()
-for ((s = 0; s < metas; s++)); do
-  [ "$s" = 0 ] && order+=(meta:0)
-  [ $((s + 1)) -lt "$metas" ] && order+=("meta:$((s + 1))")
-  for ((r = 0; r < rows; r++)); do order+=("e2e:$((s * rows + r))"); done
-  for ((k = 0; k < 3 * rows; k++)); do order+=("lastk:$((s * 3 * rows + k))"); done
+for ((i = 0; i < ${#seeds[@]}; i++)); do
+  [ "$i" = 0 ] && order+=($(tasks_of meta "${seeds[0]}"))
+  [ $((i + 1)) -lt ${#seeds[@]} ] && order+=($(tasks_of meta "${seeds[i + 1]}"))
+  order+=($(tasks_of e2e "${seeds[i]}") $(tasks_of lastk "${seeds[i]}"))
 done
 
 stream() {

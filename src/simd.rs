@@ -56,16 +56,19 @@ pub fn detected() -> Level {
     })
 }
 
-/// The process's cap from `NAVRL_SIMD` (`scalar`, `avx2` or `avx512`), read once; an unknown
-/// value is warned about and ignored.
-fn process_cap() -> Level {
-    static CAP: OnceLock<Level> = OnceLock::new();
-    *CAP.get_or_init(|| match std::env::var("NAVRL_SIMD") {
-        Ok(v) => Level::parse(&v).unwrap_or_else(|| {
-            tracing::warn!("NAVRL_SIMD={v:?} is not scalar, avx2 or avx512: ignored");
-            Level::Avx512
-        }),
-        Err(_) => Level::Avx512,
+/// What this CPU has, capped by `NAVRL_SIMD` (`scalar`, `avx2` or `avx512`), decided once; an
+/// unknown value is warned about and ignored.
+fn process_level() -> Level {
+    static LEVEL: OnceLock<Level> = OnceLock::new();
+    *LEVEL.get_or_init(|| {
+        let cap = match std::env::var("NAVRL_SIMD") {
+            Ok(v) => Level::parse(&v).unwrap_or_else(|| {
+                tracing::warn!("NAVRL_SIMD={v:?} is not scalar, avx2 or avx512: ignored");
+                Level::Avx512
+            }),
+            Err(_) => Level::Avx512,
+        };
+        detected().min(cap)
     })
 }
 
@@ -76,7 +79,7 @@ thread_local! {
 /// The level the kernels use on this thread: never above what the CPU has, so a kernel that
 /// checks `level() >= Level::Avx2` may call its AVX2 and FMA code.
 pub fn level() -> Level {
-    detected().min(process_cap()).min(THREAD_CAP.get())
+    process_level().min(THREAD_CAP.get())
 }
 
 /// Runs `f` with this thread's kernels capped at `cap` (other threads are untouched).

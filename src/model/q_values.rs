@@ -1,7 +1,8 @@
 //! Q-values of a batch of frames, as flights ask for them (probes, MSF, many drones acting):
 //! on the CPU kernels the batch is cut into a share per core, each share's whole forward pass
-//! on one thread with the kernels inline (the caller's and the kernels' pool's). At these sizes one fork-join per small op leaves
-//! a core idle much of the time; a share per core does not.
+//! on one thread with the kernels inline (the caller's and the kernels' pool's). At these
+//! sizes one fork-join per small op leaves a core idle much of the time; a share per core
+//! does not.
 //! No op mixes the rows of a batch and the kernels cut their work per image, so a share's
 //! Q-values are the whole batch's bit for bit (tested), and results do not depend on the cores.
 

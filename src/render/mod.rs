@@ -46,7 +46,8 @@ pub struct Frame {
 
 /// Pixels a batch of views needs before it is spread over the cores: below it the fork-join
 /// costs more than it saves, since waking a sleeping worker (and then the caller) can take
-/// longer than a small view's whole env step. 8 or more 64-px views, or two 227-px ones, spread.
+/// longer than a small view's whole env step. 8 or more 64-px views, or two 227-px ones,
+/// spread.
 pub const PARALLEL_PIXELS: usize = 1 << 15;
 
 /// Whether `views` images of `pixels` each are worth spreading over the cores.

@@ -125,8 +125,8 @@ impl StepContext {
     /// kernels inline: two when the whole network runs on frames and each share gets at
     /// least [`MIN_SHARE`] rows. At small sizes the fork-join of every small op costs more
     /// than it gains and a share per core does not; at the paper preset's they are even. A
-    /// cached head is too small to share. The count depends on the batch alone, so a seed fixes the
-    /// step whatever the number of threads.
+    /// cached head is too small to share. The count depends on the batch alone, so a seed
+    /// fixes the step whatever the number of threads.
     pub(super) fn shares(&self, n: usize) -> usize {
         if self.cut.is_none() && n >= 2 * MIN_SHARE {
             2

@@ -101,7 +101,7 @@ pub fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -
             f(item)
         }
     };
-    let mut out: Vec<Option<R>> = items.iter().map(|_| None).collect();
+    let mut out: Vec<Option<R>> = std::iter::repeat_with(|| None).take(items.len()).collect();
     let left = AtomicUsize::new(items.len() - 1);
     pool.in_place_scope(|s| {
         let mut items = items.into_iter();
