@@ -6,8 +6,8 @@
 //! that waits for another's result soon spins for it first, for [`spin_limit`]: a bound taken
 //! from this machine's own wake-up, measured once.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Mutex, OnceLock};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
@@ -50,32 +50,40 @@ pub fn spin_limit() -> Duration {
     })
 }
 
-/// The median time from a send to the receiving thread, asleep in `recv`, running again,
-/// over a few hand-offs that each let it fall asleep first; `None` if no thread could be
-/// started.
+/// The median time from `unpark` to the parked thread running, over a few hand-offs that
+/// each let the other thread fall asleep first; `None` if no thread could be started.
 fn measured_wake_up() -> Option<Duration> {
     const ROUNDS: usize = 15;
-    let (to_sleeper, inbox) = std::sync::mpsc::channel::<Instant>();
-    let (outbox, back) = std::sync::mpsc::channel();
-    let sleeper = std::thread::Builder::new()
-        .name("navrl-wake-probe".into())
-        // Ends when the sender is dropped.
-        .spawn(move || {
-            while let Ok(sent) = inbox.recv() {
-                if outbox.send(sent.elapsed()).is_err() {
-                    return;
+    let sent: Arc<Mutex<Option<Instant>>> = Arc::new(Mutex::new(None));
+    let woke = Arc::new(AtomicBool::new(false));
+    let (tx, rx) = std::sync::mpsc::channel();
+    let sleeper = {
+        let (sent, woke) = (sent.clone(), woke.clone());
+        std::thread::Builder::new()
+            .name("navrl-wake-probe".into())
+            .spawn(move || {
+                for _ in 0..ROUNDS {
+                    // `park` may return early: only a round's flag ends the wait.
+                    while !woke.swap(false, Ordering::Acquire) {
+                        std::thread::park();
+                    }
+                    let t = sent.lock().unwrap_or_else(|e| e.into_inner()).take();
+                    if tx.send(t.map(|t| t.elapsed())).is_err() {
+                        return;
+                    }
                 }
-            }
-        })
-        .ok()?;
+            })
+            .ok()?
+    };
     let mut waits = Vec::with_capacity(ROUNDS);
     for _ in 0..ROUNDS {
         // Long enough for the sleeper's core to go idle, as a waiting thread's does.
         std::thread::sleep(Duration::from_millis(1));
-        to_sleeper.send(Instant::now()).ok()?;
-        waits.push(back.recv().ok()?);
+        *sent.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
+        woke.store(true, Ordering::Release);
+        sleeper.thread().unpark();
+        waits.push(rx.recv().ok().flatten()?);
     }
-    drop(to_sleeper);
     sleeper.join().ok()?;
     waits.sort();
     Some(waits[ROUNDS / 2])
