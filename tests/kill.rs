@@ -181,3 +181,74 @@ fn fifty_kills_leave_whole_runs_that_resume() {
     finish(task(&[budget]), &run);
     eprintln!("{in_saves} of 50 kills cut a save short");
 }
+
+/// A fine-tune killed after its first probe saved the run state and before its first
+/// checkpoint (a window as long as `finetune.checkpoint_every`) resumes from its initial
+/// weights and reaches the weights of a run never killed.
+#[test]
+fn a_run_killed_before_its_first_checkpoint_resumes_to_the_same_weights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let meta = tmp.path().join("meta");
+    let once = command(&["train-meta"], &meta, &["meta.steps=30".into()])
+        .output()
+        .unwrap();
+    assert!(
+        once.status.success(),
+        "{}",
+        String::from_utf8_lossy(&once.stderr)
+    );
+    let finetune = |run: &Path, steps: u64| {
+        let mut c = command(
+            &["finetune"],
+            run,
+            &[
+                format!("finetune.steps={steps}"),
+                "finetune.checkpoint_every=1000000".into(),
+            ],
+        );
+        c.args(["--env", "condo", "--train-type", "last2", "--meta"])
+            .arg(&meta);
+        c
+    };
+    let whole = tmp.path().join("whole");
+    let out = finetune(&whole, 40).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let killed = tmp.path().join("killed");
+    let mut child = finetune(&killed, 1_000_000).spawn().unwrap();
+    let t0 = Instant::now();
+    while state(&killed).is_none() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended by itself"
+        );
+        assert!(t0.elapsed().as_secs() < 240, "no first probe within 240 s");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert_eq!(step_of(&killed), 0, "{:?}", state(&killed));
+    assert!(
+        !killed.join("weights.safetensors").exists(),
+        "the state came before any checkpoint"
+    );
+    finish(finetune(&killed, 40), &killed);
+
+    let cfg = Config::from_toml(
+        &std::fs::read_to_string(whole.join("config.toml")).unwrap(),
+        &[],
+    )
+    .unwrap();
+    let weights_of = |run: &Path| {
+        let (m, _) = load_model(&cfg, &run.join("weights.safetensors")).unwrap();
+        common::weights(&m)
+    };
+    assert!(
+        weights_of(&killed) == weights_of(&whole),
+        "resumed from step 0, the run reaches other weights"
+    );
+}

@@ -124,6 +124,15 @@ fn build_trainer(
 ) -> Result<Trainer> {
     let device = model::device_of(&cfg.model)?;
     let model = match prior {
+        // Stopped after the first probe saved its state and before the first checkpoint: the
+        // weights of step 0 are the initial ones, made again from the same seed.
+        Some(s) if s.step == 0 && !dir.weights().exists() => {
+            tracing::info!(
+                "{}: no checkpoint yet, the run starts from its initial weights",
+                dir.path.display()
+            );
+            initial_model(cfg, spec, &phase.init, &device)?
+        }
         Some(s) => {
             let (m, h) = model::load(&dir.weights(), spec, &device)?;
             if h.step != s.step {
