@@ -1,12 +1,12 @@
 """Batch-1 inference of navrl's exported graph in onnxruntime beside navrl's own acting
 forward, on one core, rounds alternated (this machine is noisy): a figure, not a goal.
 
-    cargo build --release --examples && cargo build --release
-    python benches/onnx_peer.py paper [--rounds 5]
+    cargo build --release --bin navrl --example act_cost
+    python benches/onnx_peer.py paper [--rounds 5] [--threads 2]
 
-Both run pinned to core 0 with one thread: navrl's `examples/act_cost` (which also saves the
-seeded weights it timed) and onnxruntime (intra- and inter-op threads 1) on the graph
-`navrl export --onnx` wrote from those weights.
+Both run pinned to the first THREADS cores (default 1) with that many threads: navrl's
+`examples/act_cost` (which also saves the seeded weights it timed) and onnxruntime (intra-op
+threads THREADS, inter-op 1) on the graph `navrl export --onnx` wrote from those weights.
 """
 
 import argparse
@@ -21,16 +21,21 @@ import numpy as np
 import onnxruntime as ort
 
 
-def navrl_ms(act, preset, save=None):
-    cmd = ["taskset", "-c", "0", act, preset, "5"] + (["--save", save] if save else [])
-    env = dict(os.environ, RAYON_NUM_THREADS="1")
+def cores(threads):
+    return ",".join(str(c) for c in range(threads))
+
+
+def navrl_ms(act, preset, threads, save=None):
+    cmd = ["taskset", "-c", cores(threads), act, preset, "5", "--threads", str(threads)]
+    cmd += ["--save", save] if save else []
+    env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
     out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env).stdout
     return float(re.search(r"([0-9.]+) ms", out).group(1))
 
 
-def ort_ms(path, frame, n=20):
+def ort_ms(path, frame, threads, n=20):
     so = ort.SessionOptions()
-    so.intra_op_num_threads = 1
+    so.intra_op_num_threads = threads
     so.inter_op_num_threads = 1
     sess = ort.InferenceSession(path, so, providers=["CPUExecutionProvider"])
     for _ in range(3):
@@ -48,13 +53,14 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("preset")
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--navrl", default="target/release/navrl")
     ap.add_argument("--act", default="target/release/examples/act_cost")
     a = ap.parse_args()
-    os.sched_setaffinity(0, {0})
+    os.sched_setaffinity(0, set(range(a.threads)))
     with tempfile.TemporaryDirectory() as tmp:
         ck, graph = os.path.join(tmp, "w.safetensors"), os.path.join(tmp, "w.onnx")
-        navrl_ms(a.act, a.preset, save=ck)
+        navrl_ms(a.act, a.preset, a.threads, save=ck)
         subprocess.run([a.navrl, "export", "--checkpoint", ck, "--onnx", graph], check=True,
                        capture_output=True)
         sess = ort.InferenceSession(graph, providers=["CPUExecutionProvider"])
@@ -62,12 +68,12 @@ def main():
         frame = (np.arange(h * w * 3) * 31 % 251).astype(np.uint8).reshape(1, h, w, 3)
         ours, theirs = [], []
         for _ in range(a.rounds):
-            ours.append(navrl_ms(a.act, a.preset))
-            theirs.append(ort_ms(graph, frame))
+            ours.append(navrl_ms(a.act, a.preset, a.threads))
+            theirs.append(ort_ms(graph, frame, a.threads))
         o, t = statistics.median(ours), statistics.median(theirs)
-        print(f"| preset | navrl acting forward (ms) | onnxruntime {ort.__version__} (ms) | navrl / ort |")
-        print("|---|---|---|---|")
-        print(f"| {a.preset} | {o:.2f} | {t:.2f} | {o / t:.2f} |")
+        print(f"| preset | threads | navrl acting forward (ms) | onnxruntime {ort.__version__} (ms) | navrl / ort |")
+        print("|---|---:|---:|---:|---:|")
+        print(f"| {a.preset} | {a.threads} | {o:.2f} | {t:.2f} | {o / t:.2f} |")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,12 @@ on s, importance-weighted Huber, backward, Adam), batch 32, on the CPU.
     python benches/pytorch_peer.py configs/cpu.toml --navrl target/release/examples/step_cost
 
 The second form alternates navrl's `examples/step_cost` and PyTorch for `--rounds` rounds (this
-machine is noisy) and prints the medians and the median per-round ratio.
+machine is noisy) and prints the medians and the median per-round ratio. The third,
+
+    python benches/pytorch_peer.py configs/paper.toml --act target/release/examples/act_cost [--threads 2]
+
+does the same for the batch-1 forward (one frame standardised and through the network, as a
+drone acts), both sides pinned to the first THREADS cores with that many threads.
 
 Prints ms per training step for e2e, last4 and last2 on the paper's path (full forward,
 frozen layers without gradients) and last2 on the cached path (the head only, from stored
@@ -150,6 +155,31 @@ def navrl_ms(binary, preset):
     return rows["e2e"], rows["last2"]
 
 
+def torch_act_ms(cfg, n=20):
+    """Median ms of one frame's forward (standardised, inference mode) over five rounds."""
+    net = AlexNetDuel(cfg).eval()
+    h, w = net.input
+    frame = torch.randint(0, 256, (1, 3, h, w), dtype=torch.uint8)
+    times = []
+    with torch.inference_mode():
+        for _ in range(3):
+            net(standardize(frame))
+        for _ in range(5):
+            t = time.perf_counter()
+            for _ in range(n):
+                net(standardize(frame))
+            times.append((time.perf_counter() - t) * 1e3 / n)
+    return median(times)
+
+
+def navrl_act_ms(binary, preset, threads):
+    """navrl's batch-1 forward from `examples/act_cost` (built with --release)."""
+    cores = ",".join(str(c) for c in range(threads))
+    out = subprocess.run(["taskset", "-c", cores, binary, preset, "5", "--threads", str(threads)],
+                         capture_output=True, text=True, check=True).stdout
+    return float(out.rsplit(":", 1)[1].split()[0])
+
+
 def median(xs):
     xs = sorted(xs)
     return xs[len(xs) // 2]
@@ -163,13 +193,32 @@ def main():
     ap.add_argument("--navrl", metavar="STEP_COST",
                     help="also time navrl (target/release/examples/step_cost), interleaved "
                          "round by round with PyTorch, and print the ratios")
+    ap.add_argument("--act", metavar="ACT_COST",
+                    help="time the batch-1 forward against navrl's examples/act_cost instead")
+    ap.add_argument("--threads", type=int, default=1, help="with --act: threads and cores")
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
     with open(args.preset, "rb") as f:
         cfg = tomllib.load(f)
     torch.manual_seed(1)
     n = args.batch
+    if args.act:
+        os.sched_setaffinity(0, set(range(args.threads)))
+        torch.set_num_threads(args.threads)
     print(f"PyTorch {torch.__version__}, {torch.get_num_threads()} threads, {args.preset}, batch {n}")
+    if args.act:
+        preset = os.path.splitext(os.path.basename(args.preset))[0]
+        ours, theirs = [], []
+        for r in range(args.rounds):
+            ours.append(navrl_act_ms(args.act, preset, args.threads))
+            theirs.append(torch_act_ms(cfg))
+            print(f"round {r + 1}: navrl {ours[-1]:.2f} / PyTorch {theirs[-1]:.2f} ms")
+        ratios = [a / b for a, b in zip(ours, theirs)]
+        print("| forward | threads | navrl (ms, median) | PyTorch (ms, median) | navrl / PyTorch |")
+        print("|---|---:|---:|---:|---:|")
+        print(f"| {preset} batch 1 | {args.threads} | {median(ours):.2f} | {median(theirs):.2f} "
+              f"| {median(ratios):.2f}x |")
+        return
     if args.navrl:
         # This machine is noisy: alternate the two, and compare medians of the rounds.
         preset = os.path.splitext(os.path.basename(args.preset))[0]

@@ -1,7 +1,8 @@
 //! navrl's acting forward at batch 1 (`model::q_values` on one frame, as the on-board loop and
 //! every flight ask for it): milliseconds per frame, the median of `rounds` rounds.
-//! `cargo run --release --example act_cost -- PRESET [ROUNDS] [--save CHECKPOINT]` (with
-//! `--save`, the seeded weights it timed, for `benches/onnx_peer.py` to export).
+//! `cargo run --release --example act_cost -- PRESET [ROUNDS] [--threads N] [--save CHECKPOINT]`
+//! (the kernels on N threads, default 1; with `--save`, the seeded weights it timed, for
+//! `benches/onnx_peer.py` to export).
 
 use std::time::Instant;
 
@@ -14,14 +15,19 @@ fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let preset = args
         .first()
-        .context("usage: act_cost PRESET [ROUNDS] [--save FILE]")?;
+        .context("usage: act_cost PRESET [ROUNDS] [--threads N] [--save FILE]")?;
     let rounds: usize = args.get(1).and_then(|r| r.parse().ok()).unwrap_or(5);
-    let save = args
-        .iter()
-        .position(|a| a == "--save")
-        .and_then(|i| args.get(i + 1));
-    // One core: the kernels' own pool on one thread.
-    let cfg = Config::load(preset, &["model.threads=1".into()])?;
+    let flag = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+    };
+    let save = flag("--save");
+    let threads: usize = match flag("--threads") {
+        Some(t) => t.parse().context("--threads takes a number")?,
+        None => 1,
+    };
+    let cfg = Config::load(preset, &[format!("model.threads={threads}")])?;
     let spec = cfg.net_spec()?;
     let device = model::device_of(&cfg.model)?;
     let net = AlexNetDuel::init(&spec, 5, &device);
@@ -46,7 +52,7 @@ fn main() -> Result<()> {
         .collect::<Result<_>>()?;
     ms.sort_by(f64::total_cmp);
     println!(
-        "{preset} batch-1 forward: {:.2} ms (median of {rounds} rounds of {per_round})",
+        "{preset} batch-1 forward on {threads} thread(s): {:.2} ms (median of {rounds} rounds of {per_round})",
         ms[rounds / 2]
     );
     Ok(())

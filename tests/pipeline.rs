@@ -432,13 +432,42 @@ fn profile_command_prints_the_cost_table() {
         .expect("the on-board table");
     assert_eq!(cost.matches("| last2 |").count(), 2, "{text}");
     assert!(text.contains("cached trunk") && text.contains("full forward"));
-    // One row per train type, each with a measured loop rate.
+    // The roofline: the peak, and each training case's achieved rate beside it.
+    assert!(
+        cost.contains("Peak: ") && cost.contains("GFLOP/s a core"),
+        "{text}"
+    );
+    let rate = |cell: &str| cell.split('(').next()?.trim().parse::<f64>().ok();
+    let cols = |l: &str| l.split('|').map(str::to_string).collect::<Vec<_>>();
+    for l in cost.lines().filter(|l| l.starts_with("| last2 |")) {
+        assert!(rate(&cols(l)[11]).is_some_and(|g| g > 0.0), "{l}");
+    }
+    // Per train type a row on one core (where taskset pins) and one on every core, each with
+    // a loop rate, the acting rate and the peak memory.
+    let pinned = std::process::Command::new("taskset")
+        .args(["-c", "0", "true"])
+        .status()
+        .is_ok_and(|s| s.success());
     for tt in ["e2e", "last4", "last3", "last2"] {
-        let row = onboard
+        let rows: Vec<Vec<String>> = onboard
             .lines()
-            .find(|l| l.starts_with(&format!("| {tt} |")));
-        let hz = row.and_then(|l| l.split('|').nth(2)?.trim().parse::<f64>().ok());
-        assert!(hz.is_some_and(|h| h > 0.0), "{tt}: {text}");
+            .filter(|l| l.starts_with(&format!("| {tt} |")))
+            .map(cols)
+            .collect();
+        assert_eq!(rows.len(), 1 + usize::from(pinned), "{tt}: {text}");
+        for r in &rows {
+            let num = |i: usize| r[i].trim().parse::<f64>().ok();
+            assert!(num(3).is_some_and(|h| h > 0.0), "{tt}: {text}");
+            assert!(rate(&r[5]).is_some_and(|g| g > 0.0), "{tt}: {text}");
+            assert!(num(7).is_some_and(|mb| mb > 0.0), "{tt}: {text}");
+        }
+        if pinned {
+            assert_eq!(
+                rows[0][2].trim(),
+                "1",
+                "{tt}: the pinned row runs on one core"
+            );
+        }
     }
     for f in ["profile.md", "profile.csv", "profile.png"] {
         assert!(tmp.path().join(f).exists(), "{f}");

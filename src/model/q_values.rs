@@ -62,6 +62,34 @@ mod tests {
     use crate::config::Config;
     use crate::model::{device_for, Backend};
 
+    /// Acting's path (a few frames: the convolutions' products cut over the cores, fc weight
+    /// rows read straight) gives the batch path's Q-values up to the fc layers' order of the
+    /// sums, at every preset (the convolutions agree bit for bit: `conv_few`'s test).
+    #[test]
+    fn a_few_frames_give_the_batchs_q_values() {
+        let dev = device_for(Backend::Flex).unwrap();
+        for preset in ["tiny", "cpu", "paper"] {
+            let spec = Config::load(preset, &[]).unwrap().net_spec().unwrap();
+            let [h, w] = spec.input;
+            let model = AlexNetDuel::init(&spec, 7, &dev);
+            let bytes: Vec<u8> = (0..9 * 3 * h * w).map(|i| (i * 37 % 251) as u8).collect();
+            let frames: Vec<&[u8]> = bytes.chunks(3 * h * w).collect();
+            let batch = q_values_in(&model, &frames, w, h, &dev, 1).unwrap();
+            let scale = batch.iter().fold(0f32, |m, q| m.max(q.abs())).max(1e-3);
+            for (at, n) in [(0, 1), (3, 2), (5, 4)] {
+                let q = q_values_in(&model, &frames[at..at + n], w, h, &dev, 1).unwrap();
+                let want = &batch[at * spec.actions..][..n * spec.actions];
+                assert_eq!(q.len(), want.len());
+                for (a, b) in q.iter().zip(want) {
+                    assert!(
+                        (a - b).abs() <= 1e-4 * scale,
+                        "{preset}, {n} frames: {a} vs {b} (max |Q| {scale})"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn shares_give_the_whole_batch_bit_for_bit() {
         let dev = device_for(Backend::Flex).unwrap();

@@ -11,6 +11,7 @@ pub mod msf_table;
 pub mod names;
 pub mod profile;
 pub mod report;
+pub mod roofline;
 pub mod sim_tools;
 pub mod submit;
 pub mod train;

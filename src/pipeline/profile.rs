@@ -12,6 +12,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use super::roofline;
 use crate::config::Config;
 use crate::durable;
 use crate::model::{device_of, AlexNetDuel, TrainType};
@@ -112,6 +113,9 @@ pub struct LoopResult {
     pub hz: f64,
     /// Milliseconds of each loop spent acting.
     pub act_ms: f64,
+    /// The threads the kernels ran on.
+    pub cores: usize,
+    pub peak_rss_mb: f64,
 }
 
 /// The on-board loop in this process, `iterations` times after two warm-up loops.
@@ -136,6 +140,8 @@ pub fn run_loop(cfg: &Config, tt: TrainType, iterations: usize) -> Result<LoopRe
         iterations,
         hz: n / total.max(1e-9),
         act_ms: 1e3 * act / n,
+        cores: crate::model::kernel_threads(),
+        peak_rss_mb: vm_hwm_mb(),
     })
 }
 
@@ -210,6 +216,7 @@ pub fn profile(
         }
     }
     std::fs::create_dir_all(out)?;
+    let peak = roofline::detect(crate::parallel::cores());
     let e2e = results[0].runtime_s;
     let mut md = String::new();
     let mut csv = csv::Writer::from_writer(vec![]);
@@ -224,14 +231,18 @@ pub fn profile(
         "speedup_vs_e2e",
         "peak_rss_mb",
         "energy_j_per_iter",
+        "step_macs",
+        "gflops",
+        "share_of_peak",
     ])?;
     writeln!(
         md,
         "# navrl profile: preset {}, {} iterations, batch {}, backend {}\n",
         cfg.preset, iterations, cfg.rl.batch, cfg.model.backend
     )?;
-    writeln!(md, "| train type | path | trainable weights | forward MAC (trained) | runtime (s) | ms/iter | vs e2e | peak memory (MB) | energy/iter |")?;
-    writeln!(md, "|---|---|---:|---:|---:|---:|---:|---:|---|")?;
+    writeln!(md, "Peak: {peak}.\n")?;
+    writeln!(md, "| train type | path | trainable weights | forward MAC (trained) | runtime (s) | ms/iter | vs e2e | peak memory (MB) | energy/iter | step MAC | GFLOP/s (of peak) |")?;
+    writeln!(md, "|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|")?;
     for r in &results {
         let path = if r.cached {
             "cached trunk"
@@ -246,13 +257,17 @@ pub fn profile(
             .energy_j
             .map_or("not measurable here".to_string(), |j| format!("{j:.3} J"));
         let ms = 1e3 * r.runtime_s / r.iterations as f64;
+        let macs = step_macs(&spec, r.train_type, r.cached, cfg.rl.batch);
+        let gflops = roofline::achieved_gflops(macs, ms / 1e3);
+        let of_peak = gflops / peak.gflops(peak.cores);
         writeln!(
             md,
-            "| {} | {path} | {w} | {m} | {:.2} | {ms:.2} | {:.1}x | {:.0} | {energy} |",
+            "| {} | {path} | {w} | {m} | {:.2} | {ms:.2} | {:.1}x | {:.0} | {energy} | {macs} | {gflops:.1} ({:.0} %) |",
             r.train_type,
             r.runtime_s,
             e2e / r.runtime_s,
-            r.peak_rss_mb
+            r.peak_rss_mb,
+            100.0 * of_peak
         )?;
         csv.write_record([
             r.train_type.to_string(),
@@ -265,9 +280,12 @@ pub fn profile(
             format!("{:.2}", e2e / r.runtime_s),
             format!("{:.1}", r.peak_rss_mb),
             r.energy_j.map_or(String::new(), |j| format!("{j:.4}")),
+            macs.to_string(),
+            format!("{gflops:.2}"),
+            format!("{of_peak:.3}"),
         ])?;
     }
-    onboard_table(&mut md, cfg_name, overrides, iterations)?;
+    onboard_table(&mut md, cfg_name, overrides, iterations, &spec, &peak)?;
     durable::write_file(out.join("profile.md"), &md)?;
     durable::write_file(out.join("profile.csv"), csv.into_inner()?)?;
     let bars: Vec<(String, f64)> = results
@@ -287,52 +305,76 @@ pub fn profile(
     Ok(md)
 }
 
-/// The on-board loop per train type, each in a child pinned to one core where `taskset` can.
+/// Multiply-adds of one training step: the online network's forward on the batch's frames and
+/// Double DQN's two forwards on the next frames (the online net picks, the target net scores),
+/// each from the cached trunk where the step has one, and the two gradients (input and
+/// weights) of every trained layer.
+pub fn step_macs(spec: &crate::model::NetSpec, tt: TrainType, cached: bool, batch: usize) -> u64 {
+    let forward = if cached {
+        spec.trainable_macs(tt)
+    } else {
+        spec.total_macs()
+    };
+    (batch * (3 * forward + 2 * spec.trainable_macs(tt))) as u64
+}
+
+/// The on-board loop per train type, on one core (a child pinned by `taskset`, where it can)
+/// and on every core, with the acting forward's rate beside the peak.
 fn onboard_table(
     md: &mut String,
     cfg_name: &str,
     overrides: &[String],
     iterations: usize,
+    spec: &crate::model::NetSpec,
+    peak: &roofline::Peak,
 ) -> Result<()> {
     let pin = can_pin();
     if !pin {
-        tracing::warn!("taskset cannot pin here: the on-board loop runs on every core");
+        tracing::warn!("taskset cannot pin here: the on-board loop runs on every core only");
     }
-    let cores = if pin {
-        "one core (taskset -c 0)"
-    } else {
-        "all cores (no taskset)"
-    };
     writeln!(
         md,
-        "\nOn-board loop on {cores}: act on the newest frame, then one training step \
-         (lastK on cached trunk features), {iterations} loops.\n"
+        "\nOn-board loop: act on the newest frame ({} MAC), then one training step (lastK on \
+         cached trunk features), {iterations} loops; one core is `taskset -c 0`.\n",
+        spec.total_macs()
     )?;
     writeln!(
         md,
-        "| train type | loop rate (Hz) | act (ms) | train step (ms) |"
+        "| train type | cores | loop rate (Hz) | act (ms) | act GFLOP/s (of peak) | train step (ms) | peak memory (MB) |"
     )?;
-    writeln!(md, "|---|---:|---:|---:|")?;
+    writeln!(md, "|---|---:|---:|---:|---:|---:|---:|")?;
     for tt in TrainType::PAPER {
-        tracing::info!("on-board loop {tt}");
-        let args = [
-            "--train-type".to_string(),
-            tt.to_string(),
-            "--iterations".into(),
-            iterations.to_string(),
-            "--onboard".into(),
-        ];
-        let stdout = run_child(cfg_name, overrides, &args, pin)?;
-        let r: LoopResult =
-            serde_json::from_slice(&stdout).context("reading profile-case --onboard output")?;
-        let loop_ms = 1e3 / r.hz;
-        writeln!(
-            md,
-            "| {tt} | {:.1} | {:.2} | {:.2} |",
-            r.hz,
-            r.act_ms,
-            loop_ms - r.act_ms
-        )?;
+        for pinned in [true, false] {
+            if pinned && !pin {
+                continue;
+            }
+            tracing::info!(
+                "on-board loop {tt} on {}",
+                if pinned { "one core" } else { "every core" }
+            );
+            let args = [
+                "--train-type".to_string(),
+                tt.to_string(),
+                "--iterations".into(),
+                iterations.to_string(),
+                "--onboard".into(),
+            ];
+            let stdout = run_child(cfg_name, overrides, &args, pinned)?;
+            let r: LoopResult =
+                serde_json::from_slice(&stdout).context("reading profile-case --onboard output")?;
+            let loop_ms = 1e3 / r.hz;
+            let gflops = roofline::achieved_gflops(spec.total_macs() as u64, r.act_ms / 1e3);
+            writeln!(
+                md,
+                "| {tt} | {} | {:.1} | {:.2} | {gflops:.1} ({:.0} %) | {:.2} | {:.0} |",
+                r.cores,
+                r.hz,
+                r.act_ms,
+                100.0 * gflops / peak.gflops(r.cores),
+                loop_ms - r.act_ms,
+                r.peak_rss_mb
+            )?;
+        }
     }
     Ok(())
 }

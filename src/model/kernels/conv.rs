@@ -80,7 +80,7 @@ impl Geometry {
     }
 
     /// The batch as `(first image, images)` chunks, from the shape alone.
-    fn chunks(&self) -> Vec<(usize, usize)> {
+    pub(super) fn chunks(&self) -> Vec<(usize, usize)> {
         batch_chunks(self.batch, self.k() * self.n() * 4, COL_BYTES)
     }
 }
@@ -96,7 +96,7 @@ fn taps(o: usize, stride: usize, pad: usize, kernel: usize, size: usize) -> (usi
 
 /// A chunk's images from NCHW `x` to channels-last [images][h][w][c_in] in `xt`, so that a
 /// kernel row over all channels is one contiguous run.
-fn to_channels_last(g: &Geometry, x: &[f32], b0: usize, images: usize, xt: &mut [f32]) {
+pub(super) fn to_channels_last(g: &Geometry, x: &[f32], b0: usize, images: usize, xt: &mut [f32]) {
     let per = g.c_in * g.h * g.w;
     transpose_each(
         &x[b0 * per..][..images * per],
@@ -124,26 +124,33 @@ fn weight_from_channels_last(g: &Geometry, wt: &[f32]) -> Vec<f32> {
 /// im2row of a channels-last chunk: `col` is [images * n][k], one row per output pixel in
 /// (kernel row, kernel column, channel) order, each kernel row one copied run.
 fn im2row(g: &Geometry, xt: &[f32], images: usize, col: &mut [f32]) {
+    let per_row = g.ow * g.k();
+    for i in 0..images {
+        let img = &xt[i * g.h * g.w * g.c_in..][..g.h * g.w * g.c_in];
+        for oy in 0..g.oh {
+            let rows = &mut col[(i * g.oh + oy) * per_row..][..per_row];
+            im2row_line(g, img, oy, rows);
+        }
+    }
+}
+
+/// The im2row rows of output row `oy` of one channels-last image into `rows` ([ow][k]).
+pub(super) fn im2row_line(g: &Geometry, img: &[f32], oy: usize, rows: &mut [f32]) {
     let (k, c) = (g.k(), g.c_in);
     let run = g.kw * c;
-    for i in 0..images {
-        let img = &xt[i * g.h * g.w * c..][..g.h * g.w * c];
-        for oy in 0..g.oh {
-            let (y0, y1, iy0) = taps(oy, g.stride[0], g.pad[0], g.kh, g.h);
-            for ox in 0..g.ow {
-                let (x0, x1, ix0) = taps(ox, g.stride[1], g.pad[1], g.kw, g.w);
-                let row = &mut col[((i * g.oh + oy) * g.ow + ox) * k..][..k];
-                row[..y0 * run].fill(0.0);
-                row[y1 * run..].fill(0.0);
-                for ki in y0..y1 {
-                    let dst = &mut row[ki * run..][..run];
-                    let iy = (iy0 + ki as isize) as usize;
-                    let from = (iy * g.w) as isize + ix0 + x0 as isize;
-                    dst[..x0 * c].fill(0.0);
-                    dst[x1 * c..].fill(0.0);
-                    dst[x0 * c..x1 * c].copy_from_slice(&img[from as usize * c..][..(x1 - x0) * c]);
-                }
-            }
+    let (y0, y1, iy0) = taps(oy, g.stride[0], g.pad[0], g.kh, g.h);
+    for ox in 0..g.ow {
+        let (x0, x1, ix0) = taps(ox, g.stride[1], g.pad[1], g.kw, g.w);
+        let row = &mut rows[ox * k..][..k];
+        row[..y0 * run].fill(0.0);
+        row[y1 * run..].fill(0.0);
+        for ki in y0..y1 {
+            let dst = &mut row[ki * run..][..run];
+            let iy = (iy0 + ki as isize) as usize;
+            let from = (iy * g.w) as isize + ix0 + x0 as isize;
+            dst[..x0 * c].fill(0.0);
+            dst[x1 * c..].fill(0.0);
+            dst[x0 * c..x1 * c].copy_from_slice(&img[from as usize * c..][..(x1 - x0) * c]);
         }
     }
 }
@@ -189,7 +196,8 @@ fn gather_grad(g: &Geometry, dy: &[f32], b0: usize, images: usize, out: &mut [f3
     }
 }
 
-/// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`.
+/// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`: a batch's
+/// path (a few images, as acting asks, take `conv_few`'s).
 pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: &[f32], relu: bool) -> Vec<f32> {
     let (k, n, per_x) = (g.k(), g.n(), g.c_in * g.h * g.w);
     let weight = &weight_channels_last(g, weight);
@@ -280,7 +288,7 @@ pub fn backward_weight(g: &Geometry, x: &[f32], dy: &[f32]) -> (Vec<f32>, Vec<f3
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
     /// The definition, one output at a time.
@@ -314,7 +322,8 @@ mod tests {
         y
     }
 
-    fn data(n: usize, seed: f32) -> Vec<f32> {
+    /// Smooth test values, different per `seed`.
+    pub(in crate::model::kernels) fn data(n: usize, seed: f32) -> Vec<f32> {
         (0..n).map(|i| (i as f32 * 0.37 + seed).sin()).collect()
     }
 

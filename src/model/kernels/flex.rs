@@ -18,6 +18,7 @@ use burn::backend::{backend_extension, Autodiff, Backend, DType, Flex, TensorMet
 use burn::tensor::TensorData;
 
 use super::conv::{self, Geometry};
+use super::conv_few;
 use super::linear;
 use super::pool::{self, PoolGeometry};
 
@@ -126,7 +127,12 @@ impl FastConv for Flex {
             let y = Flex::conv2d(x, weight, Some(bias), params.options());
             return flex_relu(y, params.relu);
         };
-        let y = conv::forward(&g, &f32s(&x), &f32s(&weight), &f32s(&bias), params.relu);
+        let conv = if g.batch <= conv_few::FEW_IMAGES {
+            conv_few::forward
+        } else {
+            conv::forward
+        };
+        let y = conv(&g, &f32s(&x), &f32s(&weight), &f32s(&bias), params.relu);
         tensor(y, vec![g.batch, g.c_out, g.oh, g.ow])
     }
 

@@ -4,7 +4,7 @@
 //! block, so results do not depend on the thread count.
 
 use super::gemm::{matmul, Mat};
-use super::threads::for_each;
+use super::threads::{for_each, threads};
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Level;
 
@@ -13,9 +13,36 @@ fn block(dim: usize) -> usize {
     dim.div_ceil(8).max(64)
 }
 
+/// Columns of a few rows' block: the outputs cut once per thread, in whole cache lines. Each
+/// block then streams long runs of every weight row (a whole row on one thread), which the
+/// prefetchers follow at the memory's speed; blocks of an eighth of a row, 1 KB runs 8 KB
+/// apart in fc6, read it at a fraction of that. Each output's sum runs along k the same way
+/// however the columns are cut, so the floats do not depend on the blocks.
+fn few_rows_block(n: usize, threads: usize) -> usize {
+    n.div_ceil(threads.max(1)).next_multiple_of(16)
+}
+
 /// `y [m][n] = x [m][k] · w [k][n] + b [n]`.
 pub fn forward(x: &[f32], w: &[f32], b: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
-    let mut y = by_column_blocks(m, n, m * k * n, |j0, dst| {
+    let bn = if m <= FEW_ROWS {
+        few_rows_block(n, threads())
+    } else {
+        block(n)
+    };
+    forward_in(x, w, b, m, k, n, bn)
+}
+
+/// [`forward`] in blocks of `bn` output columns.
+fn forward_in(
+    x: &[f32],
+    w: &[f32],
+    b: &[f32],
+    m: usize,
+    k: usize,
+    n: usize,
+    bn: usize,
+) -> Vec<f32> {
+    let mut y = by_column_blocks(m, n, bn, m * k * n, |j0, dst| {
         let cols = dst.len() / m;
         if m <= FEW_ROWS {
             few_rows(dst, x, &w[j0..], m, k, n);
@@ -68,12 +95,33 @@ fn few_rows_avx2(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stri
     few_rows_with(dst, x, w, m, k, stride)
 }
 
+/// Weight rows a pass over the outputs takes in: each output is loaded and stored once per
+/// eight multiply-adds instead of once per one, which left the loop bound by the stores, and
+/// eight weight rows stream at once.
+const ROWS_PER_PASS: usize = 8;
+
 #[inline(always)]
 fn few_rows_with(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: usize) {
     let cols = dst.len() / m;
+    let row = |kk: usize| &w[kk * stride..kk * stride + cols];
     dst.fill(0.0);
-    for kk in 0..k {
-        let wr = &w[kk * stride..kk * stride + cols];
+    let whole = k - k % ROWS_PER_PASS;
+    for kk in (0..whole).step_by(ROWS_PER_PASS) {
+        let ws: [&[f32]; ROWS_PER_PASS] = std::array::from_fn(|i| row(kk + i));
+        for (r, acc) in dst.chunks_exact_mut(cols).enumerate() {
+            let xr = &x[r * k + kk..][..ROWS_PER_PASS];
+            for (j, a) in acc.iter_mut().enumerate() {
+                // The same chain along k as one row at a time: the same floats.
+                let mut v = *a;
+                for i in 0..ROWS_PER_PASS {
+                    v = xr[i].mul_add(ws[i][j], v);
+                }
+                *a = v;
+            }
+        }
+    }
+    for kk in whole..k {
+        let wr = row(kk);
         for (r, acc) in dst.chunks_exact_mut(cols).enumerate() {
             let xv = x[r * k + kk];
             for (a, &wv) in acc.iter_mut().zip(wr) {
@@ -85,7 +133,7 @@ fn few_rows_with(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stri
 
 /// `dx [m][k] = dy [m][n] · wᵀ`.
 pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
-    by_column_blocks(m, k, m * k * n, |r0, dst| {
+    by_column_blocks(m, k, block(k), m * k * n, |r0, dst| {
         let cols = dst.len() / m;
         matmul(
             dst,
@@ -95,7 +143,7 @@ pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f3
     })
 }
 
-/// An [m][n] product computed by blocks of its columns, `block_fn(j0, dst)` writing columns
+/// An [m][n] product computed by blocks of `bn` columns, `block_fn(j0, dst)` writing columns
 /// `j0..` of every row into `dst` ([m][cols], row-major), then laid into place. Each block
 /// is an [m][cols] gemm, which gemm turns into cols x m with the long dimension in its
 /// microkernel's rows: with the batch's rows there instead (m = 16 for a training share, 2
@@ -103,11 +151,11 @@ pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f3
 fn by_column_blocks(
     m: usize,
     n: usize,
+    bn: usize,
     work: usize,
     block_fn: impl Fn(usize, &mut [f32]) + Sync + Send,
 ) -> Vec<f32> {
     let mut blocks = vec![0.0; m * n];
-    let bn = block(n);
     let parts: Vec<_> = blocks.chunks_mut(bn * m).enumerate().collect();
     for_each(parts, work, |(j, dst)| block_fn(j * bn, dst));
     if bn >= n {
@@ -186,6 +234,13 @@ mod tests {
             let w: Vec<f32> = (0..k * n).map(|i| (i as f32 * 0.13).cos()).collect();
             let b: Vec<f32> = (0..n).map(|i| i as f32 * 0.02).collect();
             let y = forward(&x, &w, &b, m, k, n);
+            for threads in [1, 2, 3] {
+                let bn = few_rows_block(n, threads);
+                assert!(
+                    forward_in(&x, &w, &b, m, k, n, bn) == y,
+                    "{m}x{k}x{n}: blocks for {threads} threads give other floats"
+                );
+            }
             for cap in crate::simd::Level::ALL {
                 let capped = crate::simd::capped(cap, || forward(&x, &w, &b, m, k, n));
                 assert!(

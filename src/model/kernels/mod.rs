@@ -4,6 +4,7 @@
 
 mod board;
 mod conv;
+mod conv_few;
 #[cfg(feature = "flex")]
 mod flex;
 mod gemm;

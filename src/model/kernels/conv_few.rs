@@ -1,0 +1,169 @@
+//! A convolution's forward pass for a few images (acting: one frame per drone), where the
+//! batch path cuts its work by image and leaves one image on one core.
+//!
+//! The same arithmetic as the batch path (channels-last im2row, one gemm against the weight
+//! in im2row's column order), with every stage shared by the cores: the weight's layout pass
+//! and the product by blocks of output channels, im2row by output rows. An output element is
+//! the same chain of multiply-adds along k whichever block computes it and however many
+//! images its gemm spans, so the floats are the batch path's, bit for bit, whatever the
+//! thread count (tested): acting on one frame and on a batch agree exactly.
+
+use super::conv::{im2row_line, to_channels_last, Geometry};
+use super::gemm::{matmul, Mat};
+use super::layout::transpose_each;
+use super::threads::{for_each, threads, with_scratch};
+
+/// Images at most that take this path: acting's batches (a drone or a few). A training
+/// share (8 images or more) keeps the batch path.
+pub const FEW_IMAGES: usize = 4;
+
+/// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`.
+pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: &[f32], relu: bool) -> Vec<f32> {
+    forward_in(g, x, weight, bias, relu, threads())
+}
+
+/// Fewest output channels a product block takes, and fewest columns (pixels of the images a
+/// gemm spans) at which the product is cut at all: gemm sums a product with a row or a few,
+/// or a narrow one, along k another way than a wide one, and these keep every cut product on
+/// the path the whole one takes (tested on the network's shapes).
+const MIN_BLOCK: usize = 16;
+const MIN_COLUMNS: usize = 64;
+
+/// The output channels cut into up to `blocks` parts of at least [`MIN_BLOCK`] (one part when
+/// there are fewer, or when the product has fewer than [`MIN_COLUMNS`] columns), as even as
+/// the rows allow: `(first channel, channels)`.
+fn channel_parts(c_out: usize, columns: usize, blocks: usize) -> Vec<(usize, usize)> {
+    let parts = if columns < MIN_COLUMNS {
+        1
+    } else {
+        blocks.min(c_out / MIN_BLOCK).max(1)
+    };
+    (0..parts)
+        .map(|i| {
+            let (a, b) = (c_out * i / parts, c_out * (i + 1) / parts);
+            (a, b - a)
+        })
+        .collect()
+}
+
+/// [`forward`] with each product cut into up to `blocks` parts. One part per thread: gemm
+/// packs the im2row matrix again for every part, so more parts than threads cost packing
+/// and save nothing.
+fn forward_in(
+    g: &Geometry,
+    x: &[f32],
+    weight: &[f32],
+    bias: &[f32],
+    relu: bool,
+    blocks: usize,
+) -> Vec<f32> {
+    let (k, n, per_x) = (g.k(), g.n(), g.c_in * g.h * g.w);
+    let mut y = vec![0.0; g.out_len()];
+    let floor = if relu { 0.0 } else { f32::NEG_INFINITY };
+    let chunks = g.chunks();
+    let widest = chunks.iter().map(|c| c.1).max().unwrap_or(0);
+    let cols = widest * n;
+    with_scratch(
+        [weight.len(), widest * per_x, k * cols, g.c_out * cols],
+        |[wt, xt, col, prod]| {
+            // The weight [c_out][c_in][kh][kw] in im2row's order [c_out][kh][kw][c_in].
+            let layout = channel_parts(g.c_out, usize::MAX, blocks);
+            let (wt_parts, _) = split_rows(wt, &layout, k);
+            let work: Vec<_> = layout.iter().zip(wt_parts).collect();
+            for_each(work, weight.len(), |(&(o0, rows), t)| {
+                transpose_each(&weight[o0 * k..][..rows * k], rows, g.c_in, g.kh * g.kw, t)
+            });
+            let wt: &[f32] = wt;
+            // The batch path's chunks of images, so each product has the batch path's shape.
+            for (b0, images) in chunks {
+                let cn = images * n;
+                to_channels_last(g, x, b0, images, xt);
+                let img_len = g.h * g.w * g.c_in;
+                let xt: &[f32] = xt;
+                let lines: Vec<_> = col[..k * cn].chunks_mut(g.ow * k).enumerate().collect();
+                // Copied one run at a time, an element costs about what a vector of gemm's
+                // multiply-adds does.
+                for_each(lines, 16 * k * cn, |(line, rows)| {
+                    let (i, oy) = (line / g.oh, line % g.oh);
+                    im2row_line(g, &xt[i * img_len..][..img_len], oy, rows)
+                });
+                let col: &[f32] = col;
+                let parts = channel_parts(g.c_out, cn, blocks);
+                let (dsts, _) = split_rows(&mut prod[..g.c_out * cn], &parts, cn);
+                let products: Vec<_> = parts.iter().zip(dsts).collect();
+                for_each(products, g.c_out * k * cn, |(&(o0, rows), dst)| {
+                    matmul(
+                        dst,
+                        Mat::rows(&wt[o0 * k..], rows, k),
+                        Mat::rows(&col[..k * cn], cn, k).t(),
+                    );
+                });
+                for i in 0..images {
+                    for o in 0..g.c_out {
+                        let src = &prod[o * cn + i * n..][..n];
+                        let dst = &mut y[((b0 + i) * g.c_out + o) * n..][..n];
+                        for (d, s) in dst.iter_mut().zip(src) {
+                            *d = (s + bias[o]).max(floor);
+                        }
+                    }
+                }
+            }
+        },
+    );
+    y
+}
+
+/// `buf` cut into the parts' rows (`width` elements a row), and what is left after them.
+fn split_rows<'a>(
+    buf: &'a mut [f32],
+    parts: &[(usize, usize)],
+    width: usize,
+) -> (Vec<&'a mut [f32]>, &'a mut [f32]) {
+    let mut rest = buf;
+    let mut out = Vec::with_capacity(parts.len());
+    for &(_, rows) in parts {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(rows * width);
+        out.push(head);
+        rest = tail;
+    }
+    (out, rest)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::conv::tests::data;
+    use super::*;
+
+    /// The batch path's floats, for the network's kinds of layer (conv1's stride 4 and 3
+    /// channels, padded 5x5 and 3x3) and edge cases of the padding, however the output
+    /// channels are cut (so whatever the thread count).
+    #[test]
+    fn a_few_images_give_the_batch_paths_floats() {
+        for (x, w, s, p) in [
+            ([1, 3, 35, 35], [16, 3, 11, 11], [4, 4], [0, 0]),
+            ([2, 16, 9, 9], [40, 16, 5, 5], [1, 1], [2, 2]),
+            ([3, 8, 6, 7], [20, 8, 3, 3], [1, 1], [1, 1]),
+            ([1, 2, 6, 6], [3, 2, 5, 3], [2, 1], [2, 0]),
+            ([1, 1, 4, 4], [1, 1, 4, 4], [3, 3], [3, 3]),
+            ([4, 5, 7, 5], [130, 5, 3, 3], [2, 2], [1, 1]),
+            ([1, 8, 3, 3], [48, 8, 3, 3], [1, 1], [1, 1]),
+            ([2, 9, 13, 13], [70, 9, 3, 3], [1, 1], [1, 1]),
+        ] {
+            let g = Geometry::new(x, w, s, p).unwrap();
+            let (xs, ws, bs) = (
+                data(x.iter().product(), 0.1),
+                data(w.iter().product(), 0.7),
+                data(w[0], 1.3),
+            );
+            for relu in [false, true] {
+                let batch = super::super::conv::forward(&g, &xs, &ws, &bs, relu);
+                for blocks in [1, 2, 3, 7] {
+                    assert!(
+                        forward_in(&g, &xs, &ws, &bs, relu, blocks) == batch,
+                        "{g:?}: {blocks} blocks of output channels give other floats"
+                    );
+                }
+            }
+        }
+    }
+}
