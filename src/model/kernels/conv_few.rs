@@ -1,20 +1,19 @@
 //! A convolution's forward pass for a few images (acting: one frame per drone), where the
 //! batch path cuts its work by image and leaves one image on one core.
 //!
-//! The same arithmetic as the batch path (channels-last im2row, one gemm against the weight
-//! in im2row's column order), with every stage shared by the cores: the weight's layout pass
-//! and the product by blocks of output channels, im2row by output rows. An output element is
-//! the same chain of multiply-adds along k whichever block computes it and however many
-//! images its gemm spans, so the floats are the batch path's, bit for bit, whatever the
-//! thread count (tested): acting on one frame and on a batch agree exactly.
+//! The same arithmetic as the batch path (its chunks of images, channels-last im2row, one gemm
+//! against the weight in im2row's column order), with every stage shared by the cores: the
+//! weight's layout pass and the product by blocks of output channels, im2row by output rows.
+//! A product is cut only where gemm keeps the whole product's sums (see [`MIN_BLOCK`]), so
+//! the floats are the batch path's bit for bit whatever the thread count (tested).
 
 use super::conv::{im2row_line, to_channels_last, Geometry};
 use super::gemm::{matmul, Mat};
 use super::layout::transpose_each;
 use super::threads::{for_each, threads, with_scratch};
 
-/// Images at most that take this path: acting's batches (a drone or a few). A training
-/// share (8 images or more) keeps the batch path.
+/// Images at most that take this path: acting's batches (a drone or a few). Larger batches
+/// (training, a probe's share of drones) keep the batch path; the floats are the same.
 pub const FEW_IMAGES: usize = 4;
 
 /// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`.
