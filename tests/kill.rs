@@ -15,7 +15,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 mod common;
-use common::state;
+use common::{run_ok, state};
 
 const BIN: &str = env!("CARGO_BIN_EXE_navrl");
 
@@ -113,12 +113,7 @@ fn kill_repeatedly(
 
 /// Resumes the run once more with a budget a little past where it got, to its end.
 fn finish(mut cmd: Command, run: &Path) {
-    let out = cmd.arg("--resume").output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(cmd.arg("--resume"));
     let s = state(run).expect("a finished run has a state");
     assert_eq!(s["finished"], true, "{s}");
     assert_eq!(
@@ -189,14 +184,11 @@ fn fifty_kills_leave_whole_runs_that_resume() {
 fn a_run_killed_before_its_first_checkpoint_resumes_to_the_same_weights() {
     let tmp = tempfile::tempdir().unwrap();
     let meta = tmp.path().join("meta");
-    let once = command(&["train-meta"], &meta, &["meta.steps=30".into()])
-        .output()
-        .unwrap();
-    assert!(
-        once.status.success(),
-        "{}",
-        String::from_utf8_lossy(&once.stderr)
-    );
+    run_ok(&mut command(
+        &["train-meta"],
+        &meta,
+        &["meta.steps=30".into()],
+    ));
     let finetune = |run: &Path, steps: u64| {
         let mut c = command(
             &["finetune"],
@@ -211,12 +203,7 @@ fn a_run_killed_before_its_first_checkpoint_resumes_to_the_same_weights() {
         c
     };
     let whole = tmp.path().join("whole");
-    let out = finetune(&whole, 40).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&mut finetune(&whole, 40));
 
     let killed = tmp.path().join("killed");
     let mut child = finetune(&killed, 1_000_000).spawn().unwrap();

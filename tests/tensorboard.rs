@@ -9,7 +9,7 @@ use std::process::{Command, Stdio};
 use navrl::tfevents::{event_files, read_values, Read};
 
 mod common;
-use common::{state, wait_for_step};
+use common::{run_ok, state, wait_for_step};
 
 const BIN: &str = env!("CARGO_BIN_EXE_navrl");
 
@@ -78,12 +78,7 @@ fn assert_consistent(run: &Path, v: &[Read]) {
 fn a_training_run_writes_every_tag_and_a_resumed_one_never_runs_back() {
     let tmp = tempfile::tempdir().unwrap();
     let run = tmp.path().join("meta");
-    let out = train_meta(&run, &["meta.steps=400"]).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(&mut train_meta(&run, &["meta.steps=400"]));
     let v = values(&run);
     for tag in [
         "episode/return",
@@ -117,15 +112,7 @@ fn a_training_run_writes_every_tag_and_a_resumed_one_never_runs_back() {
     child.wait().unwrap();
     let at = state(&run).unwrap()["step"].as_u64().unwrap();
     let budget = format!("meta.steps={}", at + 400);
-    let out = train_meta(&run, &[budget.as_str()])
-        .arg("--resume")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_ok(train_meta(&run, &[budget.as_str()]).arg("--resume"));
     let after = values(&run);
     assert_consistent(&run, &after);
     assert!(of(&after, "train/loss").iter().any(|r| r.step > at + 200));

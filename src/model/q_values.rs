@@ -60,7 +60,24 @@ fn q_values_in(
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::model::{device_for, Backend};
+    use crate::model::{device_for, Backend, NetSpec};
+
+    /// A preset's network from `seed` and `n` frames of made-up pixels, `i * mul % modulus`.
+    fn net_and_frames(
+        preset: &str,
+        seed: u64,
+        n: usize,
+        [mul, modulus]: [usize; 2],
+    ) -> (NetSpec, AlexNetDuel, Vec<u8>) {
+        let dev = device_for(Backend::Flex).unwrap();
+        let spec = Config::load(preset, &[]).unwrap().net_spec().unwrap();
+        let [h, w] = spec.input;
+        let model = AlexNetDuel::init(&spec, seed, &dev);
+        let bytes = (0..n * 3 * h * w)
+            .map(|i| (i * mul % modulus) as u8)
+            .collect();
+        (spec, model, bytes)
+    }
 
     /// Acting's path (a few frames: the convolutions' products cut over the cores, fc weight
     /// rows read straight) gives the batch path's Q-values up to the fc layers' order of the
@@ -69,10 +86,8 @@ mod tests {
     fn a_few_frames_give_the_batchs_q_values() {
         let dev = device_for(Backend::Flex).unwrap();
         for preset in ["tiny", "cpu", "paper"] {
-            let spec = Config::load(preset, &[]).unwrap().net_spec().unwrap();
+            let (spec, model, bytes) = net_and_frames(preset, 7, 9, [37, 251]);
             let [h, w] = spec.input;
-            let model = AlexNetDuel::init(&spec, 7, &dev);
-            let bytes: Vec<u8> = (0..9 * 3 * h * w).map(|i| (i * 37 % 251) as u8).collect();
             let frames: Vec<&[u8]> = bytes.chunks(3 * h * w).collect();
             let batch = q_values_in(&model, &frames, w, h, &dev, 1).unwrap();
             let scale = batch.iter().fold(0f32, |m, q| m.max(q.abs())).max(1e-3);
@@ -94,10 +109,8 @@ mod tests {
     fn shares_give_the_whole_batch_bit_for_bit() {
         let dev = device_for(Backend::Flex).unwrap();
         for preset in ["tiny", "cpu"] {
-            let spec = Config::load(preset, &[]).unwrap().net_spec().unwrap();
+            let (spec, model, bytes) = net_and_frames(preset, 5, 37, [31, 253]);
             let [h, w] = spec.input;
-            let model = AlexNetDuel::init(&spec, 5, &dev);
-            let bytes: Vec<u8> = (0..37 * 3 * h * w).map(|i| (i * 31 % 253) as u8).collect();
             let frames: Vec<&[u8]> = bytes.chunks(3 * h * w).collect();
             let whole = q_values_in(&model, &frames, w, h, &dev, 1).unwrap();
             assert_eq!(whole.len(), 37 * spec.actions);

@@ -14,6 +14,17 @@ pub fn state(run: &std::path::Path) -> Option<serde_json::Value> {
     serde_json::from_str(&text).ok()
 }
 
+/// Runs `cmd` to its end and fails the test, with the command's stderr, unless it succeeds.
+pub fn run_ok(cmd: &mut std::process::Command) -> std::process::Output {
+    let out = cmd.output().expect("the command starts");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// Polls a run's `state.json` until its step reaches `step` (within 240 s), so a test can
 /// interrupt the run after a checkpoint.
 pub fn wait_for_step(run: &std::path::Path, step: u64) {

@@ -213,19 +213,33 @@ pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: &[f32], relu: bool
                 Mat::rows(weight, g.c_out, k),
                 Mat::rows(col, cn, k).t(),
             );
-            let floor = if relu { 0.0 } else { f32::NEG_INFINITY };
-            for i in 0..images {
-                for o in 0..g.c_out {
-                    let src = &prod[o * cn + i * n..][..n];
-                    let dst = &mut out[(i * g.c_out + o) * n..][..n];
-                    for (d, s) in dst.iter_mut().zip(src) {
-                        *d = (s + bias[o]).max(floor);
-                    }
-                }
-            }
+            bias_relu_into(g, prod, images, bias, relu, out);
         });
     });
     y
+}
+
+/// A chunk's product [c_out][images * n] plus the bias, through the ReLU when `relu`, laid
+/// into the chunk's NCHW output `out` ([images][c_out][n]).
+pub(super) fn bias_relu_into(
+    g: &Geometry,
+    prod: &[f32],
+    images: usize,
+    bias: &[f32],
+    relu: bool,
+    out: &mut [f32],
+) {
+    let (n, cn) = (g.n(), images * g.n());
+    let floor = if relu { 0.0 } else { f32::NEG_INFINITY };
+    for i in 0..images {
+        for o in 0..g.c_out {
+            let src = &prod[o * cn + i * n..][..n];
+            let dst = &mut out[(i * g.c_out + o) * n..][..n];
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d = (s + bias[o]).max(floor);
+            }
+        }
+    }
 }
 
 /// The input's gradient, [batch, c_in, h, w], from the output's `dy`.

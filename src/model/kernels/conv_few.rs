@@ -7,10 +7,10 @@
 //! A product is cut only where gemm keeps the whole product's sums (see [`MIN_BLOCK`]), so
 //! the floats are the batch path's bit for bit whatever the thread count (tested).
 
-use super::conv::{im2row_line, to_channels_last, Geometry};
+use super::conv::{bias_relu_into, im2row_line, to_channels_last, Geometry};
 use super::gemm::{matmul, Mat};
 use super::layout::transpose_each;
-use super::threads::{for_each, threads, with_scratch};
+use super::threads::{for_each, per_chunk, threads, with_scratch};
 
 /// Images at most that take this path: acting's batches (a drone or a few). Larger batches
 /// (training, a probe's share of drones) keep the batch path; the floats are the same.
@@ -58,7 +58,6 @@ fn forward_in(
 ) -> Vec<f32> {
     let (k, n, per_x) = (g.k(), g.n(), g.c_in * g.h * g.w);
     let mut y = vec![0.0; g.out_len()];
-    let floor = if relu { 0.0 } else { f32::NEG_INFINITY };
     let chunks = g.chunks();
     let widest = chunks.iter().map(|c| c.1).max().unwrap_or(0);
     let cols = widest * n;
@@ -67,65 +66,38 @@ fn forward_in(
         |[wt, xt, col, prod]| {
             // The weight [c_out][c_in][kh][kw] in im2row's order [c_out][kh][kw][c_in].
             let layout = channel_parts(g.c_out, usize::MAX, blocks);
-            let (wt_parts, _) = split_rows(wt, &layout, k);
-            let work: Vec<_> = layout.iter().zip(wt_parts).collect();
-            for_each(work, weight.len(), |(&(o0, rows), t)| {
+            let work = per_chunk(wt, &layout, k);
+            for_each(work, weight.len(), |((o0, rows), t)| {
                 transpose_each(&weight[o0 * k..][..rows * k], rows, g.c_in, g.kh * g.kw, t)
             });
             let wt: &[f32] = wt;
             // The batch path's chunks of images, so each product has the batch path's shape.
-            for (b0, images) in chunks {
+            for ((b0, images), out) in per_chunk(&mut y, &chunks, g.c_out * n) {
                 let cn = images * n;
                 to_channels_last(g, x, b0, images, xt);
-                let img_len = g.h * g.w * g.c_in;
                 let xt: &[f32] = xt;
                 let lines: Vec<_> = col[..k * cn].chunks_mut(g.ow * k).enumerate().collect();
                 // Copied one run at a time, an element costs about what a vector of gemm's
                 // multiply-adds does.
                 for_each(lines, 16 * k * cn, |(line, rows)| {
                     let (i, oy) = (line / g.oh, line % g.oh);
-                    im2row_line(g, &xt[i * img_len..][..img_len], oy, rows)
+                    im2row_line(g, &xt[i * per_x..][..per_x], oy, rows)
                 });
                 let col: &[f32] = col;
                 let parts = channel_parts(g.c_out, cn, blocks);
-                let (dsts, _) = split_rows(&mut prod[..g.c_out * cn], &parts, cn);
-                let products: Vec<_> = parts.iter().zip(dsts).collect();
-                for_each(products, g.c_out * k * cn, |(&(o0, rows), dst)| {
+                let products = per_chunk(&mut prod[..g.c_out * cn], &parts, cn);
+                for_each(products, g.c_out * k * cn, |((o0, rows), dst)| {
                     matmul(
                         dst,
                         Mat::rows(&wt[o0 * k..], rows, k),
                         Mat::rows(&col[..k * cn], cn, k).t(),
                     );
                 });
-                for i in 0..images {
-                    for o in 0..g.c_out {
-                        let src = &prod[o * cn + i * n..][..n];
-                        let dst = &mut y[((b0 + i) * g.c_out + o) * n..][..n];
-                        for (d, s) in dst.iter_mut().zip(src) {
-                            *d = (s + bias[o]).max(floor);
-                        }
-                    }
-                }
+                bias_relu_into(g, prod, images, bias, relu, out);
             }
         },
     );
     y
-}
-
-/// `buf` cut into the parts' rows (`width` elements a row), and what is left after them.
-fn split_rows<'a>(
-    buf: &'a mut [f32],
-    parts: &[(usize, usize)],
-    width: usize,
-) -> (Vec<&'a mut [f32]>, &'a mut [f32]) {
-    let mut rest = buf;
-    let mut out = Vec::with_capacity(parts.len());
-    for &(_, rows) in parts {
-        let (head, tail) = std::mem::take(&mut rest).split_at_mut(rows * width);
-        out.push(head);
-        rest = tail;
-    }
-    (out, rest)
 }
 
 #[cfg(test)]
