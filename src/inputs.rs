@@ -12,7 +12,7 @@ use crate::config::Config;
 use crate::fly::dataset::RecordedFlight;
 use crate::model::{self, AlexNetDuel, TrainType};
 use crate::pipeline::manifest;
-use crate::sim::{parse_env, TextureSet, World};
+use crate::sim::{mesh, parse_env, TextureSet, World};
 use crate::store::{self, EpisodeLine, ProbeMark, StepLine};
 use crate::tello::fake::encoded_stream;
 use crate::tello::video::{Reassembler, PACKET_BYTES};
@@ -51,6 +51,18 @@ pub const TARGETS: &[Target] = &[
         what: "environment files, parsed and built into a world",
         run: env_file,
         seeds: env_file_seeds,
+    },
+    Target {
+        name: "mesh_gltf",
+        what: "glTF 2.0 meshes (.gltf and .glb)",
+        run: mesh_gltf,
+        seeds: mesh_seeds_gltf,
+    },
+    Target {
+        name: "mesh_obj",
+        what: "Wavefront OBJ meshes",
+        run: mesh_obj,
+        seeds: mesh_seeds_obj,
     },
     Target {
         name: "config",
@@ -221,6 +233,59 @@ fn env_file_seeds() -> Result<Vec<Vec<u8>>> {
         .take(3)
         .map(|(_, t)| t.as_bytes().to_vec())
         .collect())
+}
+
+/// A mesh file's bytes through the loader; the files it names are looked for in a folder that
+/// does not exist, so a case reads nothing from the disk.
+fn mesh(kind: mesh::Format, file: &str, data: &[u8]) -> Result<()> {
+    let root = Path::new("/nonexistent/navrl-fuzz");
+    let parts = mesh::parse(kind, root, &root.join(file), data)?;
+    let _ = parts.iter().map(|p| p.triangles.len()).sum::<usize>();
+    Ok(())
+}
+
+fn mesh_gltf(data: &[u8]) -> Result<()> {
+    mesh(mesh::Format::Gltf, "fuzz.glb", data)
+}
+
+fn mesh_obj(data: &[u8]) -> Result<()> {
+    mesh(mesh::Format::Obj, "fuzz.obj", data)
+}
+
+/// A room with a pillar, as each format writes it.
+fn mesh_parts() -> Vec<Vec<[crate::sim::Vec3; 3]>> {
+    use crate::sim::mesh::shapes::{cuboid, cylinder};
+    use crate::sim::Vec3;
+    let (mut room, mut pillar) = (vec![], vec![]);
+    cuboid(&mut room, Vec3::ZERO, Vec3::new(4.0, 4.0, 3.0), true);
+    cylinder(&mut pillar, (2.0, 2.0), 0.4, 0.0, 3.0, 8, false);
+    vec![room, pillar]
+}
+
+fn named(parts: &[Vec<[crate::sim::Vec3; 3]>]) -> Vec<mesh::write::NamedPart<'_>> {
+    parts
+        .iter()
+        .map(|t| mesh::write::NamedPart {
+            name: "part",
+            triangles: t,
+            colour: [0.5; 3],
+            texture: None,
+        })
+        .collect()
+}
+
+fn mesh_seeds_gltf() -> Result<Vec<Vec<u8>>> {
+    let parts = mesh_parts();
+    let named = named(&parts);
+    Ok(vec![
+        mesh::write::gltf(&named, true),
+        mesh::write::gltf(&named, false),
+    ])
+}
+
+fn mesh_seeds_obj() -> Result<Vec<Vec<u8>>> {
+    let parts = mesh_parts();
+    Ok(vec![mesh::write::obj(&named(&parts)).into_bytes()])
 }
 
 /// TOML, then `--set` overrides one per line after the separator.

@@ -14,6 +14,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Envs(a) => run::envs(a),
         Command::Model(a) => run::model(a),
         Command::Render(a) => run::render(a),
+        Command::ExportMesh(a) => run::export_mesh(a),
         Command::TrainMeta(a) => run::train_meta(a),
         Command::Finetune(a) => run::finetune(a),
         Command::EvalMsf(a) => run::eval_msf(a),

@@ -50,6 +50,24 @@ pub fn model(cfg: ConfigArgs) -> Result<()> {
     Ok(())
 }
 
+pub fn export_mesh(a: ExportMeshArgs) -> Result<()> {
+    if a.out.extension().is_none_or(|e| e != "glb") {
+        bail!(
+            "--out {}: export-mesh writes binary glTF, name it *.glb",
+            a.out.display()
+        );
+    }
+    let e = sim_tools::export_mesh(&a.cfg.load()?, &a.env, &a.out)?;
+    println!(
+        "wrote {} ({} triangles, {} textures, {} KB); load it back with a [[mesh]] entry, up = \"y\"",
+        a.out.display(),
+        e.triangles,
+        e.textures,
+        e.bytes / 1024
+    );
+    Ok(())
+}
+
 pub fn render(a: RenderArgs) -> Result<()> {
     let (files, renderer) = sim_tools::render_start(&a.cfg.load()?, &a.at.env, a.at.start, &a.out)?;
     println!("renderer: {renderer}");

@@ -70,6 +70,8 @@ pub enum Command {
     Model(ConfigArgs),
     /// Render RGB, depth and a top-down map of an environment's start pose as PNG.
     Render(RenderArgs),
+    /// Write a world (boxes, meshes or both) as one binary glTF with its textures.
+    ExportMesh(ExportMeshArgs),
     /// Offline phase (Algorithm 1): one network trained on the meta environments in turn.
     TrainMeta(TrainMetaArgs),
     /// Online phase: start from meta weights, train only what the train type says, in one env.
@@ -125,6 +127,17 @@ pub struct RenderArgs {
     #[command(flatten)]
     pub at: StartArgs,
     #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+}
+
+#[derive(Args)]
+pub struct ExportMeshArgs {
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
+    #[arg(long)]
+    pub env: String,
+    /// The .glb file to write.
+    #[arg(long)]
     pub out: PathBuf,
 }
 

@@ -20,8 +20,8 @@ use super::views::{append_depth_on_grid, depth_on_grid, FinalView};
 use super::{Crash, Environment, Step};
 use crate::parallel::spread;
 use crate::render::{make_renderer, worth_parallel, Frame, Renderer, SceneId};
-use crate::sim::Role;
 use crate::sim::{Drone, DronePose, EnvSpec, Library, TextureSet, Vec3, World};
+use crate::sim::{Inside, Role};
 
 #[derive(Debug, Clone)]
 struct Agent {
@@ -280,6 +280,7 @@ impl<'a> SimEnvBuilder<'a> {
             let free = spec
                 .free_cell_centres()
                 .map(|(x, y)| Vec3::new(x, y, cfg.drone.altitude_m))
+                .filter(|&p| spec.inside == Inside::Map || world.encloses(p))
                 .collect();
             places.push(Place {
                 world,

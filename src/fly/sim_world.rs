@@ -24,7 +24,7 @@ pub struct SimWorld {
 impl SimWorld {
     /// Environment `env` of the library, from its start pose `start`, camera `width` x `height`.
     pub fn new(cfg: &Config, env: &str, start: usize, width: u32, height: u32) -> Result<Self> {
-        let lib = Library::load(&cfg.library.env_dirs)?;
+        let lib = Library::from_config(&cfg.library)?;
         let spec = lib.get(env)?;
         let s = spec.starts.get(start).with_context(|| {
             format!(

@@ -170,7 +170,7 @@ pub fn run_phase(cfg: &Config, out: &Path, phase: &Phase) -> Result<RunState> {
     let cfg = &with_schedule(cfg, phase.schedule.as_ref());
     let (dir, prior) = RunDir::open(out, cfg, phase.resume)?;
     let spec = cfg.net_spec()?;
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    let lib = Library::from_config(&cfg.library)?;
     let names: Vec<&str> = phase.envs.iter().map(|s| s.as_str()).collect();
     let mut env: SimEnv = SimEnvBuilder::new(cfg, &lib, &names)?
         .agents(phase.drones)

@@ -66,7 +66,7 @@ pub fn record_flight(
     max_steps: usize,
     out: &Path,
 ) -> Result<(f32, usize)> {
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    let lib = Library::from_config(&cfg.library)?;
     let mut env = SimEnvBuilder::new(cfg, &lib, &[env_name])?.build()?;
     let pose = *env
         .starts()

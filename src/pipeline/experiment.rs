@@ -55,7 +55,7 @@ pub fn experiment(
     resume: bool,
 ) -> Result<String> {
     manifest::write(cfg, out, rows, seeds)?;
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    let lib = Library::from_config(&cfg.library)?;
     for (c, dir) in &seed_roots(cfg, out, seeds) {
         run_or_reuse(c, &meta_run(dir), meta_phase(c, &lib, resume))?;
         for (env, variant) in rows {

@@ -221,7 +221,7 @@ pub fn run_task(
     }
     let claim = Claim::acquire(&run, stale, Duration::from_secs(2))?;
     let state = if stage == Stage::Meta {
-        let lib = Library::load(&c.library.env_dirs)?;
+        let lib = Library::from_config(&c.library)?;
         run_or_reuse(c, &run, meta_phase(c, &lib, true))?
     } else {
         let mut c = c.clone();

@@ -18,7 +18,7 @@ use crate::sim::Library;
 /// Mean Safe Flight of random, meta-only, last2 and e2e, with the training time of each.
 pub fn pipeline(cfg: &Config, out: &Path, env: &str, resume: bool) -> Result<String> {
     let variant = cfg.actions.variant;
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    let lib = Library::from_config(&cfg.library)?;
     let meta = run_or_reuse(cfg, &meta_run(out), meta_phase(cfg, &lib, resume))?;
     let mut runs = vec![("meta".to_string(), meta)];
     for tt in [TrainType::E2e, TrainType::Last(2)] {

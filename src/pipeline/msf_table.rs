@@ -12,7 +12,7 @@ use crate::store::load_policy;
 
 /// MSF of a run's weights (or the random floor, with `run = None`).
 pub fn msf_of(cfg: &Config, run: Option<&Path>, env: &str, starts: usize) -> Result<MsfResult> {
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    let lib = Library::from_config(&cfg.library)?;
     match run {
         None => eval_msf(cfg, &lib, env, &Policy::Random, starts),
         Some(r) => {

@@ -13,7 +13,7 @@ use crate::render::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map, Ch
 use crate::sim::{BlockKind, Library, Role, TextureSet, World};
 
 pub fn library(cfg: &Config) -> Result<Library> {
-    Library::load(&cfg.library.env_dirs)
+    Library::from_config(&cfg.library)
 }
 
 /// The table printed by `navrl envs`.
@@ -190,4 +190,68 @@ fn write_pictures(pictures: &[RgbImage], path: &Path) -> Result<()> {
         ))?;
     }
     Ok(())
+}
+
+/// What `navrl export-mesh` wrote.
+pub struct MeshExport {
+    pub triangles: usize,
+    pub textures: usize,
+    pub bytes: usize,
+}
+
+/// Writes a world (boxes, meshes or both) as one binary glTF: a primitive per texture, each
+/// with its texture as PNG and the simulator's world-space texture coordinates, so a viewer
+/// shows what the camera sees, unlit. +y up, as glTF says: load it back with `up = "y"`.
+pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
+    use crate::render::{face_uv, world_triangles};
+    use crate::sim::mesh::write::{gltf, NamedPart};
+    use crate::sim::{Vec3, TEXTURE_SIZE};
+
+    let lib = library(cfg)?;
+    let tex = TextureSet::builtin()?;
+    let world = World::build(lib.get(env)?, &tex);
+    // Per texture layer: its triangles and their vertices' texture coordinates.
+    type Layered = (Vec<[Vec3; 3]>, Vec<[f32; 2]>);
+    let mut by_layer: std::collections::BTreeMap<u32, Layered> = Default::default();
+    for (v, n, layer) in world_triangles(&world) {
+        let slot = by_layer.entry(layer).or_default();
+        slot.0.push(v);
+        for p in v {
+            let (u, w) = face_uv(p, n);
+            slot.1.push([u / tex.tile_m, w / tex.tile_m]);
+        }
+    }
+    let mut pngs = Vec::with_capacity(by_layer.len());
+    for &layer in by_layer.keys() {
+        let texels: Vec<u8> = tex.layers[layer as usize]
+            .iter()
+            .flatten()
+            .copied()
+            .collect();
+        let size = TEXTURE_SIZE as u32;
+        let img = RgbaImage::from_raw(size, size, texels).context("a texture's size")?;
+        let mut png = std::io::Cursor::new(Vec::new());
+        img.write_to(&mut png, image::ImageFormat::Png)?;
+        pngs.push(png.into_inner());
+    }
+    let parts: Vec<NamedPart> = by_layer
+        .iter()
+        .zip(&pngs)
+        .map(|((&layer, (tris, uvs)), png)| NamedPart {
+            name: &tex.names[layer as usize],
+            triangles: tris,
+            colour: [1.0; 3],
+            texture: Some((png, uvs)),
+        })
+        .collect();
+    let bytes = gltf(&parts, true);
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    crate::durable::write_file(out, &bytes)?;
+    Ok(MeshExport {
+        triangles: by_layer.values().map(|p| p.0.len()).sum(),
+        textures: pngs.len(),
+        bytes: bytes.len(),
+    })
 }

@@ -81,7 +81,7 @@ pub fn meta_phase(cfg: &Config, lib: &Library, resume: bool) -> Phase {
 
 pub fn train_meta(cfg: &Config, out: &Path, resume: bool) -> Result<RunState> {
     warn_if_not_the_tello_camera(cfg)?;
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    let lib = Library::from_config(&cfg.library)?;
     run_phase(cfg, out, &meta_phase(cfg, &lib, resume))
 }
 

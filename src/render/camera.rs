@@ -82,12 +82,14 @@ pub fn shade(albedo: [u8; 4], normal: Vec3, light: &Light) -> [u8; 3] {
     [ch(0), ch(1), ch(2)]
 }
 
-/// World-space texture coordinates of a point on a face with an axis-aligned normal.
+/// World-space texture coordinates of a point on a face: the plane across the normal's
+/// largest component (a box face's own plane; a slanted triangle's nearest axis plane).
 #[inline]
 pub fn face_uv(p: Vec3, normal: Vec3) -> (f32, f32) {
-    if normal.x.abs() > 0.5 {
+    let a = normal.abs();
+    if a.x >= a.y && a.x >= a.z {
         (p.y, p.z)
-    } else if normal.y.abs() > 0.5 {
+    } else if a.y >= a.z {
         (p.x, p.z)
     } else {
         (p.x, p.y)

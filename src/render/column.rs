@@ -389,6 +389,12 @@ fn run_length(hits: &[u32], code: u32) -> usize {
 
 impl Renderer for ColumnRenderer {
     fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId> {
+        if !world.triangles.is_empty() {
+            bail!(
+                "{} has meshes: the column renderer draws boxes only (camera.renderer = \"cpu\" draws both)",
+                world.name
+            );
+        }
         let tex = &self.textures;
         let mut slot = vec![u32::MAX; tex.layers.len()];
         let mut lit = vec![];

@@ -439,6 +439,21 @@ fn scene_mesh(world: &World) -> (Vec<Vertex>, Vec<u32>) {
             }
         }
     }
+    // Mesh triangles are seen from both sides: each is drawn once per winding, its normal
+    // turned to the side it faces, so culling keeps the face the camera looks at.
+    for t in &world.triangles {
+        for (order, n) in [([0, 1, 2], t.normal), ([0, 2, 1], -t.normal)] {
+            let base = v.len() as u32;
+            for k in order {
+                v.push(Vertex {
+                    pos: t.v[k].into(),
+                    normal: n.into(),
+                    layer: t.layer,
+                });
+            }
+            idx.extend_from_slice(&[base, base + 1, base + 2]);
+        }
+    }
     (v, idx)
 }
 

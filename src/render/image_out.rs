@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use image::{Rgb, RgbImage};
 
 use super::Frame;
-use crate::sim::{BlockKind, DronePose, World};
+use crate::sim::{BlockKind, DronePose, Tri, World};
 
 pub fn save_rgb_png(frame: &Frame, path: &Path) -> Result<()> {
     let img = RgbImage::from_raw(frame.width, frame.height, frame.rgb.clone())
@@ -52,9 +52,14 @@ pub fn top_down_map(
     px_per_m: f32,
 ) -> RgbImage {
     let (w, h) = world.size;
+    let (ox, oy) = world.origin;
     let (iw, ih) = ((w * px_per_m).ceil() as u32, (h * px_per_m).ceil() as u32);
     let mut img = RgbImage::from_pixel(iw, ih, Rgb([236, 232, 222]));
-    let to_px = |x: f32, y: f32| (x * px_per_m, (h - y) * px_per_m);
+    let to_px = |x: f32, y: f32| ((x - ox) * px_per_m, (oy + h - y) * px_per_m);
+    let by_height = |top: f32| {
+        let g = (200.0 - 120.0 * (top / world.height_m)).clamp(60.0, 200.0) as u8;
+        Rgb([g, (g as f32 * 0.8) as u8, (g as f32 * 0.6) as u8])
+    };
     let mut blocks: Vec<_> = world
         .blocks
         .iter()
@@ -64,10 +69,7 @@ pub fn top_down_map(
     for b in blocks {
         let color = match b.kind {
             BlockKind::Wall => Rgb([45, 45, 55]),
-            _ => {
-                let g = (200.0 - 120.0 * (b.max.z / world.height_m)).clamp(60.0, 200.0) as u8;
-                Rgb([g, (g as f32 * 0.8) as u8, (g as f32 * 0.6) as u8])
-            }
+            _ => by_height(b.max.z),
         };
         let (x0, y1) = to_px(b.min.x, b.min.y);
         let (x1, y0) = to_px(b.max.x, b.max.y);
@@ -76,6 +78,21 @@ pub fn top_down_map(
                 img.put_pixel(x, y, color);
             }
         }
+    }
+    // Mesh triangles seen from above, the lowest first; floors and ceilings left out.
+    let mut tris: Vec<_> = world
+        .triangles
+        .iter()
+        .filter(|t| {
+            let top = t.v.iter().map(|v| v.z).fold(f32::MIN, f32::max);
+            let bottom = t.v.iter().map(|v| v.z).fold(f32::MAX, f32::min);
+            top > 0.05 && bottom < world.height_m - 0.05
+        })
+        .collect();
+    tris.sort_by(|a, b| max_z(a).total_cmp(&max_z(b)));
+    for t in tris {
+        let p = t.v.map(|v| to_px(v.x, v.y));
+        fill_triangle(&mut img, p, by_height(max_z(t)));
     }
     let line = |a: (f32, f32), b: (f32, f32), c: Rgb<u8>, img: &mut RgbImage| {
         let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) as usize).max(1);
@@ -114,4 +131,55 @@ pub fn top_down_map(
         }
     }
     img
+}
+
+fn max_z(t: &Tri) -> f32 {
+    t.v.iter().map(|v| v.z).fold(f32::MIN, f32::max)
+}
+
+/// Fills the pixels whose centres lie in the triangle, and those its edges cross (a wall seen
+/// from above is a sliver).
+fn fill_triangle(img: &mut RgbImage, p: [(f32, f32); 3], c: Rgb<u8>) {
+    let (iw, ih) = (img.width() as f32, img.height() as f32);
+    let edge = |a: (f32, f32), b: (f32, f32), x: f32, y: f32| {
+        (b.0 - a.0) * (y - a.1) - (b.1 - a.1) * (x - a.0)
+    };
+    let area = edge(p[0], p[1], p[2].0, p[2].1);
+    // The pixel range the corners span along one axis, inside the image.
+    let span = |coord: fn(&(f32, f32)) -> f32, size: f32| {
+        let lo = p.iter().map(coord).fold(f32::MAX, f32::min).max(0.0);
+        let hi = p
+            .iter()
+            .map(coord)
+            .fold(f32::MIN, f32::max)
+            .min(size - 1.0)
+            .max(0.0);
+        (lo as u32, hi as u32)
+    };
+    let ((x0, x1), (y0, y1)) = (span(|q| q.0, iw), span(|q| q.1, ih));
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
+            let w = [
+                edge(p[1], p[2], cx, cy),
+                edge(p[2], p[0], cx, cy),
+                edge(p[0], p[1], cx, cy),
+            ];
+            let inside = w.iter().all(|&e| e * area >= 0.0) && area != 0.0;
+            if inside && x < img.width() && y < img.height() {
+                img.put_pixel(x, y, c);
+            }
+        }
+    }
+    for k in 0..3 {
+        let (a, b) = (p[k], p[(k + 1) % 3]);
+        let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).clamp(1, 1 << 16);
+        for i in 0..=n {
+            let t = i as f32 / n as f32;
+            let (x, y) = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
+            if x >= 0.0 && y >= 0.0 && x < iw && y < ih {
+                img.put_pixel(x as u32, y as u32, c);
+            }
+        }
+    }
 }

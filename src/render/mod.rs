@@ -1,8 +1,10 @@
 //! Off-screen cameras: RGB and metric (planar) depth images of a world from drone poses.
 //!
-//! Three renderers draw the same images: [`GpuRenderer`] (wgpu, for real GPUs: batches of
+//! Four renderers draw the same images: [`GpuRenderer`] (wgpu, for real GPUs: batches of
 //! views per submit), [`ColumnRenderer`] (one ray per image column through the plan grid, for
-//! CPUs) and [`RayCaster`] (one ray per pixel through every box), the test oracle.
+//! CPUs and worlds of boxes), [`MeshCaster`] (one ray per pixel through a BVH of triangles, for
+//! CPUs and worlds with meshes; [`CpuRenderer`] picks between the two per world) and
+//! [`RayCaster`] (one ray per pixel through every box and triangle), the test oracle.
 //!
 //! One camera for all (`camera.rs`, `shader.wgsl`): level on the drone's heading, horizontal
 //! and vertical field of view set apart, nearest texels by world-space UV, Lambert plus
@@ -12,11 +14,14 @@
 //! renderer's pictures are the ray caster's bit for bit; wgpu's differ at triangle edges.
 
 mod block_flush;
+mod bvh;
 mod camera;
 mod column;
 mod config;
+mod cpu;
 mod gpu;
 mod image_out;
+mod mesh_caster;
 mod plan_grid;
 mod raycast;
 
@@ -27,8 +32,10 @@ use anyhow::Result;
 pub use camera::{face_uv, shade, Basis, Camera, AXIS_NORMALS};
 pub use column::ColumnRenderer;
 pub use config::{CameraConfig, RendererKind};
+pub use cpu::CpuRenderer;
 pub use gpu::{find_adapter, is_software, GpuRenderer};
 pub use image_out::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map};
+pub use mesh_caster::{box_triangles, world_triangles, MeshCaster};
 pub use raycast::RayCaster;
 
 use crate::parallel::spread;
@@ -153,7 +160,7 @@ impl Choice {
             },
             RendererKind::Raycast => Box::new(RayCaster::new(cam, textures)),
             // `new` resolves auto; an unresolved one draws on the CPU.
-            RendererKind::Cpu | RendererKind::Auto => Box::new(ColumnRenderer::new(cam, textures)),
+            RendererKind::Cpu | RendererKind::Auto => Box::new(CpuRenderer::new(cam, textures)),
         };
         Ok(Box::new(Chosen {
             renderer,

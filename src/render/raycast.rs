@@ -1,13 +1,15 @@
-//! The ray caster over the world's boxes: the oracle the GPU and column renderers' images are
-//! tested against. One ray per pixel centre, nearest box by the slab test over every box.
+//! The ray caster over the world's boxes and triangles: the oracle the other renderers' images
+//! are tested against. One ray per pixel centre, the nearest of the slab test over every box
+//! and the triangle test over every triangle (seen from both sides, lit on the camera's).
 
 use std::sync::Arc;
 
 use anyhow::{bail, Result};
 
+use super::bvh::Prepared;
 use super::camera::{face_uv, shade, Basis, Camera};
 use super::{render_views, Frame, Renderer, SceneId, ViewRenderer};
-use crate::sim::{Block, DronePose, TextureSet, Vec3, World};
+use crate::sim::{Block, DronePose, Light, TextureSet, Tri, Vec3, World};
 
 pub struct RayCaster {
     camera: Camera,
@@ -26,36 +28,75 @@ impl RayCaster {
 
     fn draw_view(&self, world: &World, pose: &DronePose, frame: &mut Frame) {
         let cam = &self.camera;
-        let basis = Basis::at(pose);
-        let (w, h) = (cam.width as usize, cam.height as usize);
-        frame.width = cam.width;
-        frame.height = cam.height;
-        frame.rgb.resize(w * h * 3, 0);
-        frame.depth.resize(w * h, 0.0);
-        for py in 0..h {
-            let ny = 1.0 - 2.0 * (py as f32 + 0.5) / h as f32;
-            for px in 0..w {
-                let nx = 2.0 * (px as f32 + 0.5) / w as f32 - 1.0;
-                // Planar depth: the ray's forward component is 1, so t is the depth itself.
-                let dir =
-                    basis.forward + basis.right * (nx * cam.tan_h) + basis.up * (ny * cam.tan_v);
-                let i = py * w + px;
-                match nearest_hit(&world.blocks, basis.origin, dir, cam.near, cam.far) {
-                    Some((t, normal, layer)) => {
-                        let p = basis.origin + dir * t;
-                        let (u, v) = face_uv(p, normal);
-                        let c = shade(self.textures.texel(layer, u, v), normal, &world.light);
-                        frame.rgb[i * 3..i * 3 + 3].copy_from_slice(&c);
-                        frame.depth[i] = t;
-                    }
-                    None => {
-                        frame.rgb[i * 3..i * 3 + 3].fill(0);
-                        frame.depth[i] = cam.far;
-                    }
+        draw_rays(cam, &self.textures, &world.light, pose, frame, |o, dir| {
+            let boxes = nearest_hit(&world.blocks, o, dir, cam.near, cam.far);
+            let far = boxes.map_or(cam.far, |b| b.0);
+            nearest_triangle(&world.triangles, o, dir, cam.near, far).or(boxes)
+        });
+    }
+}
+
+/// One ray per pixel centre from `pose`: `nearest` gives each ray's hit (distance, normal on
+/// the ray's side, texture layer), shaded here. Both per-pixel casters draw through it.
+pub(super) fn draw_rays(
+    cam: &Camera,
+    textures: &TextureSet,
+    light: &Light,
+    pose: &DronePose,
+    frame: &mut Frame,
+    nearest: impl Fn(Vec3, Vec3) -> Option<(f32, Vec3, u32)>,
+) {
+    let basis = Basis::at(pose);
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    frame.width = cam.width;
+    frame.height = cam.height;
+    frame.rgb.resize(w * h * 3, 0);
+    frame.depth.resize(w * h, 0.0);
+    for py in 0..h {
+        let ny = 1.0 - 2.0 * (py as f32 + 0.5) / h as f32;
+        for px in 0..w {
+            let nx = 2.0 * (px as f32 + 0.5) / w as f32 - 1.0;
+            // Planar depth: the ray's forward component is 1, so t is the depth itself.
+            let dir = basis.forward + basis.right * (nx * cam.tan_h) + basis.up * (ny * cam.tan_v);
+            let i = py * w + px;
+            match nearest(basis.origin, dir) {
+                Some((t, normal, layer)) => {
+                    let (u, v) = face_uv(basis.origin + dir * t, normal);
+                    let c = shade(textures.texel(layer, u, v), normal, light);
+                    frame.rgb[i * 3..i * 3 + 3].copy_from_slice(&c);
+                    frame.depth[i] = t;
+                }
+                None => {
+                    frame.rgb[i * 3..i * 3 + 3].fill(0);
+                    frame.depth[i] = cam.far;
                 }
             }
         }
     }
+}
+
+/// The closest triangle a ray meets within [near, far): (t, normal on the ray's side, layer).
+fn nearest_triangle(
+    tris: &[Tri],
+    o: Vec3,
+    d: Vec3,
+    near: f32,
+    far: f32,
+) -> Option<(f32, Vec3, u32)> {
+    let mut best = None;
+    let mut best_t = far;
+    for tri in tris {
+        if let Some(t) = Prepared::new(&tri.v).hit(o, d, near, best_t) {
+            best_t = t;
+            let n = if tri.normal.dot(d) > 0.0 {
+                -tri.normal
+            } else {
+                tri.normal
+            };
+            best = Some((t, n, tri.layer));
+        }
+    }
+    best
 }
 
 /// The closest box a ray enters within [near, far]: (t, outward normal, texture layer).

@@ -43,10 +43,11 @@ struct FOut {
 
 fn shade(in: VOut) -> vec4f {
     let n = in.normal;
+    let a = abs(n);
     var uv: vec2f;
-    if abs(n.x) > 0.5 {
+    if a.x >= a.y && a.x >= a.z {
         uv = in.world.yz;
-    } else if abs(n.y) > 0.5 {
+    } else if a.y >= a.z {
         uv = in.world.xz;
     } else {
         uv = in.world.xy;

@@ -29,7 +29,7 @@ impl DroneConfig {
     }
 }
 
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LibraryConfig {
     /// Extra folders of environment files; a file there replaces a built-in one of the same name.
@@ -43,6 +43,14 @@ pub struct LibraryConfig {
     /// re-drawn texture layouts (pool textures only), and each episode sees one of them.
     #[serde(default)]
     pub texture_variants: usize,
+    /// The most triangles one environment's meshes may hold together (each costs about 100
+    /// bytes with its collider and BVH); a larger scene is refused with both counts.
+    #[serde(default = "default_max_mesh_triangles")]
+    pub max_mesh_triangles: usize,
+}
+
+fn default_max_mesh_triangles() -> usize {
+    super::mesh::DEFAULT_MAX_TRIANGLES
 }
 
 impl LibraryConfig {
@@ -53,5 +61,16 @@ impl LibraryConfig {
             }
         }
         Ok(())
+    }
+}
+
+impl Default for LibraryConfig {
+    fn default() -> Self {
+        LibraryConfig {
+            env_dirs: vec![],
+            unseen_fraction: None,
+            texture_variants: 0,
+            max_mesh_triangles: default_max_mesh_triangles(),
+        }
     }
 }

@@ -55,22 +55,27 @@ impl Drone {
         let mut travelled = delta;
         let mut collision = None;
         if len > 0.0 {
-            let hit = cast_shapes(
-                &Pose::from_translation(from.pos),
-                delta,
-                &ball,
-                &Pose::IDENTITY,
-                Vec3::ZERO,
-                world.collider(),
-                ShapeCastOptions::with_max_time_of_impact(1.0),
-            );
-            // An unsupported shape pair cannot happen (ball vs. compound of cuboids); treat it
-            // as contact rather than letting the drone through.
-            let toi = match hit {
-                Ok(Some(h)) => Some(h.time_of_impact),
-                Ok(None) => None,
-                Err(_) => Some(0.0),
-            };
+            let toi = world
+                .colliders()
+                .filter_map(|shape| {
+                    let hit = cast_shapes(
+                        &Pose::from_translation(from.pos),
+                        delta,
+                        &ball,
+                        &Pose::IDENTITY,
+                        Vec3::ZERO,
+                        shape,
+                        ShapeCastOptions::with_max_time_of_impact(1.0),
+                    );
+                    // An unsupported shape pair cannot happen (ball vs. cuboids or triangles);
+                    // treat it as contact rather than letting the drone through.
+                    match hit {
+                        Ok(Some(h)) => Some(h.time_of_impact),
+                        Ok(None) => None,
+                        Err(_) => Some(0.0),
+                    }
+                })
+                .reduce(f32::min);
             if let Some(t) = toi {
                 travelled = delta * (t - SKIN_M / len).max(0.0);
                 collision = Some(Collision::Contact);
@@ -78,12 +83,13 @@ impl Drone {
         }
         let pos = from.pos + travelled;
         let (w, h) = world.size;
+        let (ox, oy) = world.origin;
         let r = self.radius;
         if collision.is_none()
-            && !(pos.x > r
-                && pos.y > r
-                && pos.x < w - r
-                && pos.y < h - r
+            && !(pos.x > ox + r
+                && pos.y > oy + r
+                && pos.x < ox + w - r
+                && pos.y < oy + h - r
                 && pos.z > r
                 && pos.z < world.height_m - r)
         {
@@ -101,12 +107,14 @@ impl Drone {
 
     /// Whether the sphere at `pos` overlaps anything (used to check start poses).
     pub fn overlaps(&self, world: &World, pos: Vec3) -> bool {
-        parry3d::query::intersection_test(
-            &Pose::from_translation(pos),
-            &Ball::new(self.radius),
-            &Pose::IDENTITY,
-            world.collider(),
-        )
-        .map_or(true, |i| i.intersecting)
+        world.colliders().any(|shape| {
+            parry3d::query::intersection_test(
+                &Pose::from_translation(pos),
+                &Ball::new(self.radius),
+                &Pose::IDENTITY,
+                shape,
+            )
+            .map_or(true, |i| i.intersecting)
+        })
     }
 }

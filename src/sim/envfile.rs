@@ -5,10 +5,17 @@
 //! letters of the legend are furniture. Errors name the file, the line and the field.
 
 use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Context;
 
 use serde::Deserialize;
 use thiserror::Error;
 use toml::Spanned;
+
+use super::mesh::{LoadedMesh, MeshEntry};
+use super::texture::TextureSet;
+use super::Vec3;
 
 #[derive(Debug, Error)]
 #[error("{file}:{line}: {field}: {message}")]
@@ -83,12 +90,28 @@ struct RawEnvFile {
     #[serde(default = "default_region")]
     texture_region_cells: usize,
     light: Light,
-    map: Spanned<String>,
+    #[serde(default)]
+    map: Option<Spanned<String>>,
+    #[serde(default)]
+    mesh: Vec<MeshEntry>,
+    #[serde(default)]
+    inside: Option<Inside>,
     #[serde(default)]
     legend: BTreeMap<String, Furniture>,
     #[serde(default)]
     block: Vec<Spanned<BlockSpec>>,
     start: Vec<Spanned<StartSpec>>,
+}
+
+/// How a mesh world decides that a point is inside the building, where start poses may be drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Inside {
+    /// Every free map cell (the box worlds' rule: their walls close the plan).
+    Map,
+    /// Free cells from which level rays in eight directions, and rays up and down, all hit
+    /// geometry: not outside an open scan, not under the open sky.
+    Rays,
 }
 
 fn default_region() -> usize {
@@ -107,8 +130,19 @@ pub struct EnvSpec {
     pub texture_seed: u64,
     pub texture_region_cells: usize,
     pub light: Light,
-    /// Rows of the map, first = northmost, all padded to the same width with walls.
+    /// Rows of the map, first = northmost, all padded to the same width with walls. A world of
+    /// meshes alone gets free rows over its meshes' extent.
     pub rows: Vec<Vec<char>>,
+    /// Whether the file has a map. A world with one has the map's floor and ceiling; a world of
+    /// meshes alone has what its meshes hold (floor and ceiling among them).
+    pub has_map: bool,
+    /// World (x, y) of the map's south-west corner: (0, 0) for a map, the meshes' lowest corner
+    /// without one.
+    pub origin: (f32, f32),
+    /// The `[[mesh]]` entries, and once loaded ([`EnvSpec::attach_meshes`]) their triangles.
+    pub mesh_entries: Vec<MeshEntry>,
+    pub meshes: Vec<LoadedMesh>,
+    pub inside: Inside,
     pub legend: BTreeMap<char, Furniture>,
     pub blocks: Vec<BlockSpec>,
     pub starts: Vec<StartSpec>,
@@ -128,6 +162,7 @@ impl EnvSpec {
     /// The map cell holding a world point, if inside the plan.
     pub fn cell_at(&self, x: f32, y: f32) -> Option<(usize, usize)> {
         let (w, h) = self.extent();
+        let (x, y) = (x - self.origin.0, y - self.origin.1);
         if !(0.0..w).contains(&x) || !(0.0..h).contains(&y) {
             return None;
         }
@@ -144,8 +179,8 @@ impl EnvSpec {
                 .filter(|(_, ch)| **ch == '.')
                 .map(move |(c, _)| {
                     (
-                        (c as f32 + 0.5) * self.cell_m,
-                        ((n - 1 - r) as f32 + 0.5) * self.cell_m,
+                        self.origin.0 + (c as f32 + 0.5) * self.cell_m,
+                        self.origin.1 + ((n - 1 - r) as f32 + 0.5) * self.cell_m,
                     )
                 })
         })
@@ -194,12 +229,6 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
         err(line, &field, e.message().trim().to_string())
     })?;
 
-    let map_line = line_of(text, raw.map.span().start);
-    let first_row_line = map_line
-        + usize::from(
-            text[raw.map.span().start..].starts_with("'''\n")
-                || text[raw.map.span().start..].starts_with("\"\"\"\n"),
-        );
     let positive = |v: f32, field: &str| {
         if v > 0.0 && v.is_finite() {
             Ok(())
@@ -254,33 +283,34 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
         legend.insert(c, f);
     }
 
-    let lines: Vec<&str> = raw.map.get_ref().lines().collect();
-    let lines: Vec<&str> = lines
-        .into_iter()
-        .skip_while(|l| l.trim().is_empty())
-        .collect();
-    let lines: Vec<&str> = match lines.iter().rposition(|l| !l.trim().is_empty()) {
-        Some(last) => lines[..=last].to_vec(),
-        None => return Err(err(map_line, "map", "the map is empty".into())),
-    };
-    let width = lines.iter().map(|l| l.chars().count()).max().unwrap_or(0);
-    let mut rows = Vec::with_capacity(lines.len());
-    for (r, line) in lines.iter().enumerate() {
-        let mut row: Vec<char> = Vec::with_capacity(width);
-        for (c, ch) in line.chars().enumerate() {
-            let ok = matches!(ch, '#' | '.' | ' ') || legend.contains_key(&ch);
-            if !ok {
-                return Err(err(
-                    first_row_line + r,
-                    "map",
-                    format!("unknown character {ch:?} in column {}", c + 1),
-                ));
-            }
-            row.push(if ch == ' ' { '.' } else { ch });
+    let rows = match &raw.map {
+        Some(map) => map_rows(text, map, &legend, &err)?,
+        None if !raw.mesh.is_empty() => vec![],
+        None => {
+            return Err(err(
+                1,
+                "map",
+                "an environment needs a map, [[mesh]] entries, or both".into(),
+            ))
         }
-        row.resize(width, '#');
-        rows.push(row);
+    };
+    for m in &raw.mesh {
+        if !(m.scale > 0.0 && m.scale.is_finite()) {
+            return Err(err(
+                1,
+                "mesh.scale",
+                format!("must be positive, got {}", m.scale),
+            ));
+        }
+        if !m.offset.iter().chain([&m.yaw_deg]).all(|v| v.is_finite()) {
+            return Err(err(1, "mesh", "offset and yaw_deg must be finite".into()));
+        }
     }
+    let inside = raw.inside.unwrap_or(if raw.mesh.is_empty() {
+        Inside::Map
+    } else {
+        Inside::Rays
+    });
 
     let blocks: Vec<BlockSpec> = raw
         .block
@@ -312,7 +342,12 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
         texture_seed: raw.texture_seed,
         texture_region_cells: raw.texture_region_cells,
         light: raw.light,
+        has_map: !rows.is_empty(),
         rows,
+        origin: (0.0, 0.0),
+        mesh_entries: raw.mesh,
+        meshes: vec![],
+        inside,
         legend,
         blocks,
         starts: vec![],
@@ -321,34 +356,11 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
     for s in &raw.start {
         let line = line_of(text, s.span().start);
         let v = s.get_ref();
-        match spec_no_starts.cell_at(v.x, v.y) {
-            None => {
-                return Err(err(
-                    line,
-                    "start",
-                    format!("({}, {}) lies outside the map", v.x, v.y),
-                ))
-            }
-            Some((c, r)) if spec_no_starts.rows[r][c] != '.' => {
-                return Err(err(
-                    line,
-                    "start",
-                    format!(
-                        "({}, {}) lies in a wall or furniture cell ({:?})",
-                        v.x, v.y, spec_no_starts.rows[r][c]
-                    ),
-                ));
-            }
-            _ => {}
-        }
-        if let Some(z) = v.z {
-            if !(0.0 < z && z < spec_no_starts.height_m) {
-                return Err(err(
-                    line,
-                    "start.z",
-                    format!("{z} is not between floor and ceiling"),
-                ));
-            }
+        // A world of meshes alone has its extent once they are loaded (attach_meshes).
+        if !spec_no_starts.rows.is_empty() {
+            spec_no_starts
+                .check_start(v)
+                .map_err(|(field, message)| err(line, field, message))?;
         }
         starts.push(v.clone());
     }
@@ -356,6 +368,126 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
         starts,
         ..spec_no_starts
     })
+}
+
+/// The map's rows, each padded with walls to the widest.
+fn map_rows(
+    text: &str,
+    map: &Spanned<String>,
+    legend: &BTreeMap<char, Furniture>,
+    err: &dyn Fn(usize, &str, String) -> EnvFileError,
+) -> Result<Vec<Vec<char>>, EnvFileError> {
+    let map_line = line_of(text, map.span().start);
+    let first_row_line = map_line
+        + usize::from(
+            text[map.span().start..].starts_with("'''\n")
+                || text[map.span().start..].starts_with("\"\"\"\n"),
+        );
+    let lines: Vec<&str> = map.get_ref().lines().collect();
+    let lines: Vec<&str> = lines
+        .into_iter()
+        .skip_while(|l| l.trim().is_empty())
+        .collect();
+    let lines: Vec<&str> = match lines.iter().rposition(|l| !l.trim().is_empty()) {
+        Some(last) => lines[..=last].to_vec(),
+        None => return Err(err(map_line, "map", "the map is empty".into())),
+    };
+    let width = lines.iter().map(|l| l.chars().count()).max().unwrap_or(0);
+    let mut rows = Vec::with_capacity(lines.len());
+    for (r, line) in lines.iter().enumerate() {
+        let mut row: Vec<char> = Vec::with_capacity(width);
+        for (c, ch) in line.chars().enumerate() {
+            let ok = matches!(ch, '#' | '.' | ' ') || legend.contains_key(&ch);
+            if !ok {
+                return Err(err(
+                    first_row_line + r,
+                    "map",
+                    format!("unknown character {ch:?} in column {}", c + 1),
+                ));
+            }
+            row.push(if ch == ' ' { '.' } else { ch });
+        }
+        row.resize(width, '#');
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+impl EnvSpec {
+    /// Why a start pose cannot be used: (field, message).
+    fn check_start(&self, v: &StartSpec) -> Result<(), (&'static str, String)> {
+        match self.cell_at(v.x, v.y) {
+            None => return Err(("start", format!("({}, {}) lies outside the map", v.x, v.y))),
+            Some((c, r)) if self.rows[r][c] != '.' => {
+                return Err((
+                    "start",
+                    format!(
+                        "({}, {}) lies in a wall or furniture cell ({:?})",
+                        v.x, v.y, self.rows[r][c]
+                    ),
+                ))
+            }
+            _ => {}
+        }
+        if let Some(z) = v.z {
+            if !(0.0 < z && z < self.height_m) {
+                return Err(("start.z", format!("{z} is not between floor and ceiling")));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl EnvSpec {
+    /// Loads the `[[mesh]]` entries of the file at `env_file` (their paths are relative to its
+    /// folder), gives a world of meshes alone free rows over their extent, and checks the start
+    /// poses that needed that extent. `max_triangles` bounds all of the env's meshes together.
+    pub fn attach_meshes(&mut self, env_file: &Path, max_triangles: usize) -> anyhow::Result<()> {
+        let mut budget = max_triangles;
+        let textures = TextureSet::builtin()?;
+        for e in &self.mesh_entries {
+            if let Some(family) = &e.texture {
+                if !textures.has_family(family) {
+                    anyhow::bail!(
+                        "{}: [[mesh]] {}: no texture family {family:?}; there are: {}",
+                        env_file.display(),
+                        e.file,
+                        textures.families().join(", ")
+                    );
+                }
+                if self.role == Role::Meta
+                    && textures.family_layers(&textures.pool, family).is_empty()
+                {
+                    anyhow::bail!(
+                        "{}: [[mesh]] {}: texture {family:?} is not a pool family, and meta environments use only those",
+                        env_file.display(),
+                        e.file
+                    );
+                }
+            }
+            let m = super::mesh::load(e, env_file, &mut budget)
+                .with_context(|| format!("{}: [[mesh]] {}", env_file.display(), e.file))?;
+            self.meshes.push(m);
+        }
+        if self.rows.is_empty() {
+            let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+            for t in self.meshes.iter().flat_map(|m| m.triangles.iter()) {
+                for v in t {
+                    lo = lo.min(*v);
+                    hi = hi.max(*v);
+                }
+            }
+            let n = |span: f32| ((span / self.cell_m).ceil() as usize).max(1);
+            self.origin = (lo.x, lo.y);
+            self.rows = vec![vec!['.'; n(hi.x - lo.x)]; n(hi.y - lo.y)];
+        }
+        for s in &self.starts {
+            self.check_start(s).map_err(|(field, message)| {
+                anyhow::anyhow!("{}: {field}: {message}", env_file.display())
+            })?;
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

@@ -5,7 +5,9 @@ use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 
+use super::config::LibraryConfig;
 use super::envfile::{parse_env, EnvSpec, Role};
+use super::mesh::DEFAULT_MAX_TRIANGLES;
 
 macro_rules! builtin {
     ($($name:literal),* $(,)?) => {
@@ -35,9 +37,20 @@ pub struct Library {
 }
 
 impl Library {
-    /// The built-in environments, then the `*.toml` files of each folder in order; a file whose
-    /// `name` matches an earlier environment replaces it.
+    /// The library a config names: [`Library::load_within`] its folders and mesh budget.
+    pub fn from_config(cfg: &LibraryConfig) -> Result<Library> {
+        Self::load_within(&cfg.env_dirs, cfg.max_mesh_triangles)
+    }
+
+    /// [`Library::load_within`] the default mesh budget.
     pub fn load(extra_dirs: &[impl AsRef<Path>]) -> Result<Library> {
+        Self::load_within(extra_dirs, DEFAULT_MAX_TRIANGLES)
+    }
+
+    /// The built-in environments, then the `*.toml` files of each folder in order; a file whose
+    /// `name` matches an earlier environment replaces it. The meshes a file names are read
+    /// from its folder, at most `max_triangles` for one environment.
+    pub fn load_within(extra_dirs: &[impl AsRef<Path>], max_triangles: usize) -> Result<Library> {
         let mut envs: Vec<EnvSpec> = Vec::new();
         for (name, text) in BUILTIN {
             envs.push(parse_env(&format!("assets/envs/{name}.toml"), text)?);
@@ -53,7 +66,8 @@ impl Library {
             for path in files {
                 let text = std::fs::read_to_string(&path)
                     .with_context(|| format!("cannot read {}", path.display()))?;
-                let spec = parse_env(&path.display().to_string(), &text)?;
+                let mut spec = parse_env(&path.display().to_string(), &text)?;
+                spec.attach_meshes(&path, max_triangles)?;
                 match envs.iter_mut().find(|e| e.name == spec.name) {
                     Some(slot) => *slot = spec,
                     None => envs.push(spec),

@@ -109,6 +109,30 @@ impl TextureSet {
         Ok(set)
     }
 
+    /// The texture families (their kinds, e.g. "brick"), each once, in layer order.
+    pub fn families(&self) -> Vec<&str> {
+        let mut out: Vec<&str> = vec![];
+        for &l in self.pool.iter().chain(&self.unseen) {
+            let kind = family_of(&self.names[l as usize]);
+            if !out.contains(&kind) {
+                out.push(kind);
+            }
+        }
+        out
+    }
+
+    pub fn has_family(&self, family: &str) -> bool {
+        self.families().contains(&family)
+    }
+
+    /// The layers of one family among `set` (the pool or the unseen layers).
+    pub fn family_layers(&self, set: &[u32], family: &str) -> Vec<u32> {
+        set.iter()
+            .copied()
+            .filter(|&l| family_of(&self.names[l as usize]) == family)
+            .collect()
+    }
+
     /// The texel a world-space texture coordinate falls on: repeat addressing, nearest texel.
     /// The GPU shader computes exactly this, so both renderers agree.
     #[inline]
@@ -116,6 +140,11 @@ impl TextureSet {
         let (x, y) = texel_coords(u / self.tile_m, v / self.tile_m);
         self.layers[layer as usize][y * TEXTURE_SIZE + x]
     }
+}
+
+/// The family of a layer's name (`brick-12` is a brick).
+fn family_of(name: &str) -> &str {
+    name.rsplit_once('-').map_or(name, |(kind, _)| kind)
 }
 
 #[inline]

@@ -1,8 +1,10 @@
-//! A world built from an environment: axis-aligned boxes (walls, furniture, floor, ceiling),
-//! each with a texture layer, and one parry compound collider over all of them.
+//! A world built from an environment: axis-aligned boxes (walls, furniture, floor, ceiling)
+//! and the triangles of its meshes, each with a texture layer; one parry compound collider over
+//! the boxes and one triangle mesh over the triangles (parry cannot nest the second in the first).
 
 use parry3d::math::{Pose, Vec3};
-use parry3d::shape::{Compound, SharedShape};
+use parry3d::query::{Ray, RayCast};
+use parry3d::shape::{Compound, Shape, SharedShape, TriMesh};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
@@ -26,14 +28,27 @@ pub struct Block {
     pub kind: BlockKind,
 }
 
+/// One triangle of a mesh: its vertices, its unit normal by their winding (meshes are drawn
+/// from both sides) and its texture layer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tri {
+    pub v: [Vec3; 3],
+    pub normal: Vec3,
+    pub layer: u32,
+}
+
 pub struct World {
     pub name: String,
     pub blocks: Vec<Block>,
+    pub triangles: Vec<Tri>,
     pub light: Light,
     pub height_m: f32,
-    /// Horizontal extent of the plan: x in [0, size.0], y in [0, size.1].
+    /// Horizontal extent of the plan: x in [origin.0, origin.0 + size.0], and so for y.
     pub size: (f32, f32),
-    collider: Compound,
+    pub origin: (f32, f32),
+    /// None without boxes (parry's compound needs one) or without triangles.
+    collider: Option<Compound>,
+    mesh_collider: Option<TriMesh>,
     /// Share of wall texture regions drawn from the unseen set.
     pub unseen_share: f32,
 }
@@ -49,28 +64,30 @@ impl World {
         let region_of = |c: usize, r: usize| {
             (r / spec.texture_region_cells) * regions.cols + c / spec.texture_region_cells
         };
+        let (ox, oy) = spec.origin;
         let cell_box = |c: usize, r: usize| {
-            let y0 = (spec.rows.len() - 1 - r) as f32 * spec.cell_m;
+            let y0 = oy + (spec.rows.len() - 1 - r) as f32 * spec.cell_m;
             (
-                Vec3::new(c as f32 * spec.cell_m, y0, 0.0),
-                Vec3::new((c + 1) as f32 * spec.cell_m, y0 + spec.cell_m, height),
+                Vec3::new(ox + c as f32 * spec.cell_m, y0, 0.0),
+                Vec3::new(ox + (c + 1) as f32 * spec.cell_m, y0 + spec.cell_m, height),
             )
         };
 
-        let mut blocks = vec![
+        let slabs = [
             Block {
-                min: Vec3::new(0.0, 0.0, -SLAB_M),
-                max: Vec3::new(w, h, 0.0),
+                min: Vec3::new(ox, oy, -SLAB_M),
+                max: Vec3::new(ox + w, oy + h, 0.0),
                 layer: FLOOR_LAYER,
                 kind: BlockKind::Floor,
             },
             Block {
-                min: Vec3::new(0.0, 0.0, height),
-                max: Vec3::new(w, h, height + SLAB_M),
+                min: Vec3::new(ox, oy, height),
+                max: Vec3::new(ox + w, oy + h, height + SLAB_M),
                 layer: CEILING_LAYER,
                 kind: BlockKind::Ceiling,
             },
         ];
+        let mut blocks = if spec.has_map { slabs.to_vec() } else { vec![] };
         blocks.extend(merged_walls(
             spec,
             &|c, r| regions.layers[region_of(c, r)],
@@ -98,6 +115,7 @@ impl World {
                 kind: BlockKind::Furniture,
             });
         }
+        let blocks_empty = blocks.is_empty();
         let shapes = blocks
             .iter()
             .map(|b| {
@@ -108,19 +126,60 @@ impl World {
                 )
             })
             .collect();
+        let triangles = mesh_triangles(spec, textures);
+        let mesh_collider = mesh_collider(&triangles);
         World {
             name: spec.name.clone(),
             blocks,
+            triangles,
             light: spec.light.clone(),
             height_m: height,
             size: (w, h),
-            collider: Compound::new(shapes),
+            origin: spec.origin,
+            collider: (!blocks_empty).then(|| Compound::new(shapes)),
+            mesh_collider,
             unseen_share: regions.unseen_share,
         }
     }
 
-    pub fn collider(&self) -> &Compound {
-        &self.collider
+    /// What a drone can hit: the boxes' compound, then the meshes' triangles if there are any.
+    pub fn colliders(&self) -> impl Iterator<Item = &dyn Shape> {
+        let boxes = self.collider.as_ref().map(|c| c as &dyn Shape);
+        boxes
+            .into_iter()
+            .chain(self.mesh_collider.as_ref().map(|m| m as &dyn Shape))
+    }
+
+    /// Whether level rays from `p` in eight directions, and rays straight up and down, all hit
+    /// something, and no ray a mesh's back face first: `p` is inside the building and not inside
+    /// a solid mesh (see [`super::Inside::Rays`]). Meshes wind their triangles counter-clockwise
+    /// seen from the free side.
+    pub fn encloses(&self, p: Vec3) -> bool {
+        let front_hit = |dir: Vec3| {
+            let ray = Ray::new(p, dir);
+            let boxes = self
+                .collider
+                .as_ref()
+                .and_then(|c| c.cast_local_ray(&ray, f32::MAX, true));
+            let mesh = self
+                .mesh_collider
+                .as_ref()
+                .and_then(|m| m.cast_local_ray_and_get_normal(&ray, f32::MAX, false));
+            match (boxes, mesh) {
+                (Some(b), Some(m)) if b <= m.time_of_impact => true,
+                (_, Some(m)) => {
+                    let tri = &self.triangles[m.subshape as usize];
+                    // parry turns the normal to face the ray's origin.
+                    m.normal.dot(tri.normal) > 0.0
+                }
+                (b, None) => b.is_some(),
+            }
+        };
+        let level = (0..8).all(|k| {
+            let (s, c) = (k as f32 * std::f32::consts::FRAC_PI_4).sin_cos();
+            front_hit(Vec3::new(c, s, 0.0))
+        });
+        level && front_hit(Vec3::Z) && front_hit(Vec3::NEG_Z)
     }
 
     pub fn wall_count(&self) -> usize {
@@ -128,6 +187,60 @@ impl World {
             .iter()
             .filter(|b| b.kind == BlockKind::Wall)
             .count()
+    }
+}
+
+/// The meshes' triangles with a texture layer per part: named by the entry's `texture` family or
+/// drawn from the pool, and in a test environment from the unseen set at its `unseen_fraction`.
+/// A stream of their own, so the boxes' layers are those of the same world without meshes.
+fn mesh_triangles(spec: &EnvSpec, textures: &TextureSet) -> Vec<Tri> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(spec.texture_seed ^ MESH_STREAM);
+    let mut out = Vec::with_capacity(spec.meshes.iter().map(|m| m.triangles.len()).sum());
+    for m in &spec.meshes {
+        let layers: Vec<u32> = (0..m.part_names.len())
+            .map(|_| {
+                let unseen = rng.random::<f32>() < spec.unseen_fraction;
+                let (mut first, mut second) = (textures.pool.clone(), textures.unseen.clone());
+                if let Some(f) = &m.entry.texture {
+                    // A named family in the set drawn, else in the other (it may be in one only).
+                    first = textures.family_layers(&first, f);
+                    second = textures.family_layers(&second, f);
+                }
+                if unseen || first.is_empty() {
+                    std::mem::swap(&mut first, &mut second);
+                }
+                if first.is_empty() {
+                    first = second;
+                }
+                first[rng.random_range(0..first.len())]
+            })
+            .collect();
+        for (t, &part) in m.triangles.iter().zip(m.part_of.iter()) {
+            out.push(Tri {
+                v: *t,
+                normal: (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero(),
+                layer: layers[part as usize],
+            });
+        }
+    }
+    out
+}
+
+const MESH_STREAM: u64 = 0x3E54_0000_0000_0001;
+
+fn mesh_collider(triangles: &[Tri]) -> Option<TriMesh> {
+    if triangles.is_empty() {
+        return None;
+    }
+    let vertices: Vec<Vec3> = triangles.iter().flat_map(|t| t.v).collect();
+    let indices = (0..triangles.len() as u32)
+        .map(|i| [3 * i, 3 * i + 1, 3 * i + 2])
+        .collect();
+    // Degenerate triangles were dropped at load, so this cannot fail; a world without a
+    // collider for its meshes would let the drone through walls, so say it loudly if it does.
+    match TriMesh::new(vertices, indices) {
+        Ok(m) => Some(m),
+        Err(e) => panic!("the meshes' collider: {e}"),
     }
 }
 

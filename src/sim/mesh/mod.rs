@@ -1,0 +1,217 @@
+//! Triangle meshes an environment file names (`[[mesh]]`): read from glTF 2.0 or OBJ, placed
+//! by the entry's transform, checked (finite vertices, no degenerate triangles, a size budget)
+//! and kept as a flat list of triangles with a part index (material) each.
+
+mod error;
+mod gltf;
+mod obj;
+pub mod shapes;
+mod uri;
+pub mod write;
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::Deserialize;
+
+pub use error::MeshError;
+
+use super::Vec3;
+
+/// The default of `library.max_mesh_triangles`: about 0.4 GB of triangles, normals and BVH.
+pub const DEFAULT_MAX_TRIANGLES: usize = 4_000_000;
+
+/// Which axis of the file points up; navrl's is +z.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Up {
+    /// glTF's convention and most modelling tools' OBJ.
+    #[default]
+    Y,
+    Z,
+}
+
+/// One `[[mesh]]` entry of an environment file.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MeshEntry {
+    /// `.gltf`, `.glb` or `.obj`, relative to the env file's folder.
+    pub file: String,
+    #[serde(default = "one")]
+    pub scale: f32,
+    #[serde(default)]
+    pub up: Up,
+    /// Added after scaling and turning, in metres of the world.
+    #[serde(default)]
+    pub offset: [f32; 3],
+    /// Turn about the vertical axis, counter-clockwise seen from above.
+    #[serde(default)]
+    pub yaw_deg: f32,
+    /// A texture family of the pool (its kind, e.g. "brick") for every part; absent: each part
+    /// draws a pool texture from the env's `texture_seed`.
+    #[serde(default)]
+    pub texture: Option<String>,
+}
+
+fn one() -> f32 {
+    1.0
+}
+
+/// Geometry as a loader reads it, in the file's own axes.
+pub struct Part {
+    pub name: String,
+    pub positions: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+    /// The material's colour (OBJ `Kd`, glTF `baseColorFactor`), if it has one.
+    pub colour: Option<[f32; 3]>,
+}
+
+/// A mesh placed in the world: triangles and which part each belongs to.
+#[derive(Debug, Clone)]
+pub struct LoadedMesh {
+    pub entry: MeshEntry,
+    pub file: PathBuf,
+    pub triangles: Arc<[[Vec3; 3]]>,
+    pub part_of: Arc<[u32]>,
+    pub part_names: Vec<String>,
+    /// Degenerate and zero-area triangles left out.
+    pub dropped: usize,
+}
+
+/// Reads and places the mesh of `entry`, named by `env_file`, whose folder every file the mesh
+/// reads must lie in; `budget` is what is left of `library.max_mesh_triangles`.
+pub fn load(
+    entry: &MeshEntry,
+    env_file: &Path,
+    budget: &mut usize,
+) -> Result<LoadedMesh, MeshError> {
+    let root = env_file.parent().unwrap_or(Path::new("."));
+    let file = uri::resolve(root, root, &entry.file, env_file)?;
+    let kind = Format::of(&file)?;
+    let parts = parse(kind, root, &file, &read(&file)?)?;
+    let total: usize = parts.iter().map(|p| p.triangles.len()).sum();
+    if total > *budget {
+        return Err(MeshError::TooLarge {
+            file,
+            triangles: total,
+            limit: *budget,
+        });
+    }
+    let place = placement(entry);
+    let mut triangles = Vec::with_capacity(total);
+    let mut part_of = Vec::with_capacity(total);
+    let mut dropped = 0;
+    let mut seen = 0;
+    for (k, part) in parts.iter().enumerate() {
+        let mut placed = Vec::with_capacity(part.positions.len());
+        for (i, p) in part.positions.iter().enumerate() {
+            if !p.iter().all(|v| v.is_finite()) {
+                return Err(MeshError::NonFinite {
+                    file,
+                    index: seen + i,
+                    value: *p,
+                });
+            }
+            placed.push(place(*p));
+        }
+        seen += part.positions.len();
+        for t in &part.triangles {
+            let v = t.map(|i| placed.get(i as usize).copied());
+            let [Some(a), Some(b), Some(c)] = v else {
+                return Err(MeshError::Parse {
+                    file,
+                    message: format!(
+                        "part {:?} has a vertex index past its {} vertices",
+                        part.name,
+                        placed.len()
+                    ),
+                });
+            };
+            if degenerate(a, b, c) {
+                dropped += 1;
+                continue;
+            }
+            triangles.push([a, b, c]);
+            part_of.push(k as u32);
+        }
+    }
+    if triangles.is_empty() {
+        return Err(MeshError::Empty { file, dropped });
+    }
+    if dropped > 0 {
+        tracing::info!(file = %file.display(), dropped, "degenerate triangles dropped");
+    }
+    *budget -= total;
+    Ok(LoadedMesh {
+        entry: entry.clone(),
+        file,
+        triangles: triangles.into(),
+        part_of: part_of.into(),
+        part_names: parts.into_iter().map(|p| p.name).collect(),
+        dropped,
+    })
+}
+
+/// The mesh formats navrl reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Gltf,
+    Obj,
+}
+
+impl Format {
+    /// By the file's extension.
+    pub fn of(file: &Path) -> Result<Format, MeshError> {
+        let ext = file
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("gltf" | "glb") => Ok(Format::Gltf),
+            Some("obj") => Ok(Format::Obj),
+            _ => Err(MeshError::Unsupported {
+                file: file.to_path_buf(),
+                feature: "this file type (navrl reads .gltf, .glb and .obj)".into(),
+            }),
+        }
+    }
+}
+
+/// The parts of a mesh file's bytes, in the file's own axes; files it names must lie in `root`.
+pub fn parse(kind: Format, root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshError> {
+    match kind {
+        Format::Gltf => gltf::parse(root, file, bytes),
+        Format::Obj => obj::parse(root, file, bytes),
+    }
+}
+
+/// Zero area, within a millionth of the squared edge length (collinear or repeated vertices).
+fn degenerate(a: Vec3, b: Vec3, c: Vec3) -> bool {
+    let n = (b - a).cross(c - a);
+    let scale = (b - a).length_squared().max((c - a).length_squared());
+    // NaN compares false, so a NaN area counts as degenerate too.
+    let area_ok = n.length_squared() > 1e-12 * scale * scale;
+    !area_ok || scale == 0.0
+}
+
+/// The entry's transform: the file's up axis to +z, then scale, yaw and offset.
+fn placement(e: &MeshEntry) -> impl Fn([f32; 3]) -> Vec3 {
+    let (s, c) = e.yaw_deg.to_radians().sin_cos();
+    let (up, scale, offset) = (e.up, e.scale, Vec3::from(e.offset));
+    move |p| {
+        let p = match up {
+            // A right-handed turn of 90 degrees about x: +y becomes +z, +z becomes -y.
+            Up::Y => Vec3::new(p[0], -p[2], p[1]),
+            Up::Z => Vec3::from(p),
+        } * scale;
+        Vec3::new(c * p.x - s * p.y, s * p.x + c * p.y, p.z) + offset
+    }
+}
+
+/// A whole file, with its name in the error.
+fn read(file: &Path) -> Result<Vec<u8>, MeshError> {
+    std::fs::read(file).map_err(|source| MeshError::Io {
+        file: file.to_path_buf(),
+        source,
+    })
+}

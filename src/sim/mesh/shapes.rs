@@ -1,0 +1,128 @@
+//! Triangle soups of simple solids, wound counter-clockwise seen from the free side: the
+//! geometry of the generated mesh worlds and of the tests' fixtures.
+
+use crate::sim::Vec3;
+
+pub type Soup = Vec<[Vec3; 3]>;
+
+/// A quad `a b c d` (counter-clockwise seen from the side its normal points to) as two triangles.
+pub fn quad(out: &mut Soup, a: Vec3, b: Vec3, c: Vec3, d: Vec3) {
+    out.push([a, b, c]);
+    out.push([a, c, d]);
+}
+
+/// A box's faces; `inward`: seen from inside (a room), else from outside (a solid).
+pub fn cuboid(out: &mut Soup, min: Vec3, max: Vec3, inward: bool) {
+    let p = |x: bool, y: bool, z: bool| {
+        Vec3::new(
+            if x { max.x } else { min.x },
+            if y { max.y } else { min.y },
+            if z { max.z } else { min.z },
+        )
+    };
+    let faces = [
+        [
+            p(true, false, false),
+            p(true, true, false),
+            p(true, true, true),
+            p(true, false, true),
+        ],
+        [
+            p(false, true, false),
+            p(false, false, false),
+            p(false, false, true),
+            p(false, true, true),
+        ],
+        [
+            p(true, true, false),
+            p(false, true, false),
+            p(false, true, true),
+            p(true, true, true),
+        ],
+        [
+            p(false, false, false),
+            p(true, false, false),
+            p(true, false, true),
+            p(false, false, true),
+        ],
+        [
+            p(false, false, true),
+            p(true, false, true),
+            p(true, true, true),
+            p(false, true, true),
+        ],
+        [
+            p(false, true, false),
+            p(true, true, false),
+            p(true, false, false),
+            p(false, false, false),
+        ],
+    ];
+    for [a, b, c, d] in faces {
+        if inward {
+            quad(out, d, c, b, a);
+        } else {
+            quad(out, a, b, c, d);
+        }
+    }
+}
+
+/// A vertical cylinder of `segments` sides from `z0` to `z1`; `inward`: its inside is free
+/// (a round room, open at both ends), else a solid pillar with caps.
+pub fn cylinder(
+    out: &mut Soup,
+    centre: (f32, f32),
+    r: f32,
+    z0: f32,
+    z1: f32,
+    segments: usize,
+    inward: bool,
+) {
+    let at = |k: usize, z: f32| {
+        let a = k as f32 / segments as f32 * std::f32::consts::TAU;
+        Vec3::new(centre.0 + r * a.cos(), centre.1 + r * a.sin(), z)
+    };
+    for k in 0..segments {
+        let (a0, a1, b1, b0) = (at(k, z0), at(k + 1, z0), at(k + 1, z1), at(k, z1));
+        if inward {
+            quad(out, a1, a0, b0, b1);
+        } else {
+            quad(out, a0, a1, b1, b0);
+            let (c0, c1) = (
+                Vec3::new(centre.0, centre.1, z0),
+                Vec3::new(centre.0, centre.1, z1),
+            );
+            out.push([c1, b0, b1]);
+            out.push([c0, a1, a0]);
+        }
+    }
+}
+
+/// The arc of a vertical wall of radius `r` from angle `a0` to `a1` (radians), seen from the
+/// centre's side if `inward`: curved corridors and atria.
+#[allow(clippy::too_many_arguments)]
+pub fn arc_wall(
+    out: &mut Soup,
+    centre: (f32, f32),
+    r: f32,
+    a0: f32,
+    a1: f32,
+    z0: f32,
+    z1: f32,
+    segments: usize,
+    inward: bool,
+) {
+    let at = |k: usize, z: f32| {
+        let a = a0 + (a1 - a0) * k as f32 / segments as f32;
+        Vec3::new(centre.0 + r * a.cos(), centre.1 + r * a.sin(), z)
+    };
+    for k in 0..segments {
+        let (p0, p1, q1, q0) = (at(k, z0), at(k + 1, z0), at(k + 1, z1), at(k, z1));
+        let ccw = (a1 > a0) != inward;
+        if ccw {
+            quad(out, p0, p1, q1, q0);
+        } else {
+            quad(out, p1, p0, q0, q1);
+        }
+    }
+}

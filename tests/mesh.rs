@@ -1,0 +1,602 @@
+//! Mesh worlds: glTF and OBJ fixtures written by the tests themselves (a box room with a round
+//! pillar and a slanted wall; a round room with a pillar), loaded, flown into, drawn by the BVH
+//! caster against the oracle and wgpu, a box world flown and drawn again as a mesh, and every
+//! kind of bad mesh input refused with the file and the cause.
+
+use std::path::Path;
+use std::sync::Arc;
+
+mod common;
+
+use common::mismatch;
+use navrl::config::Config;
+use navrl::env::SimEnvBuilder;
+use navrl::render::{
+    Camera, ColumnRenderer, CpuRenderer, Frame, GpuRenderer, MeshCaster, RayCaster, Renderer,
+};
+use navrl::sim::mesh::shapes::{cuboid, cylinder, quad, Soup};
+use navrl::sim::mesh::write::{gltf, obj, NamedPart};
+use navrl::sim::{Collision, Drone, DronePose, Library, TextureSet, Vec3, World};
+
+const LIGHT: &str =
+    "light = { ambient = 0.4, sun = [0.3, 0.2, 1.0], intensity = 0.6, tint = [1.0, 1.0, 1.0] }";
+const PILLAR_R: f32 = 0.5;
+const SEGMENTS: usize = 48;
+/// The slanted wall leans from x = 7 at the floor to x = 6 at the 3 m ceiling.
+const SLANT: (f32, f32) = (7.0, 6.0);
+
+fn env_file(name: &str, meshes: &str, starts: &str) -> String {
+    format!(
+        "name = \"{name}\"\nrole = \"test\"\ncell_m = 0.5\nheight_m = 3.0\ntexture_seed = 5\n{LIGHT}\n{meshes}\n{starts}"
+    )
+}
+
+/// An 8 x 6 x 3 m room (OBJ, +z up) with a round pillar at (3, 3) and a wall leaning in at x 6-7.
+fn pillar_room(dir: &Path) {
+    let mut walls = Soup::new();
+    cuboid(&mut walls, Vec3::ZERO, Vec3::new(8.0, 6.0, 3.0), true);
+    let mut pillar = Soup::new();
+    cylinder(&mut pillar, (3.0, 3.0), PILLAR_R, 0.0, 3.0, SEGMENTS, false);
+    let mut slant = Soup::new();
+    let (x0, x1) = SLANT;
+    // Seen from the room (-x side), counter-clockwise.
+    quad(
+        &mut slant,
+        Vec3::new(x0, 6.0, 0.0),
+        Vec3::new(x0, 0.0, 0.0),
+        Vec3::new(x1, 0.0, 3.0),
+        Vec3::new(x1, 6.0, 3.0),
+    );
+    let parts = [
+        NamedPart {
+            name: "walls",
+            triangles: &walls,
+            colour: [0.8; 3],
+            texture: None,
+        },
+        NamedPart {
+            name: "pillar",
+            triangles: &pillar,
+            colour: [0.5; 3],
+            texture: None,
+        },
+        NamedPart {
+            name: "slant",
+            triangles: &slant,
+            colour: [0.3; 3],
+            texture: None,
+        },
+    ];
+    std::fs::write(dir.join("pillar_room.obj"), obj(&parts)).unwrap();
+    let mesh = "[[mesh]]\nfile = \"pillar_room.obj\"\nup = \"z\"";
+    let start = "[[start]]\nx = 1.5\ny = 1.5\nyaw_deg = 0.0";
+    std::fs::write(
+        dir.join("pillar_room.toml"),
+        env_file("pillar_room", mesh, start),
+    )
+    .unwrap();
+}
+
+/// A round room of radius 4 about the origin (binary glTF, +y up) with a pillar at (1.5, 0).
+fn round_room(dir: &Path) {
+    let mut wall = Soup::new();
+    cylinder(&mut wall, (0.0, 0.0), 4.0, 0.0, 3.0, 64, true);
+    // Floor and ceiling, facing into the room.
+    let c = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
+    quad(
+        &mut wall,
+        c(-4.0, -4.0, 0.0),
+        c(4.0, -4.0, 0.0),
+        c(4.0, 4.0, 0.0),
+        c(-4.0, 4.0, 0.0),
+    );
+    quad(
+        &mut wall,
+        c(-4.0, 4.0, 3.0),
+        c(4.0, 4.0, 3.0),
+        c(4.0, -4.0, 3.0),
+        c(-4.0, -4.0, 3.0),
+    );
+    let mut pillar = Soup::new();
+    cylinder(&mut pillar, (1.5, 0.0), 0.4, 0.0, 3.0, 32, false);
+    let parts = [
+        NamedPart {
+            name: "wall",
+            triangles: &wall,
+            colour: [0.8; 3],
+            texture: None,
+        },
+        NamedPart {
+            name: "pillar",
+            triangles: &pillar,
+            colour: [0.5; 3],
+            texture: None,
+        },
+    ];
+    std::fs::write(dir.join("round_room.glb"), gltf(&parts, true)).unwrap();
+    std::fs::write(dir.join("round_room.gltf"), gltf(&parts, false)).unwrap();
+    let start = "[[start]]\nx = -2.0\ny = 0.0\nyaw_deg = 0.0";
+    for (name, file) in [
+        ("round_room", "round_room.glb"),
+        ("round_text", "round_room.gltf"),
+    ] {
+        let mesh = format!("[[mesh]]\nfile = \"{file}\"\nup = \"y\"\ntexture = \"brick\"");
+        std::fs::write(
+            dir.join(format!("{name}.toml")),
+            env_file(name, &mesh, start),
+        )
+        .unwrap();
+    }
+}
+
+fn fixtures() -> (tempfile::TempDir, Library) {
+    let dir = tempfile::tempdir().unwrap();
+    pillar_room(dir.path());
+    round_room(dir.path());
+    let lib = Library::load(&[dir.path()]).unwrap();
+    (dir, lib)
+}
+
+fn tiny(dir: &Path) -> Config {
+    let mut cfg = Config::load("tiny", &[]).unwrap();
+    cfg.library.env_dirs = vec![dir.to_path_buf()];
+    cfg
+}
+
+fn camera(width: u32, height: u32) -> Camera {
+    let mut cfg = Config::load("tiny", &[]).unwrap();
+    cfg.camera.width = width;
+    cfg.camera.height = height;
+    Camera::from_config(&cfg.camera)
+}
+
+fn drone() -> Drone {
+    Drone {
+        radius: 0.15,
+        stuck_m: 0.02,
+    }
+}
+
+#[test]
+fn obj_and_gltf_worlds_load_with_their_triangles_and_extent() {
+    let (_dir, lib) = fixtures();
+    let tex = TextureSet::builtin().unwrap();
+    let room = World::build(lib.get("pillar_room").unwrap(), &tex);
+    assert_eq!(room.triangles.len(), 12 + 4 * SEGMENTS + 2);
+    assert_eq!((room.origin, room.size), ((0.0, 0.0), (8.0, 6.0)));
+    let round = World::build(lib.get("round_room").unwrap(), &tex);
+    let text = World::build(lib.get("round_text").unwrap(), &tex);
+    assert_eq!(round.triangles.len(), 2 * 64 + 4 + 4 * 32);
+    // The binary and the text glTF hold the same scene.
+    assert_eq!(round.triangles, text.triangles);
+    // +y up: the walls stand from z = 0 to 3, and the room is centred on the origin.
+    let zs = round.triangles.iter().flat_map(|t| t.v.map(|v| v.z));
+    assert!(zs.clone().all(|z| (0.0..=3.0).contains(&z)));
+    assert!((round.origin.0 + 4.0).abs() < 1e-3 && (round.size.0 - 8.0).abs() < 1e-2);
+    // Every triangle of the texture = "brick" entry is brick.
+    assert!(round
+        .triangles
+        .iter()
+        .all(|t| tex.names[t.layer as usize].starts_with("brick-")));
+}
+
+#[test]
+fn start_poses_are_drawn_inside_and_clear_of_every_triangle() {
+    let (dir, lib) = fixtures();
+    let cfg = tiny(dir.path());
+    let mut env = SimEnvBuilder::new(&cfg, &lib, &["round_room"])
+        .unwrap()
+        .build()
+        .unwrap();
+    let poses = env.sample_free_poses(40, 11, &[]).unwrap();
+    let again = env.sample_free_poses(40, 11, &[]).unwrap();
+    assert_eq!(poses, again, "a seed fixes the poses");
+    for p in &poses {
+        let (x, y) = (p.pos.x, p.pos.y);
+        // Inside the round wall (not in the corners of its bounding square), clear of the pillar.
+        assert!(
+            (x * x + y * y).sqrt() < 4.0 - 0.15,
+            "{p:?} outside the room"
+        );
+        let d = ((x - 1.5).powi(2) + y * y).sqrt();
+        assert!(d > 0.4 + 0.15, "{p:?} in the pillar");
+        assert!(env.world().encloses(p.pos));
+    }
+    // Cells inside the solid pillar are enclosed by its walls but hit their back faces.
+    assert!(!env.world().encloses(Vec3::new(1.5, 0.0, 1.2)));
+    assert!(
+        !env.world().encloses(Vec3::new(-3.9, -3.9, 1.2)),
+        "a corner outside the wall"
+    );
+}
+
+#[test]
+fn the_drone_stops_where_the_pillar_and_the_slanted_wall_are() {
+    let (_dir, lib) = fixtures();
+    let tex = TextureSet::builtin().unwrap();
+    let world = World::build(lib.get("pillar_room").unwrap(), &tex);
+    let d = drone();
+    // Towards the pillar's axis along +x: contact where the sphere meets the polygon's face.
+    let from = DronePose {
+        pos: Vec3::new(1.0, 3.0, 1.2),
+        yaw: 0.0,
+    };
+    let out = d.step(&world, from, 0.0, Vec3::new(3.0, 0.0, 0.0));
+    assert_eq!(out.collision, Some(Collision::Contact));
+    // A vertex of the polygon lies on the ray, at the full radius; the skin keeps 5 mm.
+    let gap = 3.0 - out.pose.pos.x - PILLAR_R - d.radius;
+    assert!((0.0..0.01).contains(&gap), "gap {gap}");
+    // Towards the slanted wall at 1.2 m: it stands at x = 7 - 1.2 / 3 there.
+    let from = DronePose {
+        pos: Vec3::new(5.0, 1.0, 1.2),
+        yaw: 0.0,
+    };
+    let out = d.step(&world, from, 0.0, Vec3::new(2.5, 0.0, 0.0));
+    assert_eq!(out.collision, Some(Collision::Contact));
+    // Distance from the plane through (7, y, 0) with normal (-3, 0, -1)/sqrt(10).
+    let p = out.pose.pos;
+    let (x0, x1) = SLANT;
+    let n = Vec3::new(-3.0, 0.0, -(x0 - x1)).normalize();
+    let dist = (p - Vec3::new(x0, 0.0, 0.0)).dot(n);
+    assert!((dist - d.radius).abs() < 0.01, "{dist}");
+    // Not through the floor either: a straight drop ends on it.
+    let out = d.step(&world, from, 0.0, Vec3::new(0.0, 0.0, -3.0));
+    assert_eq!(out.collision, Some(Collision::Contact));
+    assert!((out.pose.pos.z - d.radius).abs() < 0.01);
+}
+
+fn views(world: &World, around: (f32, f32)) -> Vec<DronePose> {
+    let mut poses = vec![];
+    for k in 0..8 {
+        for (dx, dy) in [(0.0, 0.0), (0.7, -0.6), (-0.5, 0.8)] {
+            poses.push(DronePose {
+                pos: Vec3::new(around.0 + dx, around.1 + dy, 1.2),
+                yaw: k as f32 * 0.8 + 0.1,
+            });
+        }
+    }
+    assert!(poses.iter().all(|p| !drone().overlaps(world, p.pos)));
+    poses
+}
+
+fn depth_agreement(a: &Frame, b: &Frame) -> f32 {
+    let close = a
+        .depth
+        .iter()
+        .zip(&b.depth)
+        .filter(|(x, y)| (*x - *y).abs() <= 0.01 * y.max(0.1))
+        .count();
+    close as f32 / a.depth.len() as f32
+}
+
+fn draw(r: &mut dyn Renderer, world: &Arc<World>, poses: &[DronePose]) -> Vec<Frame> {
+    let id = r.add_scene(world.clone()).unwrap();
+    let mut out = vec![];
+    r.render(id, poses, &mut out).unwrap();
+    out
+}
+
+#[test]
+fn the_bvh_caster_draws_the_oracles_pictures() {
+    let (_dir, lib) = fixtures();
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let cam = camera(64, 48);
+    for (name, around) in [("pillar_room", (1.6, 1.6)), ("round_room", (-1.5, 0.5))] {
+        let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
+        let poses = views(&world, around);
+        let a = draw(&mut MeshCaster::new(cam, tex.clone()), &world, &poses);
+        let b = draw(&mut RayCaster::new(cam, tex.clone()), &world, &poses);
+        let c = draw(&mut CpuRenderer::new(cam, tex.clone()), &world, &poses);
+        for ((a, b), c) in a.iter().zip(&b).zip(&c) {
+            // The same triangle test with the same floats; only ties between the boxes'
+            // triangles and the slab test (floor and ceiling edges) may differ.
+            assert!(
+                depth_agreement(a, b) > 0.995,
+                "{name}: {}",
+                depth_agreement(a, b)
+            );
+            assert!(mismatch(&a.rgb, &b.rgb, 2) < 0.01, "{name}");
+            assert_eq!(a, c, "cpu picks the mesh caster for a mesh world");
+        }
+    }
+}
+
+#[test]
+fn wgpu_draws_the_mesh_casters_pictures() {
+    if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
+        eprintln!("NAVRL_SKIP_GPU set: skipping");
+        return;
+    }
+    let (_dir, lib) = fixtures();
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let cam = camera(96, 72);
+    let mut gpu = GpuRenderer::new(cam, tex.clone())
+        .expect("no wgpu adapter: install mesa-vulkan-drivers, or set NAVRL_SKIP_GPU=1");
+    for (name, around) in [("pillar_room", (1.6, 1.6)), ("round_room", (-1.5, 0.5))] {
+        let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
+        let poses = views(&world, around);
+        let g = draw(&mut gpu, &world, &poses);
+        let c = draw(&mut MeshCaster::new(cam, tex.clone()), &world, &poses);
+        for (g, c) in g.iter().zip(&c) {
+            // Rasterised against ray cast: triangle edges and texel borders may differ.
+            let m = mismatch(&g.rgb, &c.rgb, 2);
+            assert!(m < 0.04, "{name}: {:.1}% of pixels differ", m * 100.0);
+            let share = depth_agreement(g, c);
+            assert!(
+                share > 0.97,
+                "{name}: {:.1}% of depths within 1%",
+                share * 100.0
+            );
+        }
+    }
+}
+
+/// The built-in box world `name` exported by `export-mesh` and named by a mesh world's file.
+fn as_mesh_world(dir: &Path, lib: &Library, name: &str) -> String {
+    let file = format!("{name}.glb");
+    let cfg = Config::load("tiny", &[]).unwrap();
+    let e = navrl::pipeline::sim_tools::export_mesh(&cfg, name, &dir.join(&file)).unwrap();
+    assert!(e.triangles > 12 && e.textures >= 3, "{name}");
+    let spec = lib.get(name).unwrap();
+    let starts: String = spec
+        .starts
+        .iter()
+        .map(|s| {
+            format!(
+                "[[start]]\nx = {:?}\ny = {:?}\nyaw_deg = {:?}\n",
+                s.x, s.y, s.yaw_deg
+            )
+        })
+        .collect();
+    let mesh = format!("[[mesh]]\nfile = \"{file}\"\nup = \"y\"");
+    let text = env_file(&format!("{name}_mesh"), &mesh, &starts)
+        .replace("height_m = 3.0", &format!("height_m = {:?}", spec.height_m));
+    std::fs::write(dir.join(format!("{name}_mesh.toml")), text).unwrap();
+    format!("{name}_mesh")
+}
+
+/// `export-mesh` over every built-in world, loaded back as a mesh world: the same depth images
+/// (but at edges) and the same crashes for a fixed action sequence.
+#[test]
+fn every_box_world_exported_and_loaded_as_a_mesh_is_seen_and_flown_as_the_boxes() {
+    let dir = tempfile::tempdir().unwrap();
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let builtin = Library::load(&[] as &[&str]).unwrap();
+    let names: Vec<String> = builtin.envs.iter().map(|e| e.name.clone()).collect();
+    let meshes: Vec<String> = names
+        .iter()
+        .map(|n| as_mesh_world(dir.path(), &builtin, n))
+        .collect();
+    let lib = Library::load(&[dir.path()]).unwrap();
+    for (name, mesh_name) in names.iter().zip(&meshes) {
+        let name = name.as_str();
+        let boxes = Arc::new(World::build(lib.get(name).unwrap(), &tex));
+        let mesh = Arc::new(World::build(lib.get(mesh_name).unwrap(), &tex));
+        assert_eq!((mesh.origin, mesh.size), ((0.0, 0.0), boxes.size));
+        let spec = lib.get(name).unwrap();
+        let poses: Vec<DronePose> = spec
+            .starts
+            .iter()
+            .flat_map(|s| {
+                (0..4).map(move |k| DronePose {
+                    pos: Vec3::new(s.x, s.y, 1.2),
+                    yaw: s.yaw_deg.to_radians() + k as f32 * 1.3,
+                })
+            })
+            .collect();
+        let cam = camera(64, 48);
+        let a = draw(&mut ColumnRenderer::new(cam, tex.clone()), &boxes, &poses);
+        let b = draw(&mut CpuRenderer::new(cam, tex.clone()), &mesh, &poses);
+        for (a, b) in a.iter().zip(&b) {
+            let share = depth_agreement(a, b);
+            assert!(
+                share > 0.99,
+                "{name}: {:.2}% of depths agree",
+                share * 100.0
+            );
+        }
+        // A fixed action sequence: the same crashes at the same places.
+        let d = drone();
+        for start in &poses {
+            let (mut p, mut q) = (*start, *start);
+            for k in 0..40 {
+                let yaw = start.yaw + (k % 7) as f32 * 0.4;
+                let delta = Vec3::new(yaw.cos(), yaw.sin(), 0.0) * 0.6;
+                let (oa, ob) = (d.step(&boxes, p, yaw, delta), d.step(&mesh, q, yaw, delta));
+                assert_eq!(oa.collision, ob.collision, "{name} step {k} from {start:?}");
+                assert!(
+                    (oa.pose.pos - ob.pose.pos).length() < 2e-3,
+                    "{name} step {k}"
+                );
+                if oa.collision.is_some() {
+                    break;
+                }
+                (p, q) = (oa.pose, ob.pose);
+            }
+        }
+    }
+}
+
+/// Writes `files` and an env file naming `mesh_file` into a fresh folder and loads it.
+fn load_error(files: &[(&str, &[u8])], mesh_file: &str, max_triangles: usize) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("envs");
+    std::fs::create_dir(&sub).unwrap();
+    std::fs::write(dir.path().join("secret.bin"), [0u8; 64]).unwrap();
+    for (name, bytes) in files {
+        std::fs::write(sub.join(name), bytes).unwrap();
+    }
+    let mesh = format!("[[mesh]]\nfile = \"{mesh_file}\"");
+    let start = "[[start]]\nx = 0.5\ny = 0.5\nyaw_deg = 0.0";
+    std::fs::write(sub.join("bad.toml"), env_file("bad", &mesh, start)).unwrap();
+    match Library::load_within(&[&sub], max_triangles) {
+        Ok(_) => panic!("{mesh_file} loaded"),
+        Err(e) => format!("{e:#}"),
+    }
+}
+
+fn room_gltf() -> serde_json::Value {
+    let mut tris = Soup::new();
+    cuboid(&mut tris, Vec3::ZERO, Vec3::new(4.0, 4.0, 3.0), true);
+    let part = NamedPart {
+        name: "room",
+        triangles: &tris,
+        colour: [0.5; 3],
+        texture: None,
+    };
+    serde_json::from_slice(&gltf(&[part], false)).unwrap()
+}
+
+fn edited(edit: impl Fn(&mut serde_json::Value)) -> Vec<u8> {
+    let mut v = room_gltf();
+    edit(&mut v);
+    serde_json::to_vec(&v).unwrap()
+}
+
+#[test]
+fn bad_mesh_input_is_refused_with_the_file_and_the_cause() {
+    let cases: Vec<(&str, Vec<u8>, &str)> = vec![
+        ("missing.obj", vec![], "missing.obj: cannot read"),
+        (
+            "draco.gltf",
+            edited(|v| v["extensionsRequired"] = serde_json::json!(["KHR_draco_mesh_compression"])),
+            "Draco mesh compression",
+        ),
+        (
+            "meshopt.gltf",
+            edited(|v| v["extensionsRequired"] = serde_json::json!(["EXT_meshopt_compression"])),
+            "meshopt compression",
+        ),
+        (
+            "sparse.gltf",
+            edited(|v| {
+                v["accessors"][0]["sparse"] = serde_json::json!({"count": 1,
+                    "indices": {"bufferView": 0, "componentType": 5125},
+                    "values": {"bufferView": 0}})
+            }),
+            "sparse accessors",
+        ),
+        (
+            "skin.gltf",
+            edited(|v| {
+                v["skins"] = serde_json::json!([{"joints": [0]}]);
+            }),
+            "skins",
+        ),
+        (
+            "morph.gltf",
+            edited(|v| {
+                v["meshes"][0]["primitives"][0]["targets"] = serde_json::json!([{"POSITION": 0}])
+            }),
+            "morph targets",
+        ),
+        (
+            "outside.gltf",
+            edited(|v| v["buffers"][0]["uri"] = serde_json::json!("../secret.bin")),
+            "leaves the folder",
+        ),
+        (
+            "network.gltf",
+            edited(|v| v["buffers"][0]["uri"] = serde_json::json!("https://example.com/a.bin")),
+            "points to the network",
+        ),
+        (
+            "nobuffer.gltf",
+            edited(|v| v["buffers"][0]["uri"] = serde_json::json!("room.bin")),
+            "room.bin: cannot read",
+        ),
+        (
+            "short.gltf",
+            edited(|v| v["accessors"][0]["count"] = serde_json::json!(100_000)),
+            "reads past its buffer view",
+        ),
+        (
+            "nan.obj",
+            b"v 0 0 0\nv 1 0 0\nv nan 1 0\nf 1 2 3\n".to_vec(),
+            "vertex 2 is not finite",
+        ),
+        (
+            "junk.glb",
+            b"glTF\x02\0\0\0garbage".to_vec(),
+            "not a valid glTF file",
+        ),
+        (
+            "room.fbx",
+            b"whatever".to_vec(),
+            "navrl reads .gltf, .glb and .obj",
+        ),
+        (
+            "flat.obj",
+            b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n".to_vec(),
+            "no triangle left (2 degenerate",
+        ),
+    ];
+    for (file, bytes, want) in &cases {
+        let files: Vec<(&str, &[u8])> = if file.starts_with("missing") {
+            vec![]
+        } else {
+            vec![(file, bytes)]
+        };
+        let e = load_error(&files, file, 1_000_000);
+        assert!(e.contains(file) && e.contains(want), "{file}: {e}");
+    }
+    // Too many triangles for the budget: both counts are named.
+    let room = serde_json::to_vec(&room_gltf()).unwrap();
+    let e = load_error(&[("room.gltf", &room)], "room.gltf", 10);
+    assert!(
+        e.contains("12 triangles exceed the limit of 10") && e.contains("max_mesh_triangles"),
+        "{e}"
+    );
+}
+
+#[test]
+fn degenerate_triangles_are_dropped_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut tris = Soup::new();
+    cuboid(&mut tris, Vec3::ZERO, Vec3::new(4.0, 4.0, 3.0), true);
+    let mut text = obj(&[NamedPart {
+        name: "room",
+        triangles: &tris,
+        colour: [0.5; 3],
+        texture: None,
+    }]);
+    // A repeated vertex and a collinear one.
+    text.push_str("v 1 1 1\nv 2 2 2\nv 3 3 3\nf 37 37 38\nf 37 38 39\n");
+    std::fs::write(dir.path().join("room.obj"), text).unwrap();
+    let start = "[[start]]\nx = 2.0\ny = 2.0\nyaw_deg = 0.0";
+    std::fs::write(
+        dir.path().join("room.toml"),
+        env_file("room", "[[mesh]]\nfile = \"room.obj\"\nup = \"z\"", start),
+    )
+    .unwrap();
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let spec = lib.get("room").unwrap();
+    assert_eq!(spec.meshes[0].dropped, 2);
+    assert_eq!(spec.meshes[0].triangles.len(), 12);
+}
+
+#[test]
+fn a_scene_without_free_space_inside_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    // A floor and one wall: nothing encloses a point, so no start can be drawn.
+    let mut tris = Soup::new();
+    cuboid(&mut tris, Vec3::ZERO, Vec3::new(4.0, 0.2, 3.0), false);
+    let part = NamedPart {
+        name: "wall",
+        triangles: &tris,
+        colour: [0.5; 3],
+        texture: None,
+    };
+    std::fs::write(dir.path().join("open.obj"), obj(&[part])).unwrap();
+    let start = "[[start]]\nx = 1.0\ny = 0.1\nz = 2.9\nyaw_deg = 0.0";
+    let text = env_file("open", "[[mesh]]\nfile = \"open.obj\"\nup = \"z\"", start);
+    std::fs::write(dir.path().join("open.toml"), text).unwrap();
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let cfg = tiny(dir.path());
+    let mut env = SimEnvBuilder::new(&cfg, &lib, &["open"])
+        .unwrap()
+        .build()
+        .unwrap();
+    let e = env.sample_free_poses(5, 1, &[]).unwrap_err();
+    assert!(format!("{e:#}").contains("open has no free cell"), "{e:#}");
+}
