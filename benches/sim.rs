@@ -3,6 +3,11 @@
 //! the column renderer ("cpu") beside wgpu ("gpu", lavapipe without a GPU), and the column
 //! renderer at the cpu preset's 64x64 too. `cargo bench --bench sim`; views/s = batch / time
 //! per iteration. `benches/vizdoom_peer.py` pins one core and runs ViZDoom beside it.
+//!
+//! Mesh rows: the generated pillar halls of 20k and 200k triangles (`sim::mesh::generate`),
+//! env steps/s for one drone at 64 and 227 px with the CPU renderer (its BVH ray caster), and
+//! the load of each world (files read, placed, collider and BVH built). One drone draws on one
+//! core; run under `taskset -c 1` to pin it.
 
 use std::sync::Arc;
 
@@ -10,6 +15,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use navrl::config::Config;
 use navrl::env::{Environment, SimEnvBuilder};
 use navrl::render::make_renderer;
+use navrl::sim::mesh::generate::{pillar_hall, BENCH_HALLS};
 use navrl::sim::{DronePose, Library, TextureSet, World};
 
 fn cfg(renderer: &str, size: u32) -> Config {
@@ -105,9 +111,47 @@ fn bench_load(c: &mut Criterion) {
     });
 }
 
+fn bench_mesh(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    for hall in &BENCH_HALLS {
+        pillar_hall(dir.path(), hall).unwrap();
+    }
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    for name in BENCH_HALLS.map(|h| h.name) {
+        let mut g = c.benchmark_group(format!("mesh_{name}"));
+        for size in [64, 227] {
+            let mut cfg = cfg("cpu", size);
+            cfg.library.env_dirs = vec![dir.path().to_path_buf()];
+            let lib = Library::from_config(&cfg.library).unwrap();
+            let mut env = SimEnvBuilder::new(&cfg, &lib, &[name])
+                .unwrap()
+                .build()
+                .unwrap();
+            let mut t = 0usize;
+            g.throughput(Throughput::Elements(1));
+            g.bench_function(format!("env_step_{size}_cpu"), |b| {
+                b.iter(|| {
+                    t += 1;
+                    env.step(&[(t * 7) % 25]).unwrap()
+                })
+            });
+        }
+        let cfg = cfg("cpu", 64);
+        g.bench_function("load_world", |b| {
+            b.iter(|| {
+                let lib = Library::load(&[dir.path()]).unwrap();
+                let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
+                let mut r = make_renderer(&cfg.camera, tex.clone()).unwrap();
+                r.add_scene(world).unwrap()
+            })
+        });
+        g.finish();
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20).measurement_time(std::time::Duration::from_secs(4));
-    targets = bench_render, bench_env, bench_load
+    targets = bench_render, bench_env, bench_load, bench_mesh
 }
 criterion_main!(benches);

@@ -3,7 +3,9 @@
 //! beside ViZDoom on the same pinned core.
 //!
 //! `cargo run --release --example sim_rate -- [SIZE] [DRONES] [RENDERER] [SECONDS] [WORLD]
-//! [scaling]`, defaults 227 1 cpu 5 condo. Prints one line: `env_steps_per_s=... renderer=...`.
+//! [scaling]`, defaults 227 1 cpu 5 condo; WORLD may be an env file's path (its folder joins the
+//! library). Prints one line: `env_steps_per_s=... load_s=... renderer=...`, load_s the library's
+//! load with the world's meshes.
 //!
 //! With `scaling`, the same env steps in rounds of quarter-second slices: one on each core
 //! alone (a rayon pool of one thread pinned to it), each followed by one on a pool of every
@@ -28,7 +30,7 @@ fn main() -> anyhow::Result<()> {
     let seconds: f64 = arg(3, "5").parse().context("SECONDS")?;
     let world = arg(4, "condo");
     let scaling = arg(5, "") == "scaling";
-    let cfg = Config::load(
+    let mut cfg = Config::load(
         "paper",
         &[
             format!("camera.renderer={renderer}"),
@@ -36,7 +38,20 @@ fn main() -> anyhow::Result<()> {
             format!("camera.height={size}"),
         ],
     )?;
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    // WORLD may be an env file (a mesh world of `examples/mesh_worlds`): its folder is added.
+    let world = match world.strip_suffix(".toml") {
+        Some(stem) => {
+            let file = std::path::Path::new(&world);
+            cfg.library.env_dirs = vec![file.parent().unwrap_or(".".as_ref()).to_path_buf()];
+            std::path::Path::new(stem)
+                .file_name()
+                .map_or(stem.to_string(), |n| n.to_string_lossy().into_owned())
+        }
+        None => world,
+    };
+    let load = Instant::now();
+    let lib = Library::from_config(&cfg.library)?;
+    let load_s = load.elapsed().as_secs_f64();
     let mut env = SimEnvBuilder::new(&cfg, &lib, &[world.as_str()])?
         .agents(drones)
         .build()?;
@@ -115,7 +130,7 @@ fn main() -> anyhow::Result<()> {
     }
     let s = t.elapsed().as_secs_f64();
     println!(
-        "env_steps_per_s={:.0} size={size} drones={drones} episodes={episodes} renderer={:?}",
+        "env_steps_per_s={:.0} size={size} drones={drones} episodes={episodes} load_s={load_s:.3} renderer={:?}",
         steps as f64 / s,
         env.renderer_name()
     );

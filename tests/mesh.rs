@@ -1,6 +1,6 @@
 //! Mesh worlds: glTF and OBJ fixtures written by the tests themselves (a box room with a round
-//! pillar and a slanted wall; a round room with a pillar), loaded, flown into, drawn by the BVH
-//! caster against the oracle and wgpu, a box world flown and drawn again as a mesh, and every
+//! pillar and a slanted wall; a round room with a pillar), loaded, flown into, drawn by the mesh
+//! column renderer and wgpu against the oracle, a box world flown and drawn again as a mesh, and every
 //! kind of bad mesh input refused with the file and the cause.
 
 use std::path::Path;
@@ -11,9 +11,7 @@ mod common;
 use common::mismatch;
 use navrl::config::Config;
 use navrl::env::SimEnvBuilder;
-use navrl::render::{
-    Camera, ColumnRenderer, CpuRenderer, Frame, GpuRenderer, MeshCaster, RayCaster, Renderer,
-};
+use navrl::render::{Camera, ColumnRenderer, CpuRenderer, Frame, GpuRenderer, RayCaster, Renderer};
 use navrl::sim::mesh::shapes::{cuboid, cylinder, quad, Soup};
 use navrl::sim::mesh::write::{gltf, obj, NamedPart};
 use navrl::sim::{Collision, Drone, DronePose, Library, TextureSet, Vec3, World};
@@ -277,32 +275,30 @@ fn draw(r: &mut dyn Renderer, world: &Arc<World>, poses: &[DronePose]) -> Vec<Fr
 }
 
 #[test]
-fn the_bvh_caster_draws_the_oracles_pictures() {
+fn the_mesh_column_renderer_draws_the_oracles_pictures() {
     let (_dir, lib) = fixtures();
     let tex = Arc::new(TextureSet::builtin().unwrap());
     let cam = camera(64, 48);
     for (name, around) in [("pillar_room", (1.6, 1.6)), ("round_room", (-1.5, 0.5))] {
         let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
         let poses = views(&world, around);
-        let a = draw(&mut MeshCaster::new(cam, tex.clone()), &world, &poses);
         let b = draw(&mut RayCaster::new(cam, tex.clone()), &world, &poses);
         let c = draw(&mut CpuRenderer::new(cam, tex.clone()), &world, &poses);
-        for ((a, b), c) in a.iter().zip(&b).zip(&c) {
-            // The same triangle test with the same floats; only ties between the boxes'
-            // triangles and the slab test (floor and ceiling edges) may differ.
+        for (b, c) in b.iter().zip(&c) {
+            // The column renderer cuts triangles by column planes: other floats, the same
+            // picture but at edges.
             assert!(
-                depth_agreement(a, b) > 0.995,
+                depth_agreement(c, b) > 0.99,
                 "{name}: {}",
-                depth_agreement(a, b)
+                depth_agreement(c, b)
             );
-            assert!(mismatch(&a.rgb, &b.rgb, 2) < 0.01, "{name}");
-            assert_eq!(a, c, "cpu picks the mesh caster for a mesh world");
+            assert!(mismatch(&c.rgb, &b.rgb, 2) < 0.03, "{name}");
         }
     }
 }
 
 #[test]
-fn wgpu_draws_the_mesh_casters_pictures() {
+fn wgpu_draws_the_oracles_pictures_of_meshes() {
     if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
         eprintln!("NAVRL_SKIP_GPU set: skipping");
         return;
@@ -316,7 +312,7 @@ fn wgpu_draws_the_mesh_casters_pictures() {
         let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
         let poses = views(&world, around);
         let g = draw(&mut gpu, &world, &poses);
-        let c = draw(&mut MeshCaster::new(cam, tex.clone()), &world, &poses);
+        let c = draw(&mut RayCaster::new(cam, tex.clone()), &world, &poses);
         for (g, c) in g.iter().zip(&c) {
             // Rasterised against ray cast: triangle edges and texel borders may differ.
             let m = mismatch(&g.rgb, &c.rgb, 2);

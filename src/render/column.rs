@@ -122,7 +122,7 @@ fn mx(a: f32, b: f32) -> f32 {
 
 /// The largest distance in a column, eight lanes at a time (a serial max chain is slow).
 #[inline(always)]
-fn farthest(best: &[f32]) -> f32 {
+pub(super) fn farthest(best: &[f32]) -> f32 {
     let mut lanes = [0.0f32; 8];
     let chunks = best.chunks_exact(8);
     let tail = chunks.remainder().iter().copied().fold(0.0, mx);

@@ -1,5 +1,5 @@
 //! The CPU renderer `camera.renderer = "cpu"` gets: the column renderer for worlds of boxes
-//! (fastest there, and its pictures are the oracle's bit for bit), the BVH ray caster for
+//! (fastest there, and its pictures are the oracle's bit for bit), the mesh column renderer for
 //! worlds with meshes, chosen per scene.
 
 use std::sync::Arc;
@@ -7,13 +7,13 @@ use std::sync::Arc;
 use anyhow::{bail, Result};
 
 use super::column::ColumnRenderer;
-use super::mesh_caster::MeshCaster;
+use super::mesh_columns::MeshColumns;
 use super::{render_views, Camera, Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{DronePose, TextureSet, World};
 
 pub struct CpuRenderer {
     column: ColumnRenderer,
-    mesh: MeshCaster,
+    mesh: MeshColumns,
     /// Per scene: whether it has meshes, and its id in that renderer.
     routes: Vec<(bool, SceneId)>,
 }
@@ -22,7 +22,7 @@ impl CpuRenderer {
     pub fn new(camera: Camera, textures: Arc<TextureSet>) -> Self {
         CpuRenderer {
             column: ColumnRenderer::new(camera, textures.clone()),
-            mesh: MeshCaster::new(camera, textures),
+            mesh: MeshColumns::new(camera, textures),
             routes: vec![],
         }
     }

@@ -2,8 +2,8 @@
 //!
 //! Four renderers draw the same images: [`GpuRenderer`] (wgpu, for real GPUs: batches of
 //! views per submit), [`ColumnRenderer`] (one ray per image column through the plan grid, for
-//! CPUs and worlds of boxes), [`MeshCaster`] (one ray per pixel through a BVH of triangles, for
-//! CPUs and worlds with meshes; [`CpuRenderer`] picks between the two per world) and
+//! CPUs and worlds of boxes), [`MeshColumns`] (the same walk, each triangle cut by a column's
+//! plane, for CPUs and worlds with meshes; [`CpuRenderer`] picks between the two per world) and
 //! [`RayCaster`] (one ray per pixel through every box and triangle), the test oracle.
 //!
 //! One camera for all (`camera.rs`, `shader.wgsl`): level on the drone's heading, horizontal
@@ -14,16 +14,16 @@
 //! renderer's pictures are the ray caster's bit for bit; wgpu's differ at triangle edges.
 
 mod block_flush;
-mod bvh;
 mod camera;
 mod column;
 mod config;
 mod cpu;
 mod gpu;
 mod image_out;
-mod mesh_caster;
+mod mesh_columns;
 mod plan_grid;
 mod raycast;
+mod triangles;
 
 use std::sync::Arc;
 
@@ -35,8 +35,9 @@ pub use config::{CameraConfig, RendererKind};
 pub use cpu::CpuRenderer;
 pub use gpu::{find_adapter, is_software, GpuRenderer};
 pub use image_out::{depth_to_rgb, save_depth_png, save_rgb_png, top_down_map};
-pub use mesh_caster::{box_triangles, world_triangles, MeshCaster};
+pub use mesh_columns::MeshColumns;
 pub use raycast::RayCaster;
+pub use triangles::{box_triangles, world_triangles};
 
 use crate::parallel::spread;
 

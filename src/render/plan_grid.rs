@@ -1,6 +1,6 @@
-//! A uniform grid over the floor plan: which boxes stand over each cell, and the cells a
-//! horizontal ray crosses in order of distance (Amanatides-Woo). The column renderer asks it
-//! for the boxes near a column's ray first, so a wall in front ends the walk.
+//! A uniform grid over the floor plan: which boxes (or triangles) stand over each cell, and the
+//! cells a horizontal ray crosses in order of distance (Amanatides-Woo). The column renderers
+//! ask it for what is near a column's ray first, so a wall in front ends the walk.
 
 use crate::sim::{Block, BlockKind};
 
@@ -11,6 +11,9 @@ const CELL_M: f32 = 1.0;
 const WIDEN_M: f32 = 1e-3;
 
 pub struct PlanGrid {
+    /// The plan's south-west corner and the side of a cell.
+    origin: (f32, f32),
+    cell_m: f32,
     cols: usize,
     rows: usize,
     /// Cell (c, r) holds `ids[starts[r * cols + c]..starts[r * cols + c + 1]]`.
@@ -23,25 +26,44 @@ pub struct PlanGrid {
 
 impl PlanGrid {
     pub fn new(blocks: &[Block], size: (f32, f32)) -> Self {
-        let cols = ((size.0 / CELL_M).ceil() as usize).max(1);
-        let rows = ((size.1 / CELL_M).ceil() as usize).max(1);
+        let footprints = blocks.iter().map(|b| {
+            let plane = matches!(b.kind, BlockKind::Floor | BlockKind::Ceiling);
+            ((b.min.x, b.min.y), (b.max.x, b.max.y), plane)
+        });
+        Self::over(footprints, (0.0, 0.0), size, CELL_M)
+    }
+
+    /// The grid over items given by their footprints (min, max, and whether to test it for
+    /// every ray anyway), on a plan of `size` from `origin`, in cells of `cell_m`.
+    pub fn over(
+        footprints: impl Iterator<Item = ((f32, f32), (f32, f32), bool)>,
+        origin: (f32, f32),
+        size: (f32, f32),
+        cell_m: f32,
+    ) -> Self {
+        let cols = ((size.0 / cell_m).ceil() as usize).max(1);
+        let rows = ((size.1 / cell_m).ceil() as usize).max(1);
         let mut cells: Vec<Vec<u32>> = vec![vec![]; cols * rows];
         let mut always = vec![];
-        for (i, b) in blocks.iter().enumerate() {
+        for (i, (min, max, everywhere)) in footprints.enumerate() {
+            let (min, max) = (
+                (min.0 - origin.0, min.1 - origin.1),
+                (max.0 - origin.0, max.1 - origin.1),
+            );
             let span = |lo: f32, hi: f32, n: usize| {
-                let a = ((lo - WIDEN_M) / CELL_M).floor().max(0.0) as usize;
-                let z = ((hi + WIDEN_M) / CELL_M).floor();
+                let a = ((lo - WIDEN_M) / cell_m).floor().max(0.0) as usize;
+                let z = ((hi + WIDEN_M) / cell_m).floor();
                 (z >= 0.0 && a < n).then(|| (a, (z as usize).min(n - 1)))
             };
             let (Some((c0, c1)), Some((r0, r1))) =
-                (span(b.min.x, b.max.x, cols), span(b.min.y, b.max.y, rows))
+                (span(min.0, max.0, cols), span(min.1, max.1, rows))
             else {
                 always.push(i as u32);
                 continue;
             };
-            let inside = b.min.x >= 0.0 && b.min.y >= 0.0 && b.max.x <= size.0 && b.max.y <= size.1;
+            let inside = min.0 >= 0.0 && min.1 >= 0.0 && max.0 <= size.0 && max.1 <= size.1;
             let big = (c1 - c0 + 1) * (r1 - r0 + 1) * 4 > cols * rows;
-            if matches!(b.kind, BlockKind::Floor | BlockKind::Ceiling) || big || !inside {
+            if everywhere || big || !inside {
                 always.push(i as u32);
                 continue;
             }
@@ -59,6 +81,8 @@ impl PlanGrid {
         }
         starts.push(ids.len() as u32);
         PlanGrid {
+            origin,
+            cell_m,
             cols,
             rows,
             starts,
@@ -86,16 +110,20 @@ impl PlanGrid {
         d: (f32, f32),
         mut visit: impl FnMut(f32, &[u32]) -> bool,
     ) -> bool {
-        let (fx, fy) = (o.0 / CELL_M, o.1 / CELL_M);
+        let cell_m = self.cell_m;
+        let (fx, fy) = (
+            (o.0 - self.origin.0) / cell_m,
+            (o.1 - self.origin.1) / cell_m,
+        );
         if !(fx >= 0.0 && fy >= 0.0 && fx < self.cols as f32 && fy < self.rows as f32) {
             return false;
         }
         let (mut c, mut r) = (fx as isize, fy as isize);
         let axis = |f: f32, cell: isize, d: f32| -> (isize, f32, f32) {
             if d > 0.0 {
-                (1, ((cell + 1) as f32 - f) * CELL_M / d, CELL_M / d)
+                (1, ((cell + 1) as f32 - f) * cell_m / d, cell_m / d)
             } else if d < 0.0 {
-                (-1, (cell as f32 - f) * CELL_M / d, -CELL_M / d)
+                (-1, (cell as f32 - f) * cell_m / d, -cell_m / d)
             } else {
                 (0, f32::INFINITY, f32::INFINITY)
             }

@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use anyhow::{bail, Result};
 
-use super::bvh::Prepared;
 use super::camera::{face_uv, shade, Basis, Camera};
+use super::triangles::Prepared;
 use super::{render_views, Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{Block, DronePose, Light, TextureSet, Tri, Vec3, World};
 
@@ -37,8 +37,8 @@ impl RayCaster {
 }
 
 /// One ray per pixel centre from `pose`: `nearest` gives each ray's hit (distance, normal on
-/// the ray's side, texture layer), shaded here. Both per-pixel casters draw through it.
-pub(super) fn draw_rays(
+/// the ray's side, texture layer), shaded here.
+fn draw_rays(
     cam: &Camera,
     textures: &TextureSet,
     light: &Light,

@@ -3,6 +3,7 @@
 //! and kept as a flat list of triangles with a part index (material) each.
 
 mod error;
+pub mod generate;
 mod gltf;
 mod obj;
 pub mod shapes;
