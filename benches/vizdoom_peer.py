@@ -72,6 +72,11 @@ def miniworld_child(seconds: float) -> None:
     import miniworld  # noqa: F401  (registers the environments)
 
     env = gym.make("MiniWorld-Hallway-v0", obs_width=227, obs_height=227)
+    print(f"env_steps_per_s={random_steps_per_s(env, seconds):.0f}")
+
+
+def random_steps_per_s(env, seconds: float) -> float:
+    """A Gymnasium env's steps per second under random actions, reset when an episode ends."""
     env.reset(seed=1)
     n, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -79,7 +84,7 @@ def miniworld_child(seconds: float) -> None:
         if term or trunc:
             env.reset()
         n += 1
-    print(f"env_steps_per_s={n / (time.perf_counter() - t0):.0f}")
+    return n / (time.perf_counter() - t0)
 
 
 def rate(cmd: list, core: str | None) -> float | None:

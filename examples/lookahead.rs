@@ -13,7 +13,7 @@ fn main() -> anyhow::Result<()> {
     let env_name = std::env::args().nth(1).unwrap_or_else(|| "condo".into());
     let overrides: Vec<String> = std::env::args().skip(2).collect();
     let cfg = Config::load("cpu", &overrides)?;
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    let lib = Library::from_config(&cfg.library)?;
     let starts = msf_starts(&cfg, &lib, &env_name, cfg.eval.starts)?;
     let mut flyer = SimEnvBuilder::new(&cfg, &lib, &[&env_name])?.build()?;
     let n = flyer.num_actions();

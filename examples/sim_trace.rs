@@ -32,7 +32,7 @@ fn main() -> Result<()> {
     let drones: usize = drones.context(usage)?.parse().context(usage)?;
     let steps: usize = steps.context(usage)?.parse().context(usage)?;
     let cfg = Config::load(&preset, &args[4..])?;
-    let lib = Library::load(&cfg.library.env_dirs)?;
+    let lib = Library::from_config(&cfg.library)?;
     let mut sim = SimEnvBuilder::new(&cfg, &lib, &[env.as_str()])?
         .agents(drones)
         .keep_final(true)

@@ -344,7 +344,7 @@ impl Sim {
         let core = py
             .detach(|| -> Result<Core> {
                 let cfg = Config::load(preset, &overrides)?;
-                let library = Library::load(&cfg.library.env_dirs)?;
+                let library = Library::from_config(&cfg.library)?;
                 let env_name = library.get(env)?.name.clone();
                 let sim = Core::build_sim(&cfg, &library, &env_name, num_envs)?;
                 Ok(Core {
@@ -514,7 +514,7 @@ pub fn environments(
     overrides: Vec<String>,
 ) -> PyResult<Vec<(String, String, String)>> {
     let cfg = Config::load(preset, &overrides).map_err(py_err)?;
-    let library = Library::load(&cfg.library.env_dirs).map_err(py_err)?;
+    let library = Library::from_config(&cfg.library).map_err(py_err)?;
     Ok(library
         .envs
         .iter()

@@ -23,8 +23,8 @@ pub fn envs_table(cfg: &Config) -> Result<String> {
     let mut s = String::new();
     writeln!(
         s,
-        "{:<15} {:<5} {:>12} {:>6} {:>6} {:>9} {:>7}  description",
-        "name", "role", "size (m)", "walls", "furn.", "unseen tx", "starts"
+        "{:<15} {:<5} {:>12} {:>6} {:>6} {:>8} {:>9} {:>7}  description",
+        "name", "role", "size (m)", "walls", "furn.", "mesh tri", "unseen tx", "starts"
     )?;
     for spec in &lib.envs {
         let w = World::build(spec, &tex);
@@ -41,12 +41,13 @@ pub fn envs_table(cfg: &Config) -> Result<String> {
         };
         writeln!(
             s,
-            "{:<15} {:<5} {:>12} {:>6} {:>6} {:>8.0}% {:>7}  {}",
+            "{:<15} {:<5} {:>12} {:>6} {:>6} {:>8} {:>8.0}% {:>7}  {}",
             spec.name,
             role,
             format!("{x:.0}x{y:.0}x{:.1}", spec.height_m),
             w.wall_count(),
             furniture,
+            w.triangles.len(),
             w.unseen_share * 100.0,
             spec.starts.len(),
             spec.description
