@@ -596,3 +596,29 @@ fn a_scene_without_free_space_inside_says_so() {
     let e = env.sample_free_poses(5, 1, &[]).unwrap_err();
     assert!(format!("{e:#}").contains("open has no free cell"), "{e:#}");
 }
+
+#[test]
+fn render_and_drive_work_in_a_mesh_world() {
+    let (dir, _lib) = fixtures();
+    let cfg = tiny(dir.path());
+    let out = dir.path().join("out");
+    let (files, renderer) =
+        navrl::pipeline::sim_tools::render_start(&cfg, "round_room", 0, &out).unwrap();
+    assert_eq!(files.len(), 3);
+    assert!(files.iter().all(|f| f.metadata().unwrap().len() > 100));
+    assert!(renderer.contains("mesh column"), "{renderer}");
+    // The grid's centre, straight on from (-2, 0) towards +x: the pillar at 1.5, or with the
+    // angle noise the round wall, ends the flight.
+    let forward = (cfg.actions.grid * cfg.actions.grid / 2) as usize;
+    let gif = out.join("drive.gif");
+    let r = navrl::pipeline::sim_tools::drive(&cfg, "round_room", 0, &[forward; 60], Some(&gif))
+        .unwrap();
+    assert!(
+        r.crash.is_some(),
+        "{:?} m in {} steps",
+        r.distance_m,
+        r.steps
+    );
+    assert!(r.distance_m > 0.5 && r.distance_m < 6.0, "{}", r.distance_m);
+    assert!(gif.metadata().unwrap().len() > 1000);
+}

@@ -28,6 +28,17 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
         file: file.to_path_buf(),
         feature,
     };
+    // gltf 1.4 subtracts the 12-byte header from the declared length unchecked.
+    if bytes.starts_with(b"glTF") {
+        let declared = bytes
+            .get(8..12)
+            .map(|l| u32::from_le_bytes([l[0], l[1], l[2], l[3]]));
+        if declared.is_none_or(|n| n < 12) {
+            return Err(parse(
+                "not a valid glTF file: a GLB header shorter than 12 bytes".into(),
+            ));
+        }
+    }
     let gltf = gltf::Gltf::from_slice_without_validation(bytes)
         .map_err(|e| parse(format!("not a valid glTF file: {e}")))?;
     if let Some(ext) = gltf.extensions_required().next() {
