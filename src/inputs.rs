@@ -265,12 +265,7 @@ fn mesh_parts() -> Vec<Vec<[crate::sim::Vec3; 3]>> {
 fn named(parts: &[Vec<[crate::sim::Vec3; 3]>]) -> Vec<mesh::write::NamedPart<'_>> {
     parts
         .iter()
-        .map(|t| mesh::write::NamedPart {
-            name: "part",
-            triangles: t,
-            colour: [0.5; 3],
-            texture: None,
-        })
+        .map(|t| mesh::write::NamedPart::new("part", t, [0.5; 3]))
         .collect()
 }
 

@@ -46,24 +46,9 @@ fn pillar_room(dir: &Path) {
         Vec3::new(x1, 6.0, 3.0),
     );
     let parts = [
-        NamedPart {
-            name: "walls",
-            triangles: &walls,
-            colour: [0.8; 3],
-            texture: None,
-        },
-        NamedPart {
-            name: "pillar",
-            triangles: &pillar,
-            colour: [0.5; 3],
-            texture: None,
-        },
-        NamedPart {
-            name: "slant",
-            triangles: &slant,
-            colour: [0.3; 3],
-            texture: None,
-        },
+        NamedPart::new("walls", &walls, [0.8; 3]),
+        NamedPart::new("pillar", &pillar, [0.5; 3]),
+        NamedPart::new("slant", &slant, [0.3; 3]),
     ];
     std::fs::write(dir.join("pillar_room.obj"), obj(&parts)).unwrap();
     let mesh = "[[mesh]]\nfile = \"pillar_room.obj\"\nup = \"z\"";
@@ -98,18 +83,8 @@ fn round_room(dir: &Path) {
     let mut pillar = Soup::new();
     cylinder(&mut pillar, (1.5, 0.0), 0.4, 0.0, 3.0, 32, false);
     let parts = [
-        NamedPart {
-            name: "wall",
-            triangles: &wall,
-            colour: [0.8; 3],
-            texture: None,
-        },
-        NamedPart {
-            name: "pillar",
-            triangles: &pillar,
-            colour: [0.5; 3],
-            texture: None,
-        },
+        NamedPart::new("wall", &wall, [0.8; 3]),
+        NamedPart::new("pillar", &pillar, [0.5; 3]),
     ];
     std::fs::write(dir.join("round_room.glb"), gltf(&parts, true)).unwrap();
     std::fs::write(dir.join("round_room.gltf"), gltf(&parts, false)).unwrap();
@@ -434,12 +409,7 @@ fn load_error(files: &[(&str, &[u8])], mesh_file: &str, max_triangles: usize) ->
 fn room_gltf() -> serde_json::Value {
     let mut tris = Soup::new();
     cuboid(&mut tris, Vec3::ZERO, Vec3::new(4.0, 4.0, 3.0), true);
-    let part = NamedPart {
-        name: "room",
-        triangles: &tris,
-        colour: [0.5; 3],
-        texture: None,
-    };
+    let part = NamedPart::new("room", &tris, [0.5; 3]);
     serde_json::from_slice(&gltf(&[part], false)).unwrap()
 }
 
@@ -550,12 +520,7 @@ fn degenerate_triangles_are_dropped_and_counted() {
     let dir = tempfile::tempdir().unwrap();
     let mut tris = Soup::new();
     cuboid(&mut tris, Vec3::ZERO, Vec3::new(4.0, 4.0, 3.0), true);
-    let mut text = obj(&[NamedPart {
-        name: "room",
-        triangles: &tris,
-        colour: [0.5; 3],
-        texture: None,
-    }]);
+    let mut text = obj(&[NamedPart::new("room", &tris, [0.5; 3])]);
     // A repeated vertex and a collinear one.
     text.push_str("v 1 1 1\nv 2 2 2\nv 3 3 3\nf 37 37 38\nf 37 38 39\n");
     std::fs::write(dir.path().join("room.obj"), text).unwrap();
@@ -577,12 +542,7 @@ fn a_scene_without_free_space_inside_says_so() {
     // A floor and one wall: nothing encloses a point, so no start can be drawn.
     let mut tris = Soup::new();
     cuboid(&mut tris, Vec3::ZERO, Vec3::new(4.0, 0.2, 3.0), false);
-    let part = NamedPart {
-        name: "wall",
-        triangles: &tris,
-        colour: [0.5; 3],
-        texture: None,
-    };
+    let part = NamedPart::new("wall", &tris, [0.5; 3]);
     std::fs::write(dir.path().join("open.obj"), obj(&[part])).unwrap();
     let start = "[[start]]\nx = 1.0\ny = 0.1\nz = 2.9\nyaw_deg = 0.0";
     let text = env_file("open", "[[mesh]]\nfile = \"open.obj\"\nup = \"z\"", start);

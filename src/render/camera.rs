@@ -38,6 +38,14 @@ impl Camera {
     pub fn pixels(&self) -> usize {
         (self.width * self.height) as usize
     }
+
+    /// Per image row, top first: the ray's vertical component (its forward one is 1).
+    pub fn row_slopes(&self) -> Vec<f32> {
+        let h = self.height as usize;
+        (0..h)
+            .map(|py| (1.0 - 2.0 * (py as f32 + 0.5) / h as f32) * self.tan_v)
+            .collect()
+    }
 }
 
 /// Orthonormal camera frame at a drone pose: level camera looking along the heading.
@@ -74,12 +82,18 @@ pub const AXIS_NORMALS: [Vec3; 6] = [
 /// Lambert shading with an ambient term, the light tinted; both renderers use it.
 #[inline]
 pub fn shade(albedo: [u8; 4], normal: Vec3, light: &Light) -> [u8; 3] {
-    let sun = Vec3::from(light.sun).normalize_or_zero();
-    let lit = light.ambient + light.intensity * normal.dot(sun).max(0.0);
+    let lit = brightness(normal, light);
     let ch = |k: usize| {
         ((albedo[k] as f32 / 255.0 * light.tint[k] * lit).clamp(0.0, 1.0) * 255.0).round() as u8
     };
     [ch(0), ch(1), ch(2)]
+}
+
+/// The ambient and Lambert terms of a face with `normal`: what its albedo is multiplied by.
+#[inline]
+pub fn brightness(normal: Vec3, light: &Light) -> f32 {
+    let sun = Vec3::from(light.sun).normalize_or_zero();
+    light.ambient + light.intensity * normal.dot(sun).max(0.0)
 }
 
 /// World-space texture coordinates of a point on a face: the plane across the normal's

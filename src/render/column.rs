@@ -82,10 +82,7 @@ struct ColumnRay {
 
 impl ColumnRenderer {
     pub fn new(camera: Camera, textures: Arc<TextureSet>) -> Self {
-        let h = camera.height as usize;
-        let slope: Vec<f32> = (0..h)
-            .map(|py| (1.0 - 2.0 * (py as f32 + 0.5) / h as f32) * camera.tan_v)
-            .collect();
+        let slope = camera.row_slopes();
         let inv_slope = slope.iter().map(|s| 1.0 / s).collect();
         let up_code = slope
             .iter()
@@ -174,10 +171,7 @@ impl View<'_> {
     ) {
         let cam = self.cam;
         let (w, h) = (cam.width as usize, cam.height as usize);
-        frame.width = cam.width;
-        frame.height = cam.height;
-        frame.rgb.resize(w * h * 3, 0);
-        frame.depth.resize(w * h, 0.0);
+        frame.reshape(cam.width, cam.height);
         let blocks = &self.scene.world.blocks;
         s.best.resize(h, 0.0);
         s.hit.resize(h, NO_HIT);

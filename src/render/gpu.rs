@@ -14,6 +14,7 @@ use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use super::camera::{Basis, Camera};
+use super::triangles::box_triangles;
 use super::{Frame, Renderer, SceneId};
 use crate::sim::{DronePose, TextureSet, Vec3, World, TEXTURE_SIZE};
 
@@ -45,9 +46,9 @@ struct ViewUniform {
 
 struct Scene {
     world: Arc<World>,
+    /// Three vertices a triangle, not indexed.
     vertices: wgpu::Buffer,
-    indices: wgpu::Buffer,
-    index_count: u32,
+    vertex_count: u32,
 }
 
 /// Per-batch-size resources: array targets and read-back buffers for `capacity` views.
@@ -406,60 +407,36 @@ impl GpuRenderer {
     }
 }
 
-fn scene_mesh(world: &World) -> (Vec<Vertex>, Vec<u32>) {
-    let mut v = Vec::with_capacity(world.blocks.len() * 24);
-    let mut idx = Vec::with_capacity(world.blocks.len() * 36);
+fn scene_mesh(world: &World) -> Vec<Vertex> {
+    let mut boxes = Vec::with_capacity(world.blocks.len() * 12);
     for b in &world.blocks {
-        let (lo, hi) = (b.min, b.max);
-        for axis in 0..3 {
-            for side in [0.0f32, 1.0] {
-                let mut n = [0.0f32; 3];
-                n[axis] = if side > 0.0 { 1.0 } else { -1.0 };
-                let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
-                let base = v.len() as u32;
-                for (s1, s2) in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)] {
-                    let mut p = [0.0f32; 3];
-                    p[axis] = if side > 0.0 { hi[axis] } else { lo[axis] };
-                    p[a1] = if s1 > 0.0 { hi[a1] } else { lo[a1] };
-                    p[a2] = if s2 > 0.0 { hi[a2] } else { lo[a2] };
-                    v.push(Vertex {
-                        pos: p,
-                        normal: n,
-                        layer: b.layer,
-                    });
-                }
-                // The quad runs counter-clockwise around +axis; faces looking down -axis are
-                // wound the other way so that every face is CCW seen from outside its box,
-                // and back faces can be culled (the camera is never inside a box).
-                if side > 0.0 {
-                    idx.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
-                } else {
-                    idx.extend_from_slice(&[base, base + 2, base + 1, base, base + 3, base + 2]);
-                }
-            }
-        }
+        box_triangles(b, &mut boxes);
     }
-    // Mesh triangles are seen from both sides: each is drawn once per winding, its normal
-    // turned to the side it faces, so culling keeps the face the camera looks at.
-    for t in &world.triangles {
-        for (order, n) in [([0, 1, 2], t.normal), ([0, 2, 1], -t.normal)] {
-            let base = v.len() as u32;
-            for k in order {
-                v.push(Vertex {
-                    pos: t.v[k].into(),
-                    normal: n.into(),
-                    layer: t.layer,
-                });
-            }
-            idx.extend_from_slice(&[base, base + 1, base + 2]);
-        }
+    let n = boxes.len() + 2 * world.triangles.len();
+    let mut v = Vec::with_capacity(3 * n);
+    // Box faces are wound counter-clockwise seen from outside, so back faces can be culled (the
+    // camera is never inside a box). Mesh triangles are seen from both sides: each is drawn
+    // once per winding, its normal turned to the side it faces.
+    let meshes = world.triangles.iter().flat_map(|t| {
+        let [a, b, c] = t.v;
+        [
+            ([a, b, c], t.normal, t.layer),
+            ([a, c, b], -t.normal, t.layer),
+        ]
+    });
+    for (tri, normal, layer) in boxes.into_iter().chain(meshes) {
+        v.extend(tri.map(|p| Vertex {
+            pos: p.into(),
+            normal: normal.into(),
+            layer,
+        }));
     }
-    (v, idx)
+    v
 }
 
 impl Renderer for GpuRenderer {
     fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId> {
-        let (v, i) = scene_mesh(&world);
+        let v = scene_mesh(&world);
         let vertices = self
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -467,18 +444,10 @@ impl Renderer for GpuRenderer {
                 contents: bytemuck::cast_slice(&v),
                 usage: wgpu::BufferUsages::VERTEX,
             });
-        let indices = self
-            .device
-            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("indices"),
-                contents: bytemuck::cast_slice(&i),
-                usage: wgpu::BufferUsages::INDEX,
-            });
         self.scenes.push(Scene {
             world,
             vertices,
-            indices,
-            index_count: i.len() as u32,
+            vertex_count: v.len() as u32,
         });
         self.check_errors()?;
         Ok(SceneId(self.scenes.len() - 1))
@@ -563,8 +532,7 @@ impl Renderer for GpuRenderer {
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &t.bind_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
             pass.set_vertex_buffer(0, s.vertices.slice(..));
-            pass.set_index_buffer(s.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..s.index_count, 0, 0..1);
+            pass.draw(0..s.vertex_count, 0..1);
         }
         let row = padded_row(w);
         let (depth_tex, depth_aspect) = match &t.depth_bits {
@@ -620,10 +588,7 @@ impl Renderer for GpuRenderer {
             // depth = b / (z - a); the cleared 1.0 comes out as the far plane.
             let (a, b) = self.camera.depth_coeffs();
             for (i, frame) in out.iter_mut().enumerate() {
-                frame.width = w;
-                frame.height = h;
-                frame.rgb.resize((w * h * 3) as usize, 0);
-                frame.depth.resize((w * h) as usize, 0.0);
+                frame.reshape(w, h);
                 for y in 0..h as usize {
                     let off = (i * h as usize + y) * row as usize;
                     let crow = &color[off..off + w as usize * 4];

@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use anyhow::{bail, Result};
 
-use super::camera::{face_uv, Basis, Camera};
+use super::camera::{brightness, face_uv, Basis, Camera};
 use super::column::farthest;
 use super::plan_grid::PlanGrid;
 use super::triangles::world_triangles;
@@ -56,15 +56,11 @@ const MIN_CELL_M: f32 = 0.25;
 
 impl MeshColumns {
     pub fn new(camera: Camera, textures: Arc<TextureSet>) -> Self {
-        let h = camera.height as usize;
-        let slope = (0..h)
-            .map(|py| (1.0 - 2.0 * (py as f32 + 0.5) / h as f32) * camera.tan_v)
-            .collect();
         MeshColumns {
+            slope: camera.row_slopes(),
             camera,
             textures,
             scenes: vec![],
-            slope,
         }
     }
 
@@ -72,10 +68,7 @@ impl MeshColumns {
         let cam = &self.camera;
         let basis = Basis::at(pose);
         let (w, h) = (cam.width as usize, cam.height as usize);
-        frame.width = cam.width;
-        frame.height = cam.height;
-        frame.rgb.resize(w * h * 3, 0);
-        frame.depth.resize(w * h, 0.0);
+        frame.reshape(cam.width, cam.height);
         s.best.resize(h, 0.0);
         s.hit.resize(h, NO_HIT);
         s.seen.resize(scene.tris.len(), u32::MAX);
@@ -231,15 +224,9 @@ impl Renderer for MeshColumns {
     fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId> {
         let all = world_triangles(&world);
         let light = &world.light;
-        let sun = Vec3::from(light.sun).normalize_or_zero();
         let lit = all
             .iter()
-            .map(|t| {
-                [t.1, -t.1].map(|n| {
-                    let l = light.ambient + light.intensity * n.dot(sun).max(0.0);
-                    light.tint.map(|c| c * l / 255.0)
-                })
-            })
+            .map(|t| [t.1, -t.1].map(|n| light.tint.map(|c| c * brightness(n, light) / 255.0)))
             .collect();
         let tris: Vec<[Vec3; 3]> = all.iter().map(|t| t.0).collect();
         let (w, h) = world.size;

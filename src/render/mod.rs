@@ -52,6 +52,17 @@ pub struct Frame {
     pub depth: Vec<f32>,
 }
 
+impl Frame {
+    /// Sized for `width` x `height` pixels, its buffers kept (their contents are overwritten).
+    pub fn reshape(&mut self, width: u32, height: u32) {
+        let n = (width * height) as usize;
+        self.width = width;
+        self.height = height;
+        self.rgb.resize(n * 3, 0);
+        self.depth.resize(n, 0.0);
+    }
+}
+
 /// Pixels a batch of views needs before it is spread over the cores: below it the fork-join
 /// costs more than it saves, since waking a sleeping worker (and then the caller) can take
 /// longer than a small view's whole env step. 8 or more 64-px views, or two 227-px ones,

@@ -9,7 +9,7 @@ use anyhow::{bail, Result};
 use super::camera::{face_uv, shade, Basis, Camera};
 use super::triangles::Prepared;
 use super::{render_views, Frame, Renderer, SceneId, ViewRenderer};
-use crate::sim::{Block, DronePose, Light, TextureSet, Tri, Vec3, World};
+use crate::sim::{Block, DronePose, TextureSet, Tri, Vec3, World};
 
 pub struct RayCaster {
     camera: Camera,
@@ -28,47 +28,31 @@ impl RayCaster {
 
     fn draw_view(&self, world: &World, pose: &DronePose, frame: &mut Frame) {
         let cam = &self.camera;
-        draw_rays(cam, &self.textures, &world.light, pose, frame, |o, dir| {
-            let boxes = nearest_hit(&world.blocks, o, dir, cam.near, cam.far);
-            let far = boxes.map_or(cam.far, |b| b.0);
-            nearest_triangle(&world.triangles, o, dir, cam.near, far).or(boxes)
-        });
-    }
-}
-
-/// One ray per pixel centre from `pose`: `nearest` gives each ray's hit (distance, normal on
-/// the ray's side, texture layer), shaded here.
-fn draw_rays(
-    cam: &Camera,
-    textures: &TextureSet,
-    light: &Light,
-    pose: &DronePose,
-    frame: &mut Frame,
-    nearest: impl Fn(Vec3, Vec3) -> Option<(f32, Vec3, u32)>,
-) {
-    let basis = Basis::at(pose);
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    frame.width = cam.width;
-    frame.height = cam.height;
-    frame.rgb.resize(w * h * 3, 0);
-    frame.depth.resize(w * h, 0.0);
-    for py in 0..h {
-        let ny = 1.0 - 2.0 * (py as f32 + 0.5) / h as f32;
-        for px in 0..w {
-            let nx = 2.0 * (px as f32 + 0.5) / w as f32 - 1.0;
-            // Planar depth: the ray's forward component is 1, so t is the depth itself.
-            let dir = basis.forward + basis.right * (nx * cam.tan_h) + basis.up * (ny * cam.tan_v);
-            let i = py * w + px;
-            match nearest(basis.origin, dir) {
-                Some((t, normal, layer)) => {
-                    let (u, v) = face_uv(basis.origin + dir * t, normal);
-                    let c = shade(textures.texel(layer, u, v), normal, light);
-                    frame.rgb[i * 3..i * 3 + 3].copy_from_slice(&c);
-                    frame.depth[i] = t;
-                }
-                None => {
-                    frame.rgb[i * 3..i * 3 + 3].fill(0);
-                    frame.depth[i] = cam.far;
+        let basis = Basis::at(pose);
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        frame.reshape(cam.width, cam.height);
+        let o = basis.origin;
+        for py in 0..h {
+            let ny = 1.0 - 2.0 * (py as f32 + 0.5) / h as f32;
+            for px in 0..w {
+                let nx = 2.0 * (px as f32 + 0.5) / w as f32 - 1.0;
+                // Planar depth: the ray's forward component is 1, so t is the depth itself.
+                let dir =
+                    basis.forward + basis.right * (nx * cam.tan_h) + basis.up * (ny * cam.tan_v);
+                let i = py * w + px;
+                let boxes = nearest_hit(&world.blocks, o, dir, cam.near, cam.far);
+                let far = boxes.map_or(cam.far, |b| b.0);
+                match nearest_triangle(&world.triangles, o, dir, cam.near, far).or(boxes) {
+                    Some((t, normal, layer)) => {
+                        let (u, v) = face_uv(o + dir * t, normal);
+                        let c = shade(self.textures.texel(layer, u, v), normal, &world.light);
+                        frame.rgb[i * 3..i * 3 + 3].copy_from_slice(&c);
+                        frame.depth[i] = t;
+                    }
+                    None => {
+                        frame.rgb[i * 3..i * 3 + 3].fill(0);
+                        frame.depth[i] = cam.far;
+                    }
                 }
             }
         }

@@ -444,9 +444,13 @@ impl EnvSpec {
     /// poses that needed that extent. `max_triangles` bounds all of the env's meshes together.
     pub fn attach_meshes(&mut self, env_file: &Path, max_triangles: usize) -> anyhow::Result<()> {
         let mut budget = max_triangles;
-        let textures = TextureSet::builtin()?;
+        let mut textures = None;
         for e in &self.mesh_entries {
             if let Some(family) = &e.texture {
+                let textures = match &textures {
+                    Some(t) => t,
+                    None => textures.insert(TextureSet::builtin()?),
+                };
                 if !textures.has_family(family) {
                     anyhow::bail!(
                         "{}: [[mesh]] {}: no texture family {family:?}; there are: {}",

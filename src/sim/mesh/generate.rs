@@ -55,18 +55,8 @@ pub fn pillar_hall(dir: &Path, hall: &Hall) -> Result<PathBuf> {
         }
     }
     let parts = [
-        NamedPart {
-            name: "walls",
-            triangles: &room,
-            colour: [0.8; 3],
-            texture: None,
-        },
-        NamedPart {
-            name: "pillars",
-            triangles: &pillars,
-            colour: [0.5; 3],
-            texture: None,
-        },
+        NamedPart::new("walls", &room, [0.8; 3]),
+        NamedPart::new("pillars", &pillars, [0.5; 3]),
     ];
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let glb = dir.join(format!("{name}.glb"));

@@ -15,6 +15,18 @@ pub struct NamedPart<'a> {
     pub texture: Option<(&'a [u8], &'a [[f32; 2]])>,
 }
 
+impl<'a> NamedPart<'a> {
+    /// A part of one colour, without a texture.
+    pub fn new(name: &'a str, triangles: &'a [[Vec3; 3]], colour: [f32; 3]) -> Self {
+        NamedPart {
+            name,
+            triangles,
+            colour,
+            texture: None,
+        }
+    }
+}
+
 pub fn obj(parts: &[NamedPart]) -> String {
     let mut s = String::from("# written by navrl\n");
     let mut base = 1;
