@@ -141,6 +141,17 @@ fn wait_bounded(mut child: Child, limit: Duration) -> (Output, Duration) {
 
 #[test]
 fn a_full_flight_through_a_simulated_hallway_against_navrl_fake_tello() {
+    full_flight("cloud", 25);
+}
+
+/// The emulator draws a mesh world's video and flies its collisions as it does a box world's.
+#[test]
+fn a_full_flight_through_the_apartment_mesh_world_against_navrl_fake_tello() {
+    full_flight("apartment", 12);
+}
+
+/// `navrl fly` for `steps` moves against `navrl fake-tello` flying `env`.
+fn full_flight(env: &str, steps: usize) {
     let tmp = tempfile::tempdir().unwrap();
     let ports = Ports::new();
     let port = free_port();
@@ -152,7 +163,7 @@ fn a_full_flight_through_a_simulated_hallway_against_navrl_fake_tello() {
             "--set",
             "camera.renderer=cpu",
         ])
-        .args(["--env", "cloud", "--port", &port.to_string(), "--instant"])
+        .args(["--env", env, "--port", &port.to_string(), "--instant"])
         .args(["--state-to", &ports.state_to().to_string()])
         .args(["--video-to", &ports.video_to().to_string()])
         .args(["--video-size", "160x120", "--fps", "15"])
@@ -162,9 +173,14 @@ fn a_full_flight_through_a_simulated_hallway_against_navrl_fake_tello() {
         .unwrap();
     std::thread::sleep(Duration::from_millis(800));
     let drone: SocketAddr = ([127, 0, 0, 1], port).into();
-    let child = fly_cmd(tmp.path(), drone, &ports, &["--max-steps", "25"])
-        .spawn()
-        .unwrap();
+    let child = fly_cmd(
+        tmp.path(),
+        drone,
+        &ports,
+        &["--max-steps", &steps.to_string()],
+    )
+    .spawn()
+    .unwrap();
     let (out, _) = wait_bounded(child, Duration::from_secs(60));
     // SAFETY: signalling our own child.
     unsafe { libc::kill(emulator.id() as i32, libc::SIGINT) };
@@ -177,7 +193,7 @@ fn a_full_flight_through_a_simulated_hallway_against_navrl_fake_tello() {
     let log = text(&out);
     assert!(out.status.success(), "{log}\n--- emulator:\n{emu}");
     assert!(
-        log.contains("25 steps") && log.contains("step budget"),
+        log.contains(&format!("{steps} steps")) && log.contains("step budget"),
         "{log}"
     );
     for c in ["< command", "< streamon", "< takeoff", "< land"] {

@@ -1,6 +1,6 @@
 //! Mesh worlds: glTF and OBJ fixtures written by the tests themselves (a box room with a round
-//! pillar and a slanted wall; a round room with a pillar), loaded, flown into, drawn by the mesh
-//! column renderer and wgpu against the oracle, a box world flown and drawn again as a mesh, and every
+//! pillar and a slanted wall; a round room with a pillar), loaded, flown into, drawn (with the
+//! built-in mesh worlds) by the mesh column renderer and wgpu against the oracle, a box world flown and drawn again as a mesh, and every
 //! kind of bad mesh input refused with the file and the cause.
 
 use std::path::Path;
@@ -232,6 +232,32 @@ fn views(world: &World, around: (f32, f32)) -> Vec<DronePose> {
     poses
 }
 
+/// The fixtures, by the views around a point, and the built-in mesh worlds, by their start
+/// poses turned four ways.
+fn scenes(lib: &Library, tex: &TextureSet) -> Vec<(&'static str, Arc<World>, Vec<DronePose>)> {
+    let mut out = vec![];
+    for (name, around) in [("pillar_room", (1.6, 1.6)), ("round_room", (-1.5, 0.5))] {
+        let world = Arc::new(World::build(lib.get(name).unwrap(), tex));
+        let poses = views(&world, around);
+        out.push((name, world, poses));
+    }
+    for name in ["atrium", "ramp_hall", "apartment"] {
+        let spec = lib.get(name).unwrap();
+        let poses = spec
+            .starts
+            .iter()
+            .flat_map(|s| {
+                (0..4).map(|k| DronePose {
+                    pos: Vec3::new(s.x, s.y, 1.2),
+                    yaw: s.yaw_deg.to_radians() + k as f32 * std::f32::consts::FRAC_PI_2,
+                })
+            })
+            .collect();
+        out.push((name, Arc::new(World::build(spec, tex)), poses));
+    }
+    out
+}
+
 fn depth_agreement(a: &Frame, b: &Frame) -> f32 {
     let close = a
         .depth
@@ -254,9 +280,7 @@ fn the_mesh_column_renderer_draws_the_oracles_pictures() {
     let (_dir, lib) = fixtures();
     let tex = Arc::new(TextureSet::builtin().unwrap());
     let cam = camera(64, 48);
-    for (name, around) in [("pillar_room", (1.6, 1.6)), ("round_room", (-1.5, 0.5))] {
-        let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
-        let poses = views(&world, around);
+    for (name, world, poses) in scenes(&lib, &tex) {
         let b = draw(&mut RayCaster::new(cam, tex.clone()), &world, &poses);
         let c = draw(&mut CpuRenderer::new(cam, tex.clone()), &world, &poses);
         for (b, c) in b.iter().zip(&c) {
@@ -283,9 +307,7 @@ fn wgpu_draws_the_oracles_pictures_of_meshes() {
     let cam = camera(96, 72);
     let mut gpu = GpuRenderer::new(cam, tex.clone())
         .expect("no wgpu adapter: install mesa-vulkan-drivers, or set NAVRL_SKIP_GPU=1");
-    for (name, around) in [("pillar_room", (1.6, 1.6)), ("round_room", (-1.5, 0.5))] {
-        let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
-        let poses = views(&world, around);
+    for (name, world, poses) in scenes(&lib, &tex) {
         let g = draw(&mut gpu, &world, &poses);
         let c = draw(&mut RayCaster::new(cam, tex.clone()), &world, &poses);
         for (g, c) in g.iter().zip(&c) {
@@ -333,7 +355,13 @@ fn every_box_world_exported_and_loaded_as_a_mesh_is_seen_and_flown_as_the_boxes(
     let dir = tempfile::tempdir().unwrap();
     let tex = Arc::new(TextureSet::builtin().unwrap());
     let builtin = Library::load(&[] as &[&str]).unwrap();
-    let names: Vec<String> = builtin.envs.iter().map(|e| e.name.clone()).collect();
+    let names: Vec<String> = builtin
+        .envs
+        .iter()
+        .filter(|e| e.meshes.is_empty())
+        .map(|e| e.name.clone())
+        .collect();
+    assert_eq!(names.len(), 11);
     let meshes: Vec<String> = names
         .iter()
         .map(|n| as_mesh_world(dir.path(), &builtin, n))
@@ -580,5 +608,114 @@ fn render_and_drive_work_in_a_mesh_world() {
         r.steps
     );
     assert!(r.distance_m > 0.5 && r.distance_m < 6.0, "{}", r.distance_m);
+    assert!(gif.metadata().unwrap().len() > 1000);
+}
+
+/// A material's colour multiplies its part's texels in every renderer, and `part_textures`
+/// gives each named part its family; a part it names that the file lacks is an error.
+#[test]
+fn material_colours_and_part_textures_are_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let c = Vec3::new;
+    let mut wall = Soup::new();
+    cylinder(&mut wall, (0.0, 0.0), 4.0, 0.0, 3.0, 64, true);
+    let (a, b, d, e) = (
+        c(-4.0, -4.0, 0.0),
+        c(4.0, -4.0, 0.0),
+        c(4.0, 4.0, 0.0),
+        c(-4.0, 4.0, 0.0),
+    );
+    let up = Vec3::new(0.0, 0.0, 3.0);
+    quad(&mut wall, a, b, d, e);
+    quad(&mut wall, e + up, d + up, b + up, a + up);
+    let mut pillar = Soup::new();
+    cylinder(&mut pillar, (1.5, 0.0), 0.6, 0.0, 3.0, 32, false);
+    let tints = [[1.0, 0.5, 0.25], [0.25, 0.5, 1.0]];
+    for (name, colours) in [("tinted", tints), ("plain", [[1.0; 3]; 2])] {
+        let parts = [
+            NamedPart::new("wall", &wall, colours[0]),
+            NamedPart::new("pillar", &pillar, colours[1]),
+        ];
+        std::fs::write(dir.path().join(format!("{name}.glb")), gltf(&parts, true)).unwrap();
+        let mesh = format!(
+            "[[mesh]]\nfile = \"{name}.glb\"\npart_textures = {{ wall = \"tiles\", pillar = \"brick\" }}"
+        );
+        let start = "[[start]]\nx = -2.0\ny = 0.0\nyaw_deg = 0.0";
+        std::fs::write(
+            dir.path().join(format!("{name}.toml")),
+            env_file(name, &mesh, start),
+        )
+        .unwrap();
+    }
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let all: Vec<u32> = tex.pool.iter().chain(&tex.unseen).copied().collect();
+    let [tinted, plain] =
+        ["tinted", "plain"].map(|n| Arc::new(World::build(lib.get(n).unwrap(), &tex)));
+    for (k, t) in tinted.triangles.iter().enumerate() {
+        let (family, tint) = if k < wall.len() {
+            ("tiles", tints[0])
+        } else {
+            ("brick", tints[1])
+        };
+        assert!(tex.family_layers(&all, family).contains(&t.layer), "{k}");
+        assert_eq!(t.tint, tint, "{k}");
+        assert_eq!(t.layer, plain.triangles[k].layer, "{k}");
+    }
+    let poses = views(&tinted, (-1.5, 0.0));
+    let renderers: [Box<dyn Renderer>; 2] = [
+        Box::new(CpuRenderer::new(camera(48, 48), tex.clone())),
+        Box::new(RayCaster::new(camera(48, 48), tex.clone())),
+    ];
+    for mut r in renderers {
+        let a = draw(r.as_mut(), &tinted, &poses);
+        let b = draw(r.as_mut(), &plain, &poses);
+        // Pixels of each part: the tinted picture is the plain one times the part's colour,
+        // to within rounding.
+        let mut seen = [0; 2];
+        for (fa, fb) in a.iter().zip(&b) {
+            for (pa, pb) in fa.rgb.chunks(3).zip(fb.rgb.chunks(3)) {
+                let is =
+                    |t: [f32; 3]| (0..3).all(|k| (pb[k] as f32 * t[k] - pa[k] as f32).abs() <= 1.0);
+                let part = tints.iter().position(|t| is(*t));
+                assert!(
+                    part.is_some(),
+                    "{}: {pa:?} is {pb:?} tinted by neither",
+                    r.name()
+                );
+                if pb.iter().any(|&x| x > 24) {
+                    seen[part.unwrap()] += 1;
+                }
+            }
+        }
+        assert!(seen.iter().all(|&n| n > 500), "{}: {seen:?}", r.name());
+    }
+    // A part named that the file does not have.
+    let text = std::fs::read_to_string(dir.path().join("plain.toml"))
+        .unwrap()
+        .replace("pillar = \"brick\"", "column = \"brick\"");
+    std::fs::write(dir.path().join("plain.toml"), text).unwrap();
+    let e = format!("{:#}", Library::load(&[dir.path()]).unwrap_err());
+    assert!(
+        e.contains("plain.glb") && e.contains("\"column\"") && e.contains("wall, pillar"),
+        "{e}"
+    );
+}
+
+/// `record` flies a policy through a built-in mesh world and writes its GIF.
+#[test]
+fn a_flight_is_recorded_in_the_apartment() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = Config::load("tiny", &[]).unwrap();
+    let spec = cfg.net_spec().unwrap();
+    let device = navrl::model::device_for(cfg.model.backend).unwrap();
+    let m = navrl::model::AlexNetDuel::init(&spec, cfg.seed, &device);
+    let gif = dir.path().join("apartment.gif");
+    let (metres, steps) =
+        navrl::picture::record_flight(&cfg, "apartment", &m, 1, 40, &gif).unwrap();
+    assert!(
+        (1..=40).contains(&steps) && metres >= 0.0,
+        "{steps} {metres}"
+    );
     assert!(gif.metadata().unwrap().len() > 1000);
 }

@@ -123,7 +123,8 @@ fn column_renderer_draws_the_ray_casters_pictures_in_every_world() {
         let cam = camera(w, h);
         let mut column = ColumnRenderer::new(cam, tex.clone());
         let mut oracle = RayCaster::new(cam, tex.clone());
-        for spec in &lib.envs {
+        // The mesh worlds are MeshColumns' (tests/mesh.rs checks it against the oracle).
+        for spec in lib.envs.iter().filter(|s| s.meshes.is_empty()) {
             let world = Arc::new(World::build(spec, &tex));
             let sc = column.add_scene(world.clone()).unwrap();
             let so = oracle.add_scene(world.clone()).unwrap();

@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct MetaConfig {
-    /// Meta environments to train on, visited in turn (empty = every meta environment).
+    /// Meta environments to train on, visited in turn (empty = every meta environment of the
+    /// library; the presets name the paper's eight).
     pub envs: Vec<String>,
     /// Environment steps of the offline phase.
     pub steps: u64,

@@ -211,19 +211,22 @@ pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
     let lib = library(cfg)?;
     let tex = TextureSet::builtin()?;
     let world = World::build(lib.get(env)?, &tex);
-    // Per texture layer: its triangles and their vertices' texture coordinates.
+    // Per texture layer and material colour: its triangles and their vertices' texture
+    // coordinates.
     type Layered = (Vec<[Vec3; 3]>, Vec<[f32; 2]>);
-    let mut by_layer: std::collections::BTreeMap<u32, Layered> = Default::default();
-    for (v, n, layer) in world_triangles(&world) {
-        let slot = by_layer.entry(layer).or_default();
-        slot.0.push(v);
-        for p in v {
-            let (u, w) = face_uv(p, n);
+    let mut by_layer: std::collections::BTreeMap<(u32, [u32; 3]), Layered> = Default::default();
+    for t in world_triangles(&world) {
+        let slot = by_layer
+            .entry((t.layer, t.tint.map(f32::to_bits)))
+            .or_default();
+        slot.0.push(t.v);
+        for p in t.v {
+            let (u, w) = face_uv(p, t.normal);
             slot.1.push([u / tex.tile_m, w / tex.tile_m]);
         }
     }
     let mut pngs = Vec::with_capacity(by_layer.len());
-    for &layer in by_layer.keys() {
+    for &(layer, _) in by_layer.keys() {
         let texels: Vec<u8> = tex.layers[layer as usize]
             .iter()
             .flatten()
@@ -238,10 +241,10 @@ pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
     let parts: Vec<NamedPart> = by_layer
         .iter()
         .zip(&pngs)
-        .map(|((&layer, (tris, uvs)), png)| NamedPart {
+        .map(|((&(layer, tint), (tris, uvs)), png)| NamedPart {
             name: &tex.names[layer as usize],
             triangles: tris,
-            colour: [1.0; 3],
+            colour: tint.map(f32::from_bits),
             texture: Some((png, uvs)),
         })
         .collect();

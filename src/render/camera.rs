@@ -81,10 +81,11 @@ pub const AXIS_NORMALS: [Vec3; 6] = [
 
 /// Lambert shading with an ambient term, the light tinted; both renderers use it.
 #[inline]
-pub fn shade(albedo: [u8; 4], normal: Vec3, light: &Light) -> [u8; 3] {
+pub fn shade(albedo: [u8; 4], tint: [f32; 3], normal: Vec3, light: &Light) -> [u8; 3] {
     let lit = brightness(normal, light);
     let ch = |k: usize| {
-        ((albedo[k] as f32 / 255.0 * light.tint[k] * lit).clamp(0.0, 1.0) * 255.0).round() as u8
+        ((albedo[k] as f32 / 255.0 * tint[k] * light.tint[k] * lit).clamp(0.0, 1.0) * 255.0).round()
+            as u8
     };
     [ch(0), ch(1), ch(2)]
 }

@@ -408,7 +408,7 @@ impl Renderer for ColumnRenderer {
             for (k, n) in AXIS_NORMALS.into_iter().enumerate() {
                 let mut t = Box::new([0u32; TEXELS]);
                 for (i, &src) in tex.layers[l].iter().enumerate() {
-                    let [r, g, b] = shade(src, n, &world.light);
+                    let [r, g, b] = shade(src, [1.0; 3], n, &world.light);
                     let (x, y) = (i % TEXTURE_SIZE, i / TEXTURE_SIZE);
                     let at = if k < 4 { x * TEXTURE_SIZE + y } else { i };
                     t[at] = u32::from_le_bytes([r, g, b, 0]);

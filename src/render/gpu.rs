@@ -16,7 +16,7 @@ use wgpu::util::DeviceExt;
 use super::camera::{Basis, Camera};
 use super::triangles::box_triangles;
 use super::{Frame, Renderer, SceneId};
-use crate::sim::{DronePose, TextureSet, Vec3, World, TEXTURE_SIZE};
+use crate::sim::{DronePose, TextureSet, Tri, Vec3, World, TEXTURE_SIZE};
 
 const UNIFORM_STRIDE: u64 = 256;
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -29,6 +29,7 @@ struct Vertex {
     pos: [f32; 3],
     normal: [f32; 3],
     layer: u32,
+    tint: [f32; 3],
 }
 
 #[repr(C)]
@@ -238,7 +239,7 @@ impl GpuRenderer {
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: std::mem::size_of::<Vertex>() as u64,
                     step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32],
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Float32x3],
                 })],
             },
             primitive: wgpu::PrimitiveState {
@@ -420,15 +421,20 @@ fn scene_mesh(world: &World) -> Vec<Vertex> {
     let meshes = world.triangles.iter().flat_map(|t| {
         let [a, b, c] = t.v;
         [
-            ([a, b, c], t.normal, t.layer),
-            ([a, c, b], -t.normal, t.layer),
+            *t,
+            Tri {
+                v: [a, c, b],
+                normal: -t.normal,
+                ..*t
+            },
         ]
     });
-    for (tri, normal, layer) in boxes.into_iter().chain(meshes) {
-        v.extend(tri.map(|p| Vertex {
+    for t in boxes.into_iter().chain(meshes) {
+        v.extend(t.v.map(|p| Vertex {
             pos: p.into(),
-            normal: normal.into(),
-            layer,
+            normal: t.normal.into(),
+            layer: t.layer,
+            tint: t.tint,
         }));
     }
     v

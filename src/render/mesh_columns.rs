@@ -30,8 +30,9 @@ struct Scene {
     tris: Vec<[Vec3; 3]>,
     /// Per triangle: its unit normal and texture layer.
     faces: Vec<(Vec3, u32)>,
-    /// Per triangle and side (its normal's, then the other): the light's colour times the
-    /// Lambert and ambient terms, over 255, which a texel's channels are multiplied by.
+    /// Per triangle and side (its normal's, then the other): the material's and the light's
+    /// colours times the Lambert and ambient terms, over 255, which a texel's channels are
+    /// multiplied by.
     lit: Vec<[[f32; 3]; 2]>,
 }
 
@@ -226,9 +227,14 @@ impl Renderer for MeshColumns {
         let light = &world.light;
         let lit = all
             .iter()
-            .map(|t| [t.1, -t.1].map(|n| light.tint.map(|c| c * brightness(n, light) / 255.0)))
+            .map(|t| {
+                [t.normal, -t.normal].map(|n| {
+                    let b = brightness(n, light);
+                    std::array::from_fn(|c| t.tint[c] * light.tint[c] * b / 255.0)
+                })
+            })
             .collect();
-        let tris: Vec<[Vec3; 3]> = all.iter().map(|t| t.0).collect();
+        let tris: Vec<[Vec3; 3]> = all.iter().map(|t| t.v).collect();
         let (w, h) = world.size;
         let cell_m = ((w * h * TRIS_PER_CELL / tris.len().max(1) as f32).sqrt()).max(MIN_CELL_M);
         let footprints = tris.iter().map(|t| {
@@ -237,7 +243,7 @@ impl Renderer for MeshColumns {
         });
         self.scenes.push(Scene {
             grid: PlanGrid::over(footprints, world.origin, world.size, cell_m),
-            faces: all.iter().map(|t| (t.1, t.2)).collect(),
+            faces: all.iter().map(|t| (t.normal, t.layer)).collect(),
             lit,
             tris,
         });

@@ -42,10 +42,12 @@ impl RayCaster {
                 let i = py * w + px;
                 let boxes = nearest_hit(&world.blocks, o, dir, cam.near, cam.far);
                 let far = boxes.map_or(cam.far, |b| b.0);
+                let boxes = boxes.map(|(t, n, layer)| (t, n, layer, [1.0; 3]));
                 match nearest_triangle(&world.triangles, o, dir, cam.near, far).or(boxes) {
-                    Some((t, normal, layer)) => {
+                    Some((t, normal, layer, tint)) => {
                         let (u, v) = face_uv(o + dir * t, normal);
-                        let c = shade(self.textures.texel(layer, u, v), normal, &world.light);
+                        let albedo = self.textures.texel(layer, u, v);
+                        let c = shade(albedo, tint, normal, &world.light);
                         frame.rgb[i * 3..i * 3 + 3].copy_from_slice(&c);
                         frame.depth[i] = t;
                     }
@@ -59,14 +61,15 @@ impl RayCaster {
     }
 }
 
-/// The closest triangle a ray meets within [near, far): (t, normal on the ray's side, layer).
+/// The closest triangle a ray meets within [near, far): (t, normal on the ray's side, layer,
+/// material colour).
 fn nearest_triangle(
     tris: &[Tri],
     o: Vec3,
     d: Vec3,
     near: f32,
     far: f32,
-) -> Option<(f32, Vec3, u32)> {
+) -> Option<(f32, Vec3, u32, [f32; 3])> {
     let mut best = None;
     let mut best_t = far;
     for tri in tris {
@@ -77,7 +80,7 @@ fn nearest_triangle(
             } else {
                 tri.normal
             };
-            best = Some((t, n, tri.layer));
+            best = Some((t, n, tri.layer, tri.tint));
         }
     }
     best

@@ -19,10 +19,17 @@ struct VOut {
     @location(0) world: vec3f,
     @location(1) @interpolate(flat) normal: vec3f,
     @location(2) @interpolate(flat) layer: u32,
+    // The material's colour, which multiplies the texels (1 for boxes).
+    @location(3) @interpolate(flat) tint: vec3f,
 }
 
 @vertex
-fn vs(@location(0) pos: vec3f, @location(1) normal: vec3f, @location(2) layer: u32) -> VOut {
+fn vs(
+    @location(0) pos: vec3f,
+    @location(1) normal: vec3f,
+    @location(2) layer: u32,
+    @location(3) tint: vec3f,
+) -> VOut {
     let d = pos - view.cam.xyz;
     let zc = dot(d, view.fwd.xyz);
     let xc = dot(d, view.right.xyz);
@@ -32,6 +39,7 @@ fn vs(@location(0) pos: vec3f, @location(1) normal: vec3f, @location(2) layer: u
     out.world = pos;
     out.normal = normal;
     out.layer = layer;
+    out.tint = tint;
     return out;
 }
 
@@ -55,7 +63,7 @@ fn shade(in: VOut) -> vec4f {
     uv = uv / view.params.x;
     let size = view.params.y;
     let t = vec2i(min(floor(fract(uv) * size), vec2f(size - 1.0)));
-    let albedo = textureLoad(tex, t, in.layer, 0).rgb;
+    let albedo = textureLoad(tex, t, in.layer, 0).rgb * in.tint;
     let lit = view.tint.w + view.sun.w * max(dot(n, view.sun.xyz), 0.0);
     return vec4f(clamp(albedo * view.tint.rgb * lit, vec3f(0.0), vec3f(1.0)), 1.0);
 }

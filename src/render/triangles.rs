@@ -2,20 +2,20 @@
 //! renderers, `export-mesh` and the tests; and the ray-triangle test the oracle uses.
 
 use crate::render::camera::AXIS_NORMALS;
-use crate::sim::{Block, Vec3, World};
+use crate::sim::{Block, Tri, Vec3, World};
 
-/// Every triangle of a world, the boxes' first: (vertices, normal, layer).
-pub fn world_triangles(world: &World) -> Vec<([Vec3; 3], Vec3, u32)> {
+/// Every triangle of a world, the boxes' first.
+pub fn world_triangles(world: &World) -> Vec<Tri> {
     let mut out = Vec::with_capacity(world.blocks.len() * 12 + world.triangles.len());
     for b in &world.blocks {
         box_triangles(b, &mut out);
     }
-    out.extend(world.triangles.iter().map(|t| (t.v, t.normal, t.layer)));
+    out.extend_from_slice(&world.triangles);
     out
 }
 
 /// A box's six faces as two triangles each, wound counter-clockwise seen from outside.
-pub fn box_triangles(b: &Block, out: &mut Vec<([Vec3; 3], Vec3, u32)>) {
+pub fn box_triangles(b: &Block, out: &mut Vec<Tri>) {
     for (k, &n) in AXIS_NORMALS.iter().enumerate() {
         let axis = k / 2;
         let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
@@ -37,8 +37,14 @@ pub fn box_triangles(b: &Block, out: &mut Vec<([Vec3; 3], Vec3, u32)>) {
         } else {
             ([q[0], q[2], q[1]], [q[0], q[3], q[2]])
         };
-        out.push((t1, n, b.layer));
-        out.push((t2, n, b.layer));
+        for v in [t1, t2] {
+            out.push(Tri {
+                v,
+                normal: n,
+                layer: b.layer,
+                tint: [1.0; 3],
+            });
+        }
     }
 }
 

@@ -13,7 +13,7 @@ use serde::Deserialize;
 use thiserror::Error;
 use toml::Spanned;
 
-use super::mesh::{LoadedMesh, MeshEntry};
+use super::mesh::{LoadedMesh, MeshEntry, MeshError};
 use super::texture::TextureSet;
 use super::Vec3;
 
@@ -443,10 +443,23 @@ impl EnvSpec {
     /// folder), gives a world of meshes alone free rows over their extent, and checks the start
     /// poses that needed that extent. `max_triangles` bounds all of the env's meshes together.
     pub fn attach_meshes(&mut self, env_file: &Path, max_triangles: usize) -> anyhow::Result<()> {
+        self.attach_meshes_with(env_file, max_triangles, &|e, budget| {
+            super::mesh::load(e, env_file, budget)
+        })
+    }
+
+    /// [`EnvSpec::attach_meshes`] with each entry's mesh read by `load` (given what is left of
+    /// the budget): the built-in worlds' meshes are generated, not read from files.
+    pub fn attach_meshes_with(
+        &mut self,
+        env_file: &Path,
+        max_triangles: usize,
+        load: &dyn Fn(&MeshEntry, &mut usize) -> Result<LoadedMesh, MeshError>,
+    ) -> anyhow::Result<()> {
         let mut budget = max_triangles;
         let mut textures = None;
         for e in &self.mesh_entries {
-            if let Some(family) = &e.texture {
+            for family in e.texture.iter().chain(e.part_textures.values()) {
                 let textures = match &textures {
                     Some(t) => t,
                     None => textures.insert(TextureSet::builtin()?),
@@ -469,7 +482,7 @@ impl EnvSpec {
                     );
                 }
             }
-            let m = super::mesh::load(e, env_file, &mut budget)
+            let m = load(e, &mut budget)
                 .with_context(|| format!("{}: [[mesh]] {}", env_file.display(), e.file))?;
             self.meshes.push(m);
         }

@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 
 use super::config::LibraryConfig;
 use super::envfile::{parse_env, EnvSpec, Role};
-use super::mesh::DEFAULT_MAX_TRIANGLES;
+use super::mesh::{load_bytes, scenes, MeshError, DEFAULT_MAX_TRIANGLES};
 
 macro_rules! builtin {
     ($($name:literal),* $(,)?) => {
@@ -15,8 +15,9 @@ macro_rules! builtin {
     };
 }
 
-/// Built-in environment files: 8 meta environments (named as in the original code) and the
-/// 3 test environments of the paper.
+/// Built-in environment files: the paper's 8 meta environments (named as in the original code)
+/// and its 3 test environments, then the mesh worlds (2 meta, 1 test), whose meshes
+/// [`scenes`] generates.
 pub const BUILTIN: &[(&str, &str)] = builtin!(
     "pyramid",
     "frogeyes",
@@ -29,6 +30,9 @@ pub const BUILTIN: &[(&str, &str)] = builtin!(
     "cloud",
     "condo",
     "twisty",
+    "atrium",
+    "ramp_hall",
+    "apartment",
 );
 
 #[derive(Debug)]
@@ -49,11 +53,22 @@ impl Library {
 
     /// The built-in environments, then the `*.toml` files of each folder in order; a file whose
     /// `name` matches an earlier environment replaces it. The meshes a file names are read
-    /// from its folder, at most `max_triangles` for one environment.
+    /// from its folder, at most `max_triangles` for one environment of a folder.
     pub fn load_within(extra_dirs: &[impl AsRef<Path>], max_triangles: usize) -> Result<Library> {
         let mut envs: Vec<EnvSpec> = Vec::new();
         for (name, text) in BUILTIN {
-            envs.push(parse_env(&format!("assets/envs/{name}.toml"), text)?);
+            let file = format!("assets/envs/{name}.toml");
+            let mut spec = parse_env(&file, text)?;
+            // Generated and small (a few thousand triangles each): not held to the budget.
+            spec.attach_meshes_with(Path::new(&file), DEFAULT_MAX_TRIANGLES, &|e, budget| {
+                let path = Path::new("assets/envs").join(&e.file);
+                let bytes = scenes::file(&e.file).ok_or_else(|| MeshError::Parse {
+                    file: path.clone(),
+                    message: "no built-in mesh of this name".into(),
+                })?;
+                load_bytes(e, Path::new("assets/envs"), path, &bytes, budget)
+            })?;
+            envs.push(spec);
         }
         for dir in extra_dirs {
             let dir = dir.as_ref();
@@ -101,11 +116,19 @@ mod tests {
     use crate::sim::{Drone, TextureSet, World};
 
     #[test]
-    fn builtin_library_has_8_meta_and_3_test_envs_with_free_starts() {
+    fn builtin_library_has_10_meta_and_4_test_envs_with_free_starts_inside() {
         let lib = Library::load(&[] as &[&str]).unwrap();
-        assert_eq!(lib.with_role(Role::Meta).count(), 8);
+        let metas: Vec<_> = lib.with_role(Role::Meta).map(|e| e.name.as_str()).collect();
+        let (boxes, meshes) = metas.split_at(8);
+        assert!(boxes.iter().all(|n| lib.get(n).unwrap().meshes.is_empty()));
+        assert_eq!(meshes, ["atrium", "ramp_hall"]);
+        // The presets train on the paper's eight, so the mesh worlds change none of its tables.
+        for preset in ["paper", "cpu", "tiny", "tello"] {
+            let cfg = crate::config::Config::load(preset, &[]).unwrap();
+            assert_eq!(cfg.meta.envs, boxes, "{preset}");
+        }
         let tests: Vec<_> = lib.with_role(Role::Test).map(|e| e.name.as_str()).collect();
-        assert_eq!(tests, ["cloud", "condo", "twisty"]);
+        assert_eq!(tests, ["cloud", "condo", "twisty", "apartment"]);
         let tex = TextureSet::builtin().unwrap();
         let drone = Drone {
             radius: 0.15,
@@ -121,6 +144,9 @@ mod tests {
                     "{}: start {s:?} overlaps a block",
                     spec.name
                 );
+                if !spec.meshes.is_empty() {
+                    assert!(world.encloses(p), "{}: start {s:?} is outside", spec.name);
+                }
             }
         }
     }

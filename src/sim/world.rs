@@ -29,12 +29,14 @@ pub struct Block {
 }
 
 /// One triangle of a mesh: its vertices, its unit normal by their winding (meshes are drawn
-/// from both sides) and its texture layer.
+/// from both sides), its texture layer and its material's colour, which multiplies the texels
+/// (glTF's base colour factor times its texture; 1 for the boxes' faces).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tri {
     pub v: [Vec3; 3],
     pub normal: Vec3,
     pub layer: u32,
+    pub tint: [f32; 3],
 }
 
 pub struct World {
@@ -190,18 +192,21 @@ impl World {
     }
 }
 
-/// The meshes' triangles with a texture layer per part: named by the entry's `texture` family or
-/// drawn from the pool, and in a test environment from the unseen set at its `unseen_fraction`.
+/// The meshes' triangles with a texture layer per part: of the family the entry's `part_textures`
+/// or `texture` names, else drawn from the pool, and in a test environment from the unseen set at its `unseen_fraction`.
 /// A stream of their own, so the boxes' layers are those of the same world without meshes.
 fn mesh_triangles(spec: &EnvSpec, textures: &TextureSet) -> Vec<Tri> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(spec.texture_seed ^ MESH_STREAM);
     let mut out = Vec::with_capacity(spec.meshes.iter().map(|m| m.triangles.len()).sum());
     for m in &spec.meshes {
-        let layers: Vec<u32> = (0..m.part_names.len())
-            .map(|_| {
+        let layers: Vec<u32> = m
+            .part_names
+            .iter()
+            .map(|name| {
                 let unseen = rng.random::<f32>() < spec.unseen_fraction;
                 let (mut first, mut second) = (textures.pool.clone(), textures.unseen.clone());
-                if let Some(f) = &m.entry.texture {
+                let family = m.entry.part_textures.get(name).or(m.entry.texture.as_ref());
+                if let Some(f) = family {
                     // A named family in the set drawn, else in the other (it may be in one only).
                     first = textures.family_layers(&first, f);
                     second = textures.family_layers(&second, f);
@@ -220,6 +225,7 @@ fn mesh_triangles(spec: &EnvSpec, textures: &TextureSet) -> Vec<Tri> {
                 v: *t,
                 normal: (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero(),
                 layer: layers[part as usize],
+                tint: m.part_colours[part as usize],
             });
         }
     }

@@ -6,10 +6,12 @@ mod error;
 pub mod generate;
 mod gltf;
 mod obj;
+pub mod scenes;
 pub mod shapes;
 mod uri;
 pub mod write;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -52,6 +54,10 @@ pub struct MeshEntry {
     /// draws a pool texture from the env's `texture_seed`.
     #[serde(default)]
     pub texture: Option<String>,
+    /// A texture family per part (a glTF material or OBJ material or object, by name), before
+    /// `texture`: the walls of a scan one family, its furniture another.
+    #[serde(default)]
+    pub part_textures: BTreeMap<String, String>,
 }
 
 fn one() -> f32 {
@@ -75,6 +81,9 @@ pub struct LoadedMesh {
     pub triangles: Arc<[[Vec3; 3]]>,
     pub part_of: Arc<[u32]>,
     pub part_names: Vec<String>,
+    /// Per part: its material's colour, within [0, 1] (1 without one), which multiplies the
+    /// texels of its texture.
+    pub part_colours: Vec<[f32; 3]>,
     /// Degenerate and zero-area triangles left out.
     pub dropped: usize,
 }
@@ -88,8 +97,21 @@ pub fn load(
 ) -> Result<LoadedMesh, MeshError> {
     let root = env_file.parent().unwrap_or(Path::new("."));
     let file = uri::resolve(root, root, &entry.file, env_file)?;
+    let bytes = read(&file)?;
+    load_bytes(entry, root, file, &bytes, budget)
+}
+
+/// [`load`] from the mesh file's bytes: `file` names it in errors and says its format; the files
+/// it names must lie in `root`.
+pub fn load_bytes(
+    entry: &MeshEntry,
+    root: &Path,
+    file: PathBuf,
+    bytes: &[u8],
+    budget: &mut usize,
+) -> Result<LoadedMesh, MeshError> {
     let kind = Format::of(&file)?;
-    let parts = parse(kind, root, &file, &read(&file)?)?;
+    let parts = parse(kind, root, &file, bytes)?;
     let total: usize = parts.iter().map(|p| p.triangles.len()).sum();
     if total > *budget {
         return Err(MeshError::TooLarge {
@@ -142,13 +164,40 @@ pub fn load(
     if dropped > 0 {
         tracing::info!(file = %file.display(), dropped, "degenerate triangles dropped");
     }
+    if let Some(name) = entry
+        .part_textures
+        .keys()
+        .find(|n| !parts.iter().any(|p| &p.name == *n))
+    {
+        let names: Vec<&str> = parts.iter().map(|p| p.name.as_str()).collect();
+        return Err(MeshError::Parse {
+            file,
+            message: format!(
+                "part_textures names part {name:?}; its parts are: {}",
+                names.join(", ")
+            ),
+        });
+    }
     *budget -= total;
+    let part_colours = parts
+        .iter()
+        .map(|p| {
+            p.colour.unwrap_or([1.0; 3]).map(|c| {
+                if c.is_finite() {
+                    c.clamp(0.0, 1.0)
+                } else {
+                    1.0
+                }
+            })
+        })
+        .collect();
     Ok(LoadedMesh {
         entry: entry.clone(),
         file,
         triangles: triangles.into(),
         part_of: part_of.into(),
         part_names: parts.into_iter().map(|p| p.name).collect(),
+        part_colours,
         dropped,
     })
 }

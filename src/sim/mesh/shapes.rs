@@ -126,3 +126,95 @@ pub fn arc_wall(
         }
     }
 }
+
+/// A solid over a convex footprint (`corners` counter-clockwise seen from above) from `z0` to
+/// `z1`, seen from outside; a cap is left out where it would lie in the floor or the ceiling,
+/// coplanar with another face and never seen.
+pub fn prism(out: &mut Soup, corners: &[(f32, f32)], z0: f32, z1: f32, caps: (bool, bool)) {
+    let at = |k: usize, z: f32| {
+        let (x, y) = corners[k % corners.len()];
+        Vec3::new(x, y, z)
+    };
+    for k in 0..corners.len() {
+        quad(out, at(k, z0), at(k + 1, z0), at(k + 1, z1), at(k, z1));
+    }
+    for k in 1..corners.len().saturating_sub(1) {
+        if caps.0 {
+            out.push([at(0, z0), at(k + 1, z0), at(k, z0)]);
+        }
+        if caps.1 {
+            out.push([at(0, z1), at(k, z1), at(k + 1, z1)]);
+        }
+    }
+}
+
+/// A regular polygon of `segments` corners around `centre`, counter-clockwise, starting at
+/// angle `a0`: the footprint of round things for [`prism`].
+pub fn circle(centre: (f32, f32), r: f32, segments: usize, a0: f32) -> Vec<(f32, f32)> {
+    (0..segments)
+        .map(|k| {
+            let a = a0 + k as f32 / segments as f32 * std::f32::consts::TAU;
+            (centre.0 + r * a.cos(), centre.1 + r * a.sin())
+        })
+        .collect()
+}
+
+/// A rectangle `length` x `width` centred on `centre`, its length along angle `yaw` (radians):
+/// the footprint of a wall or a piece of furniture at any angle.
+pub fn rect(centre: (f32, f32), length: f32, width: f32, yaw: f32) -> Vec<(f32, f32)> {
+    let (s, c) = yaw.sin_cos();
+    [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+        .iter()
+        .map(|(u, v)| {
+            let (dx, dy) = (u * 0.5 * length, v * 0.5 * width);
+            (centre.0 + c * dx - s * dy, centre.1 + s * dx + c * dy)
+        })
+        .collect()
+}
+
+/// Six faces between a bottom and a top quad (each counter-clockwise seen from above, corner k
+/// of one above corner k of the other), two triangles each: the bottom, the top, then the side
+/// from corner k to k + 1 for each k. Leaning walls, wedges and ramps. `inward`: seen from
+/// inside (a room), else from outside (a solid).
+pub fn hexahedron(out: &mut Soup, bottom: [Vec3; 4], top: [Vec3; 4], inward: bool) {
+    let mut faces = vec![
+        [bottom[0], bottom[3], bottom[2], bottom[1]],
+        [top[0], top[1], top[2], top[3]],
+    ];
+    for k in 0..4 {
+        let n = (k + 1) % 4;
+        faces.push([bottom[k], bottom[n], top[n], top[k]]);
+    }
+    for [a, b, c, d] in faces {
+        if inward {
+            quad(out, d, c, b, a);
+        } else {
+            quad(out, a, b, c, d);
+        }
+    }
+}
+
+/// A flat ring between radii `r0` and `r1` at height `z`, seen from above (`up`) or below: the
+/// floor and ceiling of round rooms.
+pub fn ring(
+    out: &mut Soup,
+    centre: (f32, f32),
+    r0: f32,
+    r1: f32,
+    z: f32,
+    segments: usize,
+    up: bool,
+) {
+    let at = |r: f32, k: usize| {
+        let a = k as f32 / segments as f32 * std::f32::consts::TAU;
+        Vec3::new(centre.0 + r * a.cos(), centre.1 + r * a.sin(), z)
+    };
+    for k in 0..segments {
+        let (a, b, c, d) = (at(r0, k), at(r1, k), at(r1, k + 1), at(r0, k + 1));
+        if up {
+            quad(out, a, b, c, d);
+        } else {
+            quad(out, d, c, b, a);
+        }
+    }
+}
