@@ -170,7 +170,15 @@ mod tests {
                 "{}",
                 spec.name
             );
+            assert!(
+                w.triangles.iter().all(|t| !tex.unseen.contains(&t.layer)),
+                "{}",
+                spec.name
+            );
         }
+        // The apartment's floor and outer walls: about half of its surface.
+        let w = World::build(lib.get("apartment").unwrap(), &tex);
+        assert!((0.4..0.55).contains(&w.unseen_share), "{}", w.unseen_share);
     }
 
     #[test]

@@ -51,7 +51,8 @@ pub struct World {
     /// None without boxes (parry's compound needs one) or without triangles.
     collider: Option<Compound>,
     mesh_collider: Option<TriMesh>,
-    /// Share of wall texture regions drawn from the unseen set.
+    /// Share of wall texture regions drawn from the unseen set (of triangles, in a world of
+    /// meshes alone).
     pub unseen_share: f32,
 }
 
@@ -130,6 +131,20 @@ impl World {
             .collect();
         let triangles = mesh_triangles(spec, textures);
         let mesh_collider = mesh_collider(&triangles);
+        // A world of meshes alone has no wall regions: the share is of its triangles' area.
+        let unseen_share = if spec.has_map {
+            regions.unseen_share
+        } else {
+            let (mut unseen, mut all) = (0.0f32, 0.0f32);
+            for t in &triangles {
+                let area = 0.5 * (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]).length();
+                all += area;
+                if textures.unseen.contains(&t.layer) {
+                    unseen += area;
+                }
+            }
+            unseen / all.max(f32::MIN_POSITIVE)
+        };
         World {
             name: spec.name.clone(),
             blocks,
@@ -140,7 +155,7 @@ impl World {
             origin: spec.origin,
             collider: (!blocks_empty).then(|| Compound::new(shapes)),
             mesh_collider,
-            unseen_share: regions.unseen_share,
+            unseen_share,
         }
     }
 
