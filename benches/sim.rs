@@ -5,8 +5,8 @@
 //! per iteration. `benches/vizdoom_peer.py` pins one core and runs ViZDoom beside it.
 //!
 //! Mesh rows: the generated pillar halls of 20k and 200k triangles (`sim::mesh::generate`),
-//! env steps/s for one drone at 64 and 227 px with the CPU renderer (its BVH ray caster), and
-//! the load of each world (files read, placed, collider and BVH built). One drone draws on one
+//! env steps/s for one drone at 64 and 227 px with the CPU renderer (its mesh column renderer),
+//! and the load of each world (files read, placed, collider and plan grid built). One drone draws on one
 //! core; run under `taskset -c 1` to pin it.
 
 use std::sync::Arc;

@@ -15,7 +15,7 @@ use std::cell::RefCell;
 use super::block_flush::{self, BLOCK};
 use super::camera::{shade, Basis, Camera, AXIS_NORMALS};
 use super::plan_grid::PlanGrid;
-use super::{render_views, Frame, Renderer, SceneId, ViewRenderer};
+use super::{Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{texel_coord, Block, DronePose, TextureSet, World, TEXTURE_SIZE};
 
 /// A row's hit packed as `box << 3 | normal index`; this one for none.
@@ -424,11 +424,6 @@ impl Renderer for ColumnRenderer {
             lit,
         });
         Ok(SceneId(self.scenes.len() - 1))
-    }
-
-    fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
-        let pixels = (self.camera.width * self.camera.height) as usize;
-        render_views(self, scene, poses, out, pixels)
     }
 
     fn camera(&self) -> Camera {

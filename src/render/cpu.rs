@@ -8,7 +8,7 @@ use anyhow::{bail, Result};
 
 use super::column::ColumnRenderer;
 use super::mesh_columns::MeshColumns;
-use super::{render_views, Camera, Frame, Renderer, SceneId, ViewRenderer};
+use super::{Camera, Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{DronePose, TextureSet, World};
 
 pub struct CpuRenderer {
@@ -45,11 +45,6 @@ impl Renderer for CpuRenderer {
         };
         self.routes.push(route);
         Ok(SceneId(self.routes.len() - 1))
-    }
-
-    fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
-        let pixels = self.camera().pixels();
-        render_views(self, scene, poses, out, pixels)
     }
 
     fn views(&self) -> Option<&dyn ViewRenderer> {

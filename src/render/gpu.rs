@@ -14,7 +14,7 @@ use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use super::camera::{Basis, Camera};
-use super::triangles::box_triangles;
+use super::triangles::world_triangles;
 use super::{Frame, Renderer, SceneId};
 use crate::sim::{DronePose, TextureSet, Tri, Vec3, World, TEXTURE_SIZE};
 
@@ -409,27 +409,21 @@ impl GpuRenderer {
 }
 
 fn scene_mesh(world: &World) -> Vec<Vertex> {
-    let mut boxes = Vec::with_capacity(world.blocks.len() * 12);
-    for b in &world.blocks {
-        box_triangles(b, &mut boxes);
-    }
-    let n = boxes.len() + 2 * world.triangles.len();
-    let mut v = Vec::with_capacity(3 * n);
+    let all = world_triangles(world);
+    let boxes = all.len() - world.triangles.len();
+    let mut v = Vec::with_capacity(3 * (all.len() + world.triangles.len()));
     // Box faces are wound counter-clockwise seen from outside, so back faces can be culled (the
     // camera is never inside a box). Mesh triangles are seen from both sides: each is drawn
     // once per winding, its normal turned to the side it faces.
-    let meshes = world.triangles.iter().flat_map(|t| {
+    let flipped = all[boxes..].iter().map(|t| {
         let [a, b, c] = t.v;
-        [
-            *t,
-            Tri {
-                v: [a, c, b],
-                normal: -t.normal,
-                ..*t
-            },
-        ]
+        Tri {
+            v: [a, c, b],
+            normal: -t.normal,
+            ..*t
+        }
     });
-    for t in boxes.into_iter().chain(meshes) {
+    for t in all.iter().copied().chain(flipped) {
         v.extend(t.v.map(|p| Vertex {
             pos: p.into(),
             normal: t.normal.into(),

@@ -14,7 +14,7 @@ use super::camera::{brightness, face_uv, Basis, Camera};
 use super::column::farthest;
 use super::plan_grid::PlanGrid;
 use super::triangles::world_triangles;
-use super::{render_views, Frame, Renderer, SceneId, ViewRenderer};
+use super::{Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{DronePose, TextureSet, Vec3, World};
 
 pub struct MeshColumns {
@@ -248,11 +248,6 @@ impl Renderer for MeshColumns {
             tris,
         });
         Ok(SceneId(self.scenes.len() - 1))
-    }
-
-    fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
-        let pixels = self.camera.pixels();
-        render_views(self, scene, poses, out, pixels)
     }
 
     fn views(&self) -> Option<&dyn ViewRenderer> {

@@ -27,7 +27,7 @@ mod triangles;
 
 use std::sync::Arc;
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 
 pub use camera::{face_uv, shade, Basis, Camera, AXIS_NORMALS};
 pub use column::ColumnRenderer;
@@ -82,7 +82,15 @@ pub trait Renderer: Send {
     /// Makes a world drawable; the returned id names it in `render`.
     fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId>;
     /// Draws one view per pose of the same scene, in one batch; `out` is resized to the batch.
-    fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()>;
+    /// By default view by view through [`Renderer::views`], spread over the cores when
+    /// [`worth_parallel`]; a renderer that draws whole batches (wgpu) has its own.
+    fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
+        let pixels = self.camera().pixels();
+        match self.views() {
+            Some(views) => render_views(views, scene, poses, out, pixels),
+            None => bail!("{} draws no single views and no batches", self.name()),
+        }
+    }
     fn camera(&self) -> Camera;
     fn name(&self) -> String;
     /// The renderer as one that draws a view at a time from any thread, if it is one (both CPU

@@ -8,7 +8,7 @@ use anyhow::{bail, Result};
 
 use super::camera::{face_uv, shade, Basis, Camera};
 use super::triangles::Prepared;
-use super::{render_views, Frame, Renderer, SceneId, ViewRenderer};
+use super::{Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{Block, DronePose, TextureSet, Tri, Vec3, World};
 
 pub struct RayCaster {
@@ -126,11 +126,6 @@ impl Renderer for RayCaster {
     fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId> {
         self.scenes.push(world);
         Ok(SceneId(self.scenes.len() - 1))
-    }
-
-    fn render(&mut self, scene: SceneId, poses: &[DronePose], out: &mut Vec<Frame>) -> Result<()> {
-        let pixels = (self.camera.width * self.camera.height) as usize;
-        render_views(self, scene, poses, out, pixels)
     }
 
     fn views(&self) -> Option<&dyn ViewRenderer> {

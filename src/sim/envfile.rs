@@ -457,24 +457,23 @@ impl EnvSpec {
         load: &dyn Fn(&MeshEntry, &mut usize) -> Result<LoadedMesh, MeshError>,
     ) -> anyhow::Result<()> {
         let mut budget = max_triangles;
-        let mut textures = None;
+        let mut families = None;
         for e in &self.mesh_entries {
             for family in e.texture.iter().chain(e.part_textures.values()) {
-                let textures = match &textures {
-                    Some(t) => t,
-                    None => textures.insert(TextureSet::builtin()?),
+                let families = match &families {
+                    Some(f) => f,
+                    None => families.insert(TextureSet::builtin_families()?),
                 };
-                if !textures.has_family(family) {
+                let Some((_, in_pool)) = families.iter().find(|(k, _)| k == family) else {
+                    let kinds: Vec<&str> = families.iter().map(|(k, _)| k.as_str()).collect();
                     anyhow::bail!(
                         "{}: [[mesh]] {}: no texture family {family:?}; there are: {}",
                         env_file.display(),
                         e.file,
-                        textures.families().join(", ")
+                        kinds.join(", ")
                     );
-                }
-                if self.role == Role::Meta
-                    && textures.family_layers(&textures.pool, family).is_empty()
-                {
+                };
+                if self.role == Role::Meta && !in_pool {
                     anyhow::bail!(
                         "{}: [[mesh]] {}: texture {family:?} is not a pool family, and meta environments use only those",
                         env_file.display(),

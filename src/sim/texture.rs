@@ -71,6 +71,24 @@ impl TextureSet {
         Self::from_toml(BUILTIN_TEXTURES).context("in assets/textures.toml")
     }
 
+    /// The built-in recipes' texture families (their kinds, e.g. "brick"), each once, the
+    /// pool's first, with whether the pool has any of it: read without generating a texel,
+    /// since env files are checked against them on every library load.
+    pub fn builtin_families() -> Result<Vec<(String, bool)>> {
+        let file: RecipeFile =
+            toml::from_str(BUILTIN_TEXTURES).context("in assets/textures.toml")?;
+        let mut out: Vec<(String, bool)> = vec![];
+        for pool in [true, false] {
+            for fam in file.family.iter().filter(|f| f.pool == pool) {
+                let kind = format!("{:?}", fam.kind).to_lowercase();
+                if !out.iter().any(|(k, _)| *k == kind) {
+                    out.push((kind, pool));
+                }
+            }
+        }
+        Ok(out)
+    }
+
     pub fn from_toml(text: &str) -> Result<Self> {
         let file: RecipeFile = toml::from_str(text)?;
         if file.tile_m <= 0.0 {
@@ -107,22 +125,6 @@ impl TextureSet {
             bail!("need at least one pool and one unseen texture family");
         }
         Ok(set)
-    }
-
-    /// The texture families (their kinds, e.g. "brick"), each once, in layer order.
-    pub fn families(&self) -> Vec<&str> {
-        let mut out: Vec<&str> = vec![];
-        for &l in self.pool.iter().chain(&self.unseen) {
-            let kind = family_of(&self.names[l as usize]);
-            if !out.contains(&kind) {
-                out.push(kind);
-            }
-        }
-        out
-    }
-
-    pub fn has_family(&self, family: &str) -> bool {
-        self.families().contains(&family)
     }
 
     /// The layers of one family among `set` (the pool or the unseen layers).
@@ -324,6 +326,34 @@ fn generate(kind: TextureKind, seed: u64, base: [f32; 3]) -> Vec<[u8; 4]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_recipes_families_are_the_generated_layers_families() {
+        let set = TextureSet::builtin().unwrap();
+        let families = TextureSet::builtin_families().unwrap();
+        let kinds: Vec<&str> = families.iter().map(|(k, _)| k.as_str()).collect();
+        assert_eq!(
+            kinds,
+            [
+                "wood",
+                "metal",
+                "marble",
+                "concrete",
+                "wallpaper",
+                "brick",
+                "tiles"
+            ]
+        );
+        for (kind, in_pool) in &families {
+            assert_eq!(
+                !set.family_layers(&set.pool, kind).is_empty(),
+                *in_pool,
+                "{kind}"
+            );
+            let all: Vec<u32> = set.pool.iter().chain(&set.unseen).copied().collect();
+            assert!(!set.family_layers(&all, kind).is_empty(), "{kind}");
+        }
+    }
 
     #[test]
     fn builtin_set_has_40_pool_textures_and_distinct_layers() {

@@ -51,8 +51,8 @@ pub struct World {
     /// None without boxes (parry's compound needs one) or without triangles.
     collider: Option<Compound>,
     mesh_collider: Option<TriMesh>,
-    /// Share of wall texture regions drawn from the unseen set (of triangles, in a world of
-    /// meshes alone).
+    /// Share of wall texture regions drawn from the unseen set (of its triangles' area, in a
+    /// world of meshes alone).
     pub unseen_share: f32,
 }
 

@@ -11,6 +11,18 @@ pub fn quad(out: &mut Soup, a: Vec3, b: Vec3, c: Vec3, d: Vec3) {
     out.push([a, c, d]);
 }
 
+/// Quads `a b c d` counter-clockwise seen from outside a solid, each turned to face in if
+/// `inward`.
+fn quads(out: &mut Soup, faces: impl IntoIterator<Item = [Vec3; 4]>, inward: bool) {
+    for [a, b, c, d] in faces {
+        if inward {
+            quad(out, d, c, b, a);
+        } else {
+            quad(out, a, b, c, d);
+        }
+    }
+}
+
 /// A box's faces; `inward`: seen from inside (a room), else from outside (a solid).
 pub fn cuboid(out: &mut Soup, min: Vec3, max: Vec3, inward: bool) {
     let p = |x: bool, y: bool, z: bool| {
@@ -58,13 +70,7 @@ pub fn cuboid(out: &mut Soup, min: Vec3, max: Vec3, inward: bool) {
             p(false, false, false),
         ],
     ];
-    for [a, b, c, d] in faces {
-        if inward {
-            quad(out, d, c, b, a);
-        } else {
-            quad(out, a, b, c, d);
-        }
-    }
+    quads(out, faces, inward);
 }
 
 /// A vertical cylinder of `segments` sides from `z0` to `z1`; `inward`: its inside is free
@@ -185,13 +191,7 @@ pub fn hexahedron(out: &mut Soup, bottom: [Vec3; 4], top: [Vec3; 4], inward: boo
         let n = (k + 1) % 4;
         faces.push([bottom[k], bottom[n], top[n], top[k]]);
     }
-    for [a, b, c, d] in faces {
-        if inward {
-            quad(out, d, c, b, a);
-        } else {
-            quad(out, a, b, c, d);
-        }
-    }
+    quads(out, faces, inward);
 }
 
 /// A flat ring between radii `r0` and `r1` at height `z`, seen from above (`up`) or below: the
