@@ -271,11 +271,22 @@ fn named(parts: &[Vec<[crate::sim::Vec3; 3]>]) -> Vec<mesh::write::NamedPart<'_>
 
 fn mesh_seeds_gltf() -> Result<Vec<Vec<u8>>> {
     let parts = mesh_parts();
-    let named = named(&parts);
-    Ok(vec![
+    let mut named = named(&parts);
+    let mut seeds = vec![
         mesh::write::gltf(&named, true),
         mesh::write::gltf(&named, false),
-    ])
+    ];
+    // The pillar with a base-colour image (a PNG in the buffer) at texture coordinates.
+    let img = image::RgbaImage::from_fn(8, 8, |x, y| {
+        image::Rgba([x as u8 * 30, y as u8 * 30, 9, 255])
+    });
+    let mut png = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut png, image::ImageFormat::Png)?;
+    let png = png.into_inner();
+    let uvs: Vec<[f32; 2]> = parts[1].iter().flatten().map(|p| [p.x, p.z]).collect();
+    named[1].texture = Some((&png, &uvs));
+    seeds.push(mesh::write::gltf(&named, true));
+    Ok(seeds)
 }
 
 fn mesh_seeds_obj() -> Result<Vec<Vec<u8>>> {

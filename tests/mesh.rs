@@ -8,26 +8,19 @@ use std::sync::Arc;
 
 mod common;
 
+use common::mesh::{camera, depth_agreement, draw, drone, env_file, views};
 use common::mismatch;
 use navrl::config::Config;
 use navrl::env::SimEnvBuilder;
-use navrl::render::{Camera, ColumnRenderer, CpuRenderer, Frame, GpuRenderer, RayCaster, Renderer};
+use navrl::render::{ColumnRenderer, CpuRenderer, GpuRenderer, RayCaster, Renderer};
 use navrl::sim::mesh::shapes::{cuboid, cylinder, quad, Soup};
 use navrl::sim::mesh::write::{gltf, obj, NamedPart};
-use navrl::sim::{Collision, Drone, DronePose, Library, TextureSet, Vec3, World};
+use navrl::sim::{Collision, DronePose, Library, TextureSet, Vec3, World};
 
-const LIGHT: &str =
-    "light = { ambient = 0.4, sun = [0.3, 0.2, 1.0], intensity = 0.6, tint = [1.0, 1.0, 1.0] }";
 const PILLAR_R: f32 = 0.5;
 const SEGMENTS: usize = 48;
 /// The slanted wall leans from x = 7 at the floor to x = 6 at the 3 m ceiling.
 const SLANT: (f32, f32) = (7.0, 6.0);
-
-fn env_file(name: &str, meshes: &str, starts: &str) -> String {
-    format!(
-        "name = \"{name}\"\nrole = \"test\"\ncell_m = 0.5\nheight_m = 3.0\ntexture_seed = 5\n{LIGHT}\n{meshes}\n{starts}"
-    )
-}
 
 /// An 8 x 6 x 3 m room (OBJ, +z up) with a round pillar at (3, 3) and a wall leaning in at x 6-7.
 fn pillar_room(dir: &Path) {
@@ -114,20 +107,6 @@ fn tiny(dir: &Path) -> Config {
     let mut cfg = Config::load("tiny", &[]).unwrap();
     cfg.library.env_dirs = vec![dir.to_path_buf()];
     cfg
-}
-
-fn camera(width: u32, height: u32) -> Camera {
-    let mut cfg = Config::load("tiny", &[]).unwrap();
-    cfg.camera.width = width;
-    cfg.camera.height = height;
-    Camera::from_config(&cfg.camera)
-}
-
-fn drone() -> Drone {
-    Drone {
-        radius: 0.15,
-        stuck_m: 0.02,
-    }
 }
 
 #[test]
@@ -218,20 +197,6 @@ fn the_drone_stops_where_the_pillar_and_the_slanted_wall_are() {
     assert!((out.pose.pos.z - d.radius).abs() < 0.01);
 }
 
-fn views(world: &World, around: (f32, f32)) -> Vec<DronePose> {
-    let mut poses = vec![];
-    for k in 0..8 {
-        for (dx, dy) in [(0.0, 0.0), (0.7, -0.6), (-0.5, 0.8)] {
-            poses.push(DronePose {
-                pos: Vec3::new(around.0 + dx, around.1 + dy, 1.2),
-                yaw: k as f32 * 0.8 + 0.1,
-            });
-        }
-    }
-    assert!(poses.iter().all(|p| !drone().overlaps(world, p.pos)));
-    poses
-}
-
 /// The fixtures, by the views around a point, and the built-in mesh worlds, by their start
 /// poses turned four ways.
 fn scenes(lib: &Library, tex: &TextureSet) -> Vec<(&'static str, Arc<World>, Vec<DronePose>)> {
@@ -255,23 +220,6 @@ fn scenes(lib: &Library, tex: &TextureSet) -> Vec<(&'static str, Arc<World>, Vec
             .collect();
         out.push((name, Arc::new(World::build(spec, tex)), poses));
     }
-    out
-}
-
-fn depth_agreement(a: &Frame, b: &Frame) -> f32 {
-    let close = a
-        .depth
-        .iter()
-        .zip(&b.depth)
-        .filter(|(x, y)| (*x - *y).abs() <= 0.01 * y.max(0.1))
-        .count();
-    close as f32 / a.depth.len() as f32
-}
-
-fn draw(r: &mut dyn Renderer, world: &Arc<World>, poses: &[DronePose]) -> Vec<Frame> {
-    let id = r.add_scene(world.clone()).unwrap();
-    let mut out = vec![];
-    r.render(id, poses, &mut out).unwrap();
     out
 }
 
@@ -325,7 +273,7 @@ fn wgpu_draws_the_oracles_pictures_of_meshes() {
 }
 
 /// The built-in box world `name` exported by `export-mesh` and named by a mesh world's file.
-fn as_mesh_world(dir: &Path, lib: &Library, name: &str) -> String {
+fn as_mesh_world(dir: &Path, lib: &Library, name: &str) -> (String, usize) {
     let file = format!("{name}.glb");
     let cfg = Config::load("tiny", &[]).unwrap();
     let e = navrl::pipeline::sim_tools::export_mesh(&cfg, name, &dir.join(&file)).unwrap();
@@ -342,14 +290,21 @@ fn as_mesh_world(dir: &Path, lib: &Library, name: &str) -> String {
         })
         .collect();
     let mesh = format!("[[mesh]]\nfile = \"{file}\"\nup = \"y\"");
+    let l = &spec.light;
+    let light = format!(
+        "light = {{ ambient = {:?}, sun = {:?}, intensity = {:?}, tint = {:?} }}",
+        l.ambient, l.sun, l.intensity, l.tint
+    );
     let text = env_file(&format!("{name}_mesh"), &mesh, &starts)
-        .replace("height_m = 3.0", &format!("height_m = {:?}", spec.height_m));
+        .replace("height_m = 3.0", &format!("height_m = {:?}", spec.height_m))
+        .replace(common::mesh::LIGHT, &light);
     std::fs::write(dir.join(format!("{name}_mesh.toml")), text).unwrap();
-    format!("{name}_mesh")
+    (format!("{name}_mesh"), e.textures)
 }
 
-/// `export-mesh` over every built-in world, loaded back as a mesh world: the same depth images
-/// (but at edges) and the same crashes for a fixed action sequence.
+/// `export-mesh` over every built-in world, loaded back as a mesh world: the same depth and
+/// colour images (but at edges: its textures come back as the mesh's own images, at the texture
+/// coordinates it wrote) and the same crashes for a fixed action sequence.
 #[test]
 fn every_box_world_exported_and_loaded_as_a_mesh_is_seen_and_flown_as_the_boxes() {
     let dir = tempfile::tempdir().unwrap();
@@ -362,10 +317,13 @@ fn every_box_world_exported_and_loaded_as_a_mesh_is_seen_and_flown_as_the_boxes(
         .map(|e| e.name.clone())
         .collect();
     assert_eq!(names.len(), 11);
-    let meshes: Vec<String> = names
+    let (meshes, exported): (Vec<String>, std::collections::HashMap<&str, usize>) = names
         .iter()
-        .map(|n| as_mesh_world(dir.path(), &builtin, n))
-        .collect();
+        .map(|n| {
+            let (mesh, textures) = as_mesh_world(dir.path(), &builtin, n);
+            (mesh, (n.as_str(), textures))
+        })
+        .unzip();
     let lib = Library::load(&[dir.path()]).unwrap();
     for (name, mesh_name) in names.iter().zip(&meshes) {
         let name = name.as_str();
@@ -386,6 +344,9 @@ fn every_box_world_exported_and_loaded_as_a_mesh_is_seen_and_flown_as_the_boxes(
         let cam = camera(64, 48);
         let a = draw(&mut ColumnRenderer::new(cam, tex.clone()), &boxes, &poses);
         let b = draw(&mut CpuRenderer::new(cam, tex.clone()), &mesh, &poses);
+        // The exported textures come back as the mesh's own images, so the colours agree too.
+        assert_eq!(mesh.images.len(), exported[name], "{name}");
+        assert!(mesh.triangles.iter().all(|t| t.image.is_some()), "{name}");
         for (a, b) in a.iter().zip(&b) {
             let share = depth_agreement(a, b);
             assert!(
@@ -393,6 +354,8 @@ fn every_box_world_exported_and_loaded_as_a_mesh_is_seen_and_flown_as_the_boxes(
                 "{name}: {:.2}% of depths agree",
                 share * 100.0
             );
+            let m = mismatch(&a.rgb, &b.rgb, 2);
+            assert!(m < 0.01, "{name}: {:.2}% of pixels differ", m * 100.0);
         }
         // A fixed action sequence: the same crashes at the same places.
         let d = drone();

@@ -200,49 +200,66 @@ pub struct MeshExport {
     pub bytes: usize,
 }
 
-/// Writes a world (boxes, meshes or both) as one binary glTF: a primitive per texture, each
-/// with its texture as PNG and the simulator's world-space texture coordinates, so a viewer
-/// shows what the camera sees, unlit. +y up, as glTF says: load it back with `up = "y"`.
+/// Writes a world (boxes, meshes or both) as one binary glTF: a primitive per texture (a pool
+/// layer, or one of the meshes' own images) and colour, each with its texture as PNG and the
+/// texture coordinates the simulator draws it at (the pool's in world space), so a viewer shows
+/// what the camera sees, unlit. +y up, as glTF says: load it back with `up = "y"`.
 pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
     use crate::render::{face_uv, world_triangles};
     use crate::sim::mesh::write::{gltf, NamedPart};
-    use crate::sim::{Vec3, TEXTURE_SIZE};
+    use crate::sim::{Vec3, IMAGE_SIZE, TEXTURE_SIZE};
 
     let lib = library(cfg)?;
     let tex = TextureSet::builtin()?;
     let world = World::build(lib.get(env)?, &tex);
-    // Per texture layer and material colour: its triangles and their vertices' texture
-    // coordinates.
+    // Per texture (false: a pool layer; true: an image) and material colour: its triangles and
+    // their vertices' texture coordinates.
     type Layered = (Vec<[Vec3; 3]>, Vec<[f32; 2]>);
-    let mut by_layer: std::collections::BTreeMap<(u32, [u32; 3]), Layered> = Default::default();
+    type Key = ((bool, u32), [u32; 3]);
+    let mut by_texture: std::collections::BTreeMap<Key, Layered> = Default::default();
     for t in world_triangles(&world) {
-        let slot = by_layer
-            .entry((t.layer, t.tint.map(f32::to_bits)))
+        let source = t.image.map_or((false, t.layer), |im| (true, im.index));
+        let slot = by_texture
+            .entry((source, t.tint.map(f32::to_bits)))
             .or_default();
         slot.0.push(t.v);
-        for p in t.v {
-            let (u, w) = face_uv(p, t.normal);
-            slot.1.push([u / tex.tile_m, w / tex.tile_m]);
+        match t.image {
+            Some(im) => slot.1.extend(im.uv),
+            None => slot.1.extend(t.v.map(|p| {
+                let (u, w) = face_uv(p, t.normal);
+                [u / tex.tile_m, w / tex.tile_m]
+            })),
         }
     }
-    let mut pngs = Vec::with_capacity(by_layer.len());
-    for &(layer, _) in by_layer.keys() {
-        let texels: Vec<u8> = tex.layers[layer as usize]
-            .iter()
-            .flatten()
-            .copied()
-            .collect();
-        let size = TEXTURE_SIZE as u32;
-        let img = RgbaImage::from_raw(size, size, texels).context("a texture's size")?;
+    let mut pngs = Vec::with_capacity(by_texture.len());
+    let mut names = Vec::with_capacity(by_texture.len());
+    for &((image, k), _) in by_texture.keys() {
+        let (texels, size, name) = if image {
+            (
+                &world.images[k as usize][..],
+                IMAGE_SIZE,
+                format!("image-{k}"),
+            )
+        } else {
+            (
+                &tex.layers[k as usize][..],
+                TEXTURE_SIZE,
+                tex.names[k as usize].clone(),
+            )
+        };
+        let texels: Vec<u8> = texels.iter().flatten().copied().collect();
+        let img =
+            RgbaImage::from_raw(size as u32, size as u32, texels).context("a texture's size")?;
         let mut png = std::io::Cursor::new(Vec::new());
         img.write_to(&mut png, image::ImageFormat::Png)?;
         pngs.push(png.into_inner());
+        names.push(name);
     }
-    let parts: Vec<NamedPart> = by_layer
+    let parts: Vec<NamedPart> = by_texture
         .iter()
-        .zip(&pngs)
-        .map(|((&(layer, tint), (tris, uvs)), png)| NamedPart {
-            name: &tex.names[layer as usize],
+        .zip(pngs.iter().zip(&names))
+        .map(|((&(_, tint), (tris, uvs)), (png, name))| NamedPart {
+            name,
             triangles: tris,
             colour: tint.map(f32::from_bits),
             texture: Some((png, uvs)),
@@ -254,7 +271,7 @@ pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
     }
     crate::durable::write_file(out, &bytes)?;
     Ok(MeshExport {
-        triangles: by_layer.values().map(|p| p.0.len()).sum(),
+        triangles: by_texture.values().map(|p| p.0.len()).sum(),
         textures: pngs.len(),
         bytes: bytes.len(),
     })

@@ -16,7 +16,8 @@ use wgpu::util::DeviceExt;
 use super::camera::{Basis, Camera};
 use super::triangles::world_triangles;
 use super::{Frame, Renderer, SceneId};
-use crate::sim::{DronePose, TextureSet, Tri, Vec3, World, TEXTURE_SIZE};
+use crate::sim::mesh::Texels;
+use crate::sim::{DronePose, TextureSet, Tri, Vec3, World, IMAGE_SIZE, TEXTURE_SIZE};
 
 const UNIFORM_STRIDE: u64 = 256;
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -28,8 +29,11 @@ const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 struct Vertex {
     pos: [f32; 3],
     normal: [f32; 3],
+    /// A pool texture's layer, or with `mapped` one of the images' array.
     layer: u32,
     tint: [f32; 3],
+    uv: [f32; 2],
+    mapped: u32,
 }
 
 #[repr(C)]
@@ -76,6 +80,9 @@ pub struct GpuRenderer {
     zbuffer_depth: bool,
     bind_layout: wgpu::BindGroupLayout,
     texture_view: wgpu::TextureView,
+    /// Every scene's own images, in the order of their layers in `image_view`'s array.
+    images: Vec<Texels>,
+    image_view: wgpu::TextureView,
     tile_m: f32,
     scenes: Vec<Scene>,
     targets: Option<Targets>,
@@ -161,36 +168,9 @@ impl GpuRenderer {
             }
         }));
 
-        let layers = textures.layers.len() as u32;
-        let texels: Vec<u8> = textures
-            .layers
-            .iter()
-            .flat_map(|l| l.iter().flatten().copied())
-            .collect();
-        let size = TEXTURE_SIZE as u32;
-        let texture = device.create_texture_with_data(
-            &queue,
-            &wgpu::TextureDescriptor {
-                label: Some("textures"),
-                size: wgpu::Extent3d {
-                    width: size,
-                    height: size,
-                    depth_or_array_layers: layers,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Rgba8Unorm,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                view_formats: &[],
-            },
-            wgpu::util::TextureDataOrder::LayerMajor,
-            &texels,
-        );
-        let texture_view = texture.create_view(&wgpu::TextureViewDescriptor {
-            dimension: Some(wgpu::TextureViewDimension::D2Array),
-            ..Default::default()
-        });
+        let texture_view = layer_array(&device, &queue, "textures", TEXTURE_SIZE, &textures.layers);
+        // A layer of nothing until a scene brings images (an array may not be empty).
+        let image_view = layer_array(&device, &queue, "images", 1, &[vec![[0; 4]]]);
 
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("camera"),
@@ -212,16 +192,8 @@ impl GpuRenderer {
                         },
                         count: None,
                     },
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 1,
-                        visibility: wgpu::ShaderStages::FRAGMENT,
-                        ty: wgpu::BindingType::Texture {
-                            sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                            view_dimension: wgpu::TextureViewDimension::D2Array,
-                            multisampled: false,
-                        },
-                        count: None,
-                    },
+                    texture_entry(1),
+                    texture_entry(2),
                 ],
             });
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -239,7 +211,7 @@ impl GpuRenderer {
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: std::mem::size_of::<Vertex>() as u64,
                     step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Float32x3],
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Float32x3, 4 => Float32x2, 5 => Uint32],
                 })],
             },
             primitive: wgpu::PrimitiveState {
@@ -275,6 +247,8 @@ impl GpuRenderer {
             zbuffer_depth,
             bind_layout,
             texture_view,
+            images: vec![],
+            image_view,
             tile_m: textures.tile_m,
             scenes: vec![],
             targets: None,
@@ -360,6 +334,10 @@ impl GpuRenderer {
                     binding: 1,
                     resource: wgpu::BindingResource::TextureView(&self.texture_view),
                 },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::TextureView(&self.image_view),
+                },
             ],
         });
         let readback = |label| {
@@ -403,12 +381,64 @@ impl GpuRenderer {
             proj: [1.0 / c.tan_h, 1.0 / c.tan_v, za, zb],
             sun: v4(sun, world.light.intensity),
             tint: [t[0], t[1], t[2], world.light.ambient],
-            params: [self.tile_m, TEXTURE_SIZE as f32, 0.0, 0.0],
+            params: [self.tile_m, TEXTURE_SIZE as f32, IMAGE_SIZE as f32, 0.0],
         }
     }
 }
 
-fn scene_mesh(world: &World) -> Vec<Vertex> {
+/// A texture array of `layers`, each `size`^2 RGBA8 texels, as a view the shader loads from.
+fn layer_array(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    label: &str,
+    size: usize,
+    layers: &[impl AsRef<[[u8; 4]]>],
+) -> wgpu::TextureView {
+    let texels: Vec<u8> = layers
+        .iter()
+        .flat_map(|l| l.as_ref().iter().flatten().copied())
+        .collect();
+    let texture = device.create_texture_with_data(
+        queue,
+        &wgpu::TextureDescriptor {
+            label: Some(label),
+            size: wgpu::Extent3d {
+                width: size as u32,
+                height: size as u32,
+                depth_or_array_layers: layers.len() as u32,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba8Unorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        },
+        wgpu::util::TextureDataOrder::LayerMajor,
+        &texels,
+    );
+    texture.create_view(&wgpu::TextureViewDescriptor {
+        dimension: Some(wgpu::TextureViewDimension::D2Array),
+        ..Default::default()
+    })
+}
+
+/// A texture array the fragment shader reads texel by texel (`textureLoad`, no sampler).
+fn texture_entry(binding: u32) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::FRAGMENT,
+        ty: wgpu::BindingType::Texture {
+            sample_type: wgpu::TextureSampleType::Float { filterable: false },
+            view_dimension: wgpu::TextureViewDimension::D2Array,
+            multisampled: false,
+        },
+        count: None,
+    }
+}
+
+/// The world's triangles as vertices; its images are layers from `image_base` on.
+fn scene_mesh(world: &World, image_base: u32) -> Vec<Vertex> {
     let all = world_triangles(world);
     let boxes = all.len() - world.triangles.len();
     let mut v = Vec::with_capacity(3 * (all.len() + world.triangles.len()));
@@ -417,26 +447,59 @@ fn scene_mesh(world: &World) -> Vec<Vertex> {
     // once per winding, its normal turned to the side it faces.
     let flipped = all[boxes..].iter().map(|t| {
         let [a, b, c] = t.v;
+        let mut image = t.image;
+        if let Some(im) = &mut image {
+            im.uv = [im.uv[0], im.uv[2], im.uv[1]];
+        }
         Tri {
             v: [a, c, b],
             normal: -t.normal,
+            image,
             ..*t
         }
     });
     for t in all.iter().copied().chain(flipped) {
-        v.extend(t.v.map(|p| Vertex {
-            pos: p.into(),
-            normal: t.normal.into(),
-            layer: t.layer,
-            tint: t.tint,
-        }));
+        for k in 0..3 {
+            v.push(Vertex {
+                pos: t.v[k].into(),
+                normal: t.normal.into(),
+                layer: t.image.map_or(t.layer, |im| image_base + im.index),
+                tint: t.tint,
+                uv: t.image.map_or([0.0; 2], |im| im.uv[k]),
+                mapped: u32::from(t.image.is_some()),
+            });
+        }
     }
     v
 }
 
 impl Renderer for GpuRenderer {
     fn add_scene(&mut self, world: Arc<World>) -> Result<SceneId> {
-        let v = scene_mesh(&world);
+        let base = self.images.len() as u32;
+        if !world.images.is_empty() {
+            let limit = self.device.limits().max_texture_array_layers as usize;
+            let n = self.images.len() + world.images.len();
+            if n > limit {
+                bail!(
+                    "{}: the worlds' own images ({n} with this one's {}) exceed the {limit} \
+                     layers of this adapter's texture arrays; draw pool textures ([[mesh]] \
+                     images = false) or use camera.renderer = \"cpu\"",
+                    world.name,
+                    world.images.len()
+                );
+            }
+            self.images.extend(world.images.iter().cloned());
+            self.image_view = layer_array(
+                &self.device,
+                &self.queue,
+                "images",
+                IMAGE_SIZE,
+                &self.images,
+            );
+            // The bind group names the old array: make it again at the next render.
+            self.targets = None;
+        }
+        let v = scene_mesh(&world, base);
         let vertices = self
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {

@@ -10,12 +10,13 @@ use std::sync::Arc;
 
 use anyhow::{bail, Result};
 
-use super::camera::{brightness, face_uv, Basis, Camera};
+use super::camera::{brightness, Basis, Camera};
 use super::column::farthest;
 use super::plan_grid::PlanGrid;
-use super::triangles::world_triangles;
+use super::triangles::{albedo, world_triangles};
 use super::{Frame, Renderer, SceneId, ViewRenderer};
-use crate::sim::{DronePose, TextureSet, Vec3, World};
+use crate::sim::mesh::Texels;
+use crate::sim::{DronePose, TextureSet, Tri, Vec3, World};
 
 pub struct MeshColumns {
     camera: Camera,
@@ -28,8 +29,9 @@ pub struct MeshColumns {
 struct Scene {
     grid: PlanGrid,
     tris: Vec<[Vec3; 3]>,
-    /// Per triangle: its unit normal and texture layer.
-    faces: Vec<(Vec3, u32)>,
+    /// Every triangle whole, for its normal and texture where a pixel shows it.
+    faces: Vec<Tri>,
+    images: Vec<Texels>,
     /// Per triangle and side (its normal's, then the other): the material's and the light's
     /// colours times the Lambert and ambient terms, over 255, which a texel's channels are
     /// multiplied by.
@@ -122,10 +124,9 @@ impl MeshColumns {
                 }
                 let t = s.best[py];
                 let dir = along + basis.up * self.slope[py];
-                let (n, layer) = scene.faces[k as usize];
-                let back = n.dot(dir) > 0.0;
-                let (u, v) = face_uv(o + dir * t, n);
-                let albedo = self.textures.texel(layer, u, v);
+                let face = &scene.faces[k as usize];
+                let back = face.normal.dot(dir) > 0.0;
+                let albedo = albedo(&self.textures, &scene.images, face, o + dir * t);
                 let lit = &scene.lit[k as usize][usize::from(back)];
                 for c in 0..3 {
                     // shade()'s colour, rounded by adding a half (round() is a libm call).
@@ -243,9 +244,10 @@ impl Renderer for MeshColumns {
         });
         self.scenes.push(Scene {
             grid: PlanGrid::over(footprints, world.origin, world.size, cell_m),
-            faces: all.iter().map(|t| (t.normal, t.layer)).collect(),
             lit,
             tris,
+            faces: all,
+            images: world.images.clone(),
         });
         Ok(SceneId(self.scenes.len() - 1))
     }

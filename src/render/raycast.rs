@@ -7,7 +7,7 @@ use std::sync::Arc;
 use anyhow::{bail, Result};
 
 use super::camera::{face_uv, shade, Basis, Camera};
-use super::triangles::Prepared;
+use super::triangles::{albedo, Prepared};
 use super::{Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{Block, DronePose, TextureSet, Tri, Vec3, World};
 
@@ -42,12 +42,19 @@ impl RayCaster {
                 let i = py * w + px;
                 let boxes = nearest_hit(&world.blocks, o, dir, cam.near, cam.far);
                 let far = boxes.map_or(cam.far, |b| b.0);
-                let boxes = boxes.map(|(t, n, layer)| (t, n, layer, [1.0; 3]));
-                match nearest_triangle(&world.triangles, o, dir, cam.near, far).or(boxes) {
-                    Some((t, normal, layer, tint)) => {
+                let hit = match nearest_triangle(&world.triangles, o, dir, cam.near, far) {
+                    Some((t, normal, tri)) => {
+                        let albedo = albedo(&self.textures, &world.images, tri, o + dir * t);
+                        Some((t, shade(albedo, tri.tint, normal, &world.light)))
+                    }
+                    None => boxes.map(|(t, normal, layer)| {
                         let (u, v) = face_uv(o + dir * t, normal);
                         let albedo = self.textures.texel(layer, u, v);
-                        let c = shade(albedo, tint, normal, &world.light);
+                        (t, shade(albedo, [1.0; 3], normal, &world.light))
+                    }),
+                };
+                match hit {
+                    Some((t, c)) => {
                         frame.rgb[i * 3..i * 3 + 3].copy_from_slice(&c);
                         frame.depth[i] = t;
                     }
@@ -61,15 +68,14 @@ impl RayCaster {
     }
 }
 
-/// The closest triangle a ray meets within [near, far): (t, normal on the ray's side, layer,
-/// material colour).
+/// The closest triangle a ray meets within [near, far): (t, normal on the ray's side, it).
 fn nearest_triangle(
     tris: &[Tri],
     o: Vec3,
     d: Vec3,
     near: f32,
     far: f32,
-) -> Option<(f32, Vec3, u32, [f32; 3])> {
+) -> Option<(f32, Vec3, &Tri)> {
     let mut best = None;
     let mut best_t = far;
     for tri in tris {
@@ -80,7 +86,7 @@ fn nearest_triangle(
             } else {
                 tri.normal
             };
-            best = Some((t, n, tri.layer, tri.tint));
+            best = Some((t, n, tri));
         }
     }
     best

@@ -8,11 +8,13 @@ struct View {
     proj: vec4f,    // 1/tan(h/2), 1/tan(v/2), depth a, depth b
     sun: vec4f,     // normalised direction to the light, intensity
     tint: vec4f,    // light colour, ambient
-    params: vec4f,  // texture tile (m), texture size (texels)
+    params: vec4f,  // texture tile (m), texture size (texels), image size (texels)
 }
 
 @group(0) @binding(0) var<uniform> view: View;
 @group(0) @binding(1) var tex: texture_2d_array<f32>;
+// The worlds' own images (mesh parts' base-colour textures), drawn at their texture coordinates.
+@group(0) @binding(2) var images: texture_2d_array<f32>;
 
 struct VOut {
     @builtin(position) clip: vec4f,
@@ -21,6 +23,9 @@ struct VOut {
     @location(2) @interpolate(flat) layer: u32,
     // The material's colour, which multiplies the texels (1 for boxes).
     @location(3) @interpolate(flat) tint: vec3f,
+    @location(4) uv: vec2f,
+    // 1: `layer` is an image's and `uv` says where on it; 0: a pool texture's, world-space.
+    @location(5) @interpolate(flat) mapped: u32,
 }
 
 @vertex
@@ -29,6 +34,8 @@ fn vs(
     @location(1) normal: vec3f,
     @location(2) layer: u32,
     @location(3) tint: vec3f,
+    @location(4) uv: vec2f,
+    @location(5) mapped: u32,
 ) -> VOut {
     let d = pos - view.cam.xyz;
     let zc = dot(d, view.fwd.xyz);
@@ -40,6 +47,8 @@ fn vs(
     out.normal = normal;
     out.layer = layer;
     out.tint = tint;
+    out.uv = uv;
+    out.mapped = mapped;
     return out;
 }
 
@@ -51,19 +60,26 @@ struct FOut {
 
 fn shade(in: VOut) -> vec4f {
     let n = in.normal;
-    let a = abs(n);
-    var uv: vec2f;
-    if a.x >= a.y && a.x >= a.z {
-        uv = in.world.yz;
-    } else if a.y >= a.z {
-        uv = in.world.xz;
+    var albedo: vec3f;
+    if in.mapped != 0u {
+        let size = view.params.z;
+        let t = vec2i(min(floor(fract(in.uv) * size), vec2f(size - 1.0)));
+        albedo = textureLoad(images, t, in.layer, 0).rgb * in.tint;
     } else {
-        uv = in.world.xy;
+        let a = abs(n);
+        var uv: vec2f;
+        if a.x >= a.y && a.x >= a.z {
+            uv = in.world.yz;
+        } else if a.y >= a.z {
+            uv = in.world.xz;
+        } else {
+            uv = in.world.xy;
+        }
+        uv = uv / view.params.x;
+        let size = view.params.y;
+        let t = vec2i(min(floor(fract(uv) * size), vec2f(size - 1.0)));
+        albedo = textureLoad(tex, t, in.layer, 0).rgb * in.tint;
     }
-    uv = uv / view.params.x;
-    let size = view.params.y;
-    let t = vec2i(min(floor(fract(uv) * size), vec2f(size - 1.0)));
-    let albedo = textureLoad(tex, t, in.layer, 0).rgb * in.tint;
     let lit = view.tint.w + view.sun.w * max(dot(n, view.sun.xyz), 0.0);
     return vec4f(clamp(albedo * view.tint.rgb * lit, vec3f(0.0), vec3f(1.0)), 1.0);
 }

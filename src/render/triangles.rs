@@ -1,8 +1,9 @@
 //! Worlds as triangles: every box's faces and every mesh's triangles in one list, for the mesh
 //! renderers, `export-mesh` and the tests; and the ray-triangle test the oracle uses.
 
-use crate::render::camera::AXIS_NORMALS;
-use crate::sim::{Block, Tri, Vec3, World};
+use crate::render::camera::{face_uv, AXIS_NORMALS};
+use crate::sim::mesh::Texels;
+use crate::sim::{image_texel, Block, TextureSet, Tri, Vec3, World};
 
 /// Every triangle of a world, the boxes' first.
 pub fn world_triangles(world: &World) -> Vec<Tri> {
@@ -38,12 +39,7 @@ pub fn box_triangles(b: &Block, out: &mut Vec<Tri>) {
             ([q[0], q[2], q[1]], [q[0], q[3], q[2]])
         };
         for v in [t1, t2] {
-            out.push(Tri {
-                v,
-                normal: n,
-                layer: b.layer,
-                tint: [1.0; 3],
-            });
+            out.push(Tri::new(v, n, b.layer, [1.0; 3]));
         }
     }
 }
@@ -87,5 +83,38 @@ impl Prepared {
         }
         let t = self.e2.dot(q) * inv;
         (t >= near && t < far).then_some(t)
+    }
+}
+
+/// The texture coordinates at the point `p` of the triangle `v`, whose vertices have `uv`: its
+/// barycentric coordinates (from the nearest point in its plane) weighting theirs.
+#[inline]
+pub fn uv_at(v: &[Vec3; 3], uv: &[[f32; 2]; 3], p: Vec3) -> (f32, f32) {
+    let (e1, e2, w) = (v[1] - v[0], v[2] - v[0], p - v[0]);
+    let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let (w1, w2) = (w.dot(e1), w.dot(e2));
+    let den = d11 * d22 - d12 * d12;
+    if den <= 0.0 {
+        return (uv[0][0], uv[0][1]);
+    }
+    let b1 = (d22 * w1 - d12 * w2) / den;
+    let b2 = (d11 * w2 - d12 * w1) / den;
+    let at = |c: usize| uv[0][c] + b1 * (uv[1][c] - uv[0][c]) + b2 * (uv[2][c] - uv[0][c]);
+    (at(0), at(1))
+}
+
+/// The texel a triangle shows at its point `p`: from its own image at its texture coordinates
+/// there, else from its pool layer at world-space coordinates. `images` are its world's.
+#[inline]
+pub fn albedo(textures: &TextureSet, images: &[Texels], t: &Tri, p: Vec3) -> [u8; 4] {
+    match t.image {
+        Some(im) => {
+            let (u, v) = uv_at(&t.v, &im.uv, p);
+            image_texel(&images[im.index as usize], u, v)
+        }
+        None => {
+            let (u, v) = face_uv(p, t.normal);
+            textures.texel(t.layer, u, v)
+        }
     }
 }

@@ -159,10 +159,28 @@ pub fn texel_coords(u: f32, v: f32) -> (usize, usize) {
 /// int `as` saturates, which the compiler does lane by lane).
 #[inline(always)]
 pub fn texel_coord(u: f32) -> usize {
-    let f = floor((u - floor(u)) * TEXTURE_SIZE as f32);
-    // 0 <= f <= 64 is an integer: added to 2^23 it is the mantissa's low bits.
+    texel_of(u, TEXTURE_SIZE)
+}
+
+/// [`texel_coord`] on a texture `size` texels wide.
+#[inline(always)]
+fn texel_of(u: f32, size: usize) -> usize {
+    let f = floor((u - floor(u)) * size as f32);
+    // 0 <= f <= size is an integer: added to 2^23 it is the mantissa's low bits.
     let i = (f + 8_388_608.0).to_bits().wrapping_sub(0x4B00_0000);
-    i.min(TEXTURE_SIZE as u32 - 1) as usize
+    i.min(size as u32 - 1) as usize
+}
+
+/// Texels per side of a world's own images (a mesh part's base-colour texture), resampled to
+/// this size at load so that one GPU texture array holds them all. Four times the pool's, so a
+/// pool texture written out by `export-mesh` comes back texel for texel.
+pub const IMAGE_SIZE: usize = 4 * TEXTURE_SIZE;
+
+/// The texel of an image (`IMAGE_SIZE`^2 RGBA8, row 0 at v = 0) at texture coordinates (u, v):
+/// glTF's, 0 to 1 across the image, v downwards, repeating; nearest texel, as the shader does.
+#[inline]
+pub fn image_texel(texels: &[[u8; 4]], u: f32, v: f32) -> [u8; 4] {
+    texels[texel_of(v, IMAGE_SIZE) * IMAGE_SIZE + texel_of(u, IMAGE_SIZE)]
 }
 
 /// `f32::floor` for |x| < 2^22: adding and removing 1.5 * 2^23 rounds to the nearest integer,

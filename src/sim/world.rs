@@ -9,6 +9,7 @@ use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 
 use super::envfile::{EnvSpec, Light};
+use super::mesh::Texels;
 use super::texture::{TextureSet, CEILING_LAYER, FLOOR_LAYER};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -37,12 +38,38 @@ pub struct Tri {
     pub normal: Vec3,
     pub layer: u32,
     pub tint: [f32; 3],
+    /// Where its part has an image of its own: drawn from that, not from `layer`.
+    pub image: Option<OnImage>,
+}
+
+/// A triangle's place on one of its world's own images.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OnImage {
+    /// Into [`World::images`].
+    pub index: u32,
+    /// Each vertex's texture coordinates: glTF's, 0 to 1 across the image, v downwards.
+    pub uv: [[f32; 2]; 3],
+}
+
+impl Tri {
+    /// A triangle drawn with the pool texture `layer`.
+    pub fn new(v: [Vec3; 3], normal: Vec3, layer: u32, tint: [f32; 3]) -> Self {
+        Tri {
+            v,
+            normal,
+            layer,
+            tint,
+            image: None,
+        }
+    }
 }
 
 pub struct World {
     pub name: String,
     pub blocks: Vec<Block>,
     pub triangles: Vec<Tri>,
+    /// The meshes' own images (`IMAGE_SIZE`^2 texels each), which triangles name by index.
+    pub images: Vec<Texels>,
     pub light: Light,
     pub height_m: f32,
     /// Horizontal extent of the plan: x in [origin.0, origin.0 + size.0], and so for y.
@@ -129,7 +156,7 @@ impl World {
                 )
             })
             .collect();
-        let triangles = mesh_triangles(spec, textures);
+        let (triangles, images) = mesh_triangles(spec, textures);
         let mesh_collider = mesh_collider(&triangles);
         // A world of meshes alone has no wall regions: the share is of its triangles' area.
         let unseen_share = if spec.has_map {
@@ -139,7 +166,7 @@ impl World {
             for t in &triangles {
                 let area = 0.5 * (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]).length();
                 all += area;
-                if textures.unseen.contains(&t.layer) {
+                if t.image.is_none() && textures.unseen.contains(&t.layer) {
                     unseen += area;
                 }
             }
@@ -149,6 +176,7 @@ impl World {
             name: spec.name.clone(),
             blocks,
             triangles,
+            images,
             light: spec.light.clone(),
             height_m: height,
             size: (w, h),
@@ -210,7 +238,10 @@ impl World {
 /// The meshes' triangles with a texture layer per part: of the family the entry's `part_textures`
 /// or `texture` names, else drawn from the pool, and in a test environment from the unseen set at its `unseen_fraction`.
 /// A stream of their own, so the boxes' layers are those of the same world without meshes.
-fn mesh_triangles(spec: &EnvSpec, textures: &TextureSet) -> Vec<Tri> {
+/// Parts with an image of their own draw it instead (a layer is drawn for them all the same, so
+/// the other parts' layers do not depend on which files have images); the images, each once.
+fn mesh_triangles(spec: &EnvSpec, textures: &TextureSet) -> (Vec<Tri>, Vec<Texels>) {
+    let mut images: Vec<Texels> = vec![];
     let mut rng = rand::rngs::StdRng::seed_from_u64(spec.texture_seed ^ MESH_STREAM);
     let mut out = Vec::with_capacity(spec.meshes.iter().map(|m| m.triangles.len()).sum());
     for m in &spec.meshes {
@@ -235,16 +266,36 @@ fn mesh_triangles(spec: &EnvSpec, textures: &TextureSet) -> Vec<Tri> {
                 first[rng.random_range(0..first.len())]
             })
             .collect();
-        for (t, &part) in m.triangles.iter().zip(m.part_of.iter()) {
-            out.push(Tri {
-                v: *t,
-                normal: (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero(),
-                layer: layers[part as usize],
-                tint: m.part_colours[part as usize],
+        let index: Vec<Option<u32>> = m
+            .part_images
+            .iter()
+            .map(|img| {
+                img.as_ref().map(|img| {
+                    match images.iter().position(|i| std::sync::Arc::ptr_eq(i, img)) {
+                        Some(k) => k as u32,
+                        None => {
+                            images.push(img.clone());
+                            images.len() as u32 - 1
+                        }
+                    }
+                })
+            })
+            .collect();
+        for (k, (t, &part)) in m.triangles.iter().zip(m.part_of.iter()).enumerate() {
+            let mut tri = Tri::new(
+                *t,
+                (t[1] - t[0]).cross(t[2] - t[0]).normalize_or_zero(),
+                layers[part as usize],
+                m.part_colours[part as usize],
+            );
+            tri.image = index[part as usize].map(|index| OnImage {
+                index,
+                uv: m.uvs.get(k).copied().unwrap_or_default(),
             });
+            out.push(tri);
         }
     }
-    out
+    (out, images)
 }
 
 const MESH_STREAM: u64 = 0x3E54_0000_0000_0001;

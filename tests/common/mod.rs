@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod mesh;
+
 use navrl::model::AlexNetDuel;
 
 /// Every weight tensor in layer order: 5 convs, then (fc_a, fc_v) for fc6..fc10.

@@ -10,6 +10,7 @@ use gltf::json::validation::Validate;
 use gltf::mesh::Mode;
 
 use super::error::MeshError;
+use super::texels::{self, Texels};
 use super::{uri, Part};
 
 type Mat4 = [[f32; 4]; 4];
@@ -107,6 +108,14 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
         buffers.push(data);
     }
 
+    let mut images = Images {
+        decoded: vec![None; gltf.images().len()],
+        doc: &gltf.document,
+        buffers: &buffers,
+        root,
+        dir,
+        file,
+    };
     let scene = gltf.default_scene().or_else(|| gltf.scenes().next());
     let Some(scene) = scene else {
         return Err(parse("the file has no scene".into()));
@@ -123,7 +132,7 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
         let world = mul(&parent, &node.transform().matrix());
         if let Some(mesh) = node.mesh() {
             for prim in mesh.primitives() {
-                parts.push(primitive(&prim, &world, &buffers, file)?);
+                parts.push(primitive(&prim, &world, &mut images)?);
             }
         }
         stack.extend(node.children().map(|c| (c, world, depth + 1)));
@@ -131,12 +140,70 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
     Ok(parts)
 }
 
-fn primitive(
-    prim: &gltf::Primitive,
-    world: &Mat4,
-    buffers: &[Vec<u8>],
-    file: &Path,
-) -> Result<Part, MeshError> {
+/// The file's images, each decoded once however many materials name it.
+struct Images<'a> {
+    decoded: Vec<Option<Texels>>,
+    doc: &'a gltf::Document,
+    buffers: &'a [Vec<u8>],
+    root: &'a Path,
+    dir: &'a Path,
+    file: &'a Path,
+}
+
+impl Images<'_> {
+    /// Image `k` (an index the validator checked).
+    fn get(&mut self, k: usize) -> Result<Texels, MeshError> {
+        if let Some(Some(t)) = self.decoded.get(k) {
+            return Ok(t.clone());
+        }
+        let file = self.file;
+        let Some(json) = self.doc.as_json().images.get(k) else {
+            return Err(MeshError::Parse {
+                file: file.to_path_buf(),
+                message: format!("image {k} does not exist"),
+            });
+        };
+        let what = match &json.uri {
+            Some(u) if !u.starts_with("data:") => format!("image {k} ({u})"),
+            _ => format!("image {k}"),
+        };
+        let parse = |message: &str| MeshError::Parse {
+            file: file.to_path_buf(),
+            message: format!("{what}: {message}"),
+        };
+        // Read from the JSON: the crate's `Image::source` unwraps what a file may lack.
+        let bytes = match (json.buffer_view, &json.uri) {
+            (Some(v), _) => {
+                let view = self
+                    .doc
+                    .views()
+                    .nth(v.value())
+                    .ok_or_else(|| parse("names a buffer view that does not exist"))?;
+                let data = self
+                    .buffers
+                    .get(view.buffer().index())
+                    .map_or(&[][..], |b| b);
+                let end = view.offset().saturating_add(view.length());
+                data.get(view.offset()..end)
+                    .ok_or_else(|| parse("its buffer view reads past its buffer"))?
+                    .to_vec()
+            }
+            (None, Some(u)) if u.starts_with("data:") => {
+                data_uri(u).ok_or_else(|| parse("not a base64 data URI"))?
+            }
+            (None, Some(u)) => super::read(&uri::resolve(self.root, self.dir, u, file)?)?,
+            (None, None) => return Err(parse("names neither a buffer view nor a URI")),
+        };
+        let t = texels::decode(&bytes, file, &what)?;
+        if let Some(slot) = self.decoded.get_mut(k) {
+            *slot = Some(t.clone());
+        }
+        Ok(t)
+    }
+}
+
+fn primitive(prim: &gltf::Primitive, world: &Mat4, images: &mut Images) -> Result<Part, MeshError> {
+    let (buffers, file) = (images.buffers, images.file);
     let parse = |message: String| MeshError::Parse {
         file: file.to_path_buf(),
         message,
@@ -201,6 +268,30 @@ fn primitive(
     };
     let pbr = prim.material().pbr_metallic_roughness();
     let c = pbr.base_color_factor();
+    let (mut image, mut uvs) = (None, vec![]);
+    if let Some(info) = pbr.base_color_texture() {
+        let set = info.tex_coord();
+        // The texture's sampler's wrap modes are read as repeat; its filters as nearest.
+        image = Some(images.get(info.texture().source().index())?);
+        if let Some(a) = prim.get(&gltf::Semantic::TexCoords(set)) {
+            if a.dimensions() != Dimensions::Vec2 {
+                return Err(parse(format!("TEXCOORD_{set} must be VEC2")));
+            }
+            let normalized = a.normalized() || a.data_type() == DataType::F32;
+            if !normalized || !matches!(a.data_type(), DataType::F32 | DataType::U8 | DataType::U16)
+            {
+                return Err(parse(format!(
+                    "TEXCOORD_{set} must be float, or normalized unsigned bytes or shorts"
+                )));
+            }
+            checked(&a, buffers, file)?;
+            uvs = reader
+                .read_tex_coords(set)
+                .ok_or_else(|| parse(format!("TEXCOORD_{set} cannot be read")))?
+                .into_f32()
+                .collect();
+        }
+    }
     Ok(Part {
         name: prim.material().name().map_or_else(
             || format!("material-{:?}", prim.material().index()),
@@ -209,6 +300,8 @@ fn primitive(
         positions,
         triangles,
         colour: Some([c[0], c[1], c[2]]),
+        image,
+        uvs,
     })
 }
 

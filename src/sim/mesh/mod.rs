@@ -8,6 +8,7 @@ mod gltf;
 mod obj;
 pub mod scenes;
 pub mod shapes;
+mod texels;
 mod uri;
 pub mod write;
 
@@ -18,6 +19,7 @@ use std::sync::Arc;
 use serde::Deserialize;
 
 pub use error::MeshError;
+pub use texels::Texels;
 
 use super::Vec3;
 
@@ -58,10 +60,19 @@ pub struct MeshEntry {
     /// `texture`: the walls of a scan one family, its furniture another.
     #[serde(default)]
     pub part_textures: BTreeMap<String, String>,
+    /// Whether parts with their own base-colour image draw it (before `texture`; a part named
+    /// in `part_textures` draws its family). Off: every part draws pool textures, as a meta
+    /// world drawn for texture randomisation may want.
+    #[serde(default = "yes")]
+    pub images: bool,
 }
 
 fn one() -> f32 {
     1.0
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// Geometry as a loader reads it, in the file's own axes.
@@ -71,6 +82,10 @@ pub struct Part {
     pub triangles: Vec<[u32; 3]>,
     /// The material's colour (OBJ `Kd`, glTF `baseColorFactor`), if it has one.
     pub colour: Option<[f32; 3]>,
+    /// The material's base-colour image (glTF `baseColorTexture`, OBJ `map_Kd`) and each
+    /// vertex's coordinates on it, glTF's way (v downwards); `uvs` is empty without an image.
+    pub image: Option<Texels>,
+    pub uvs: Vec<[f32; 2]>,
 }
 
 /// A mesh placed in the world: triangles and which part each belongs to.
@@ -84,6 +99,11 @@ pub struct LoadedMesh {
     /// Per part: its material's colour, within [0, 1] (1 without one), which multiplies the
     /// texels of its texture.
     pub part_colours: Vec<[f32; 3]>,
+    /// Per part: its own image, if it has one and the entry's `images` is on.
+    pub part_images: Vec<Option<Texels>>,
+    /// Per triangle, where its part has an image: each vertex's coordinates on it (empty when
+    /// no part has one).
+    pub uvs: Arc<[[[f32; 2]; 3]]>,
     /// Degenerate and zero-area triangles left out.
     pub dropped: usize,
 }
@@ -121,11 +141,14 @@ pub fn load_bytes(
         });
     }
     let place = placement(entry);
+    let part_images = own_images(entry, &parts, &file)?;
     let mut triangles = Vec::with_capacity(total);
     let mut part_of = Vec::with_capacity(total);
+    let mut uvs = vec![];
     let mut dropped = 0;
     let mut seen = 0;
     for (k, part) in parts.iter().enumerate() {
+        let mapped = part_images[k].is_some();
         let mut placed = Vec::with_capacity(part.positions.len());
         for (i, p) in part.positions.iter().enumerate() {
             if !p.iter().all(|v| v.is_finite()) {
@@ -153,6 +176,15 @@ pub fn load_bytes(
             if degenerate(a, b, c) {
                 dropped += 1;
                 continue;
+            }
+            if mapped || !uvs.is_empty() {
+                // Parts before the first with an image get coordinates they never use.
+                uvs.resize(triangles.len(), [[0.0; 2]; 3]);
+                uvs.push(if mapped {
+                    t.map(|i| part.uvs[i as usize])
+                } else {
+                    [[0.0; 2]; 3]
+                });
             }
             triangles.push([a, b, c]);
             part_of.push(k as u32);
@@ -198,8 +230,68 @@ pub fn load_bytes(
         part_of: part_of.into(),
         part_names: parts.into_iter().map(|p| p.name).collect(),
         part_colours,
+        part_images,
+        uvs: uvs.into(),
         dropped,
     })
+}
+
+/// At most this many distinct images in one mesh file (a GPU texture array's guaranteed layers).
+pub const MAX_IMAGES: usize = 256;
+
+/// Per part: the image it draws, if it has one, the entry lets it and `part_textures` does not
+/// name it; checked to have finite coordinates for every vertex.
+fn own_images(
+    entry: &MeshEntry,
+    parts: &[Part],
+    file: &Path,
+) -> Result<Vec<Option<Texels>>, MeshError> {
+    let parse = |message: String| MeshError::Parse {
+        file: file.to_path_buf(),
+        message,
+    };
+    let mut out = Vec::with_capacity(parts.len());
+    let mut distinct: Vec<&Texels> = vec![];
+    for part in parts {
+        let image = part
+            .image
+            .as_ref()
+            .filter(|_| entry.images && !entry.part_textures.contains_key(&part.name));
+        if let Some(img) = image {
+            if part.uvs.len() != part.positions.len() {
+                return Err(parse(format!(
+                    "part {:?} has a base-colour image but texture coordinates for {} of its {} vertices",
+                    part.name,
+                    part.uvs.len(),
+                    part.positions.len()
+                )));
+            }
+            if let Some(i) = part
+                .uvs
+                .iter()
+                .position(|t| !t.iter().all(|c| c.is_finite()))
+            {
+                return Err(parse(format!(
+                    "part {:?}: texture coordinate {i} is not finite ({:?})",
+                    part.name, part.uvs[i]
+                )));
+            }
+            if !distinct.iter().any(|d| Arc::ptr_eq(d, img)) {
+                distinct.push(img);
+            }
+        }
+        out.push(image.cloned());
+    }
+    if distinct.len() > MAX_IMAGES {
+        return Err(MeshError::Unsupported {
+            file: file.to_path_buf(),
+            feature: format!(
+                "{} distinct images in one file (at most {MAX_IMAGES}; `images = false` draws pool textures)",
+                distinct.len()
+            ),
+        });
+    }
+    Ok(out)
 }
 
 /// The mesh formats navrl reads.

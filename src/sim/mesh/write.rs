@@ -74,7 +74,8 @@ pub fn gltf(parts: &[NamedPart], binary: bool) -> Vec<u8> {
         ));
         let position = accessors.len() - 1;
         let c = p.colour;
-        let (mut factor, mut uv, mut tex) = ([c[0], c[1], c[2]], String::new(), String::new());
+        // glTF's base colour is the factor times the texture, as navrl draws it.
+        let (factor, mut uv, mut tex) = ([c[0], c[1], c[2]], String::new(), String::new());
         if let Some((png, uvs)) = p.texture {
             let start = bin.len();
             for t in uvs {
@@ -106,7 +107,6 @@ pub fn gltf(parts: &[NamedPart], binary: bool) -> Vec<u8> {
             ));
             textures.push(format!(r#"{{"sampler":0,"source":{}}}"#, images.len() - 1));
             tex = format!(r#","baseColorTexture":{{"index":{}}}"#, textures.len() - 1);
-            factor = [1.0; 3];
         }
         materials.push(format!(
             r#"{{"name":{:?},"doubleSided":true,"pbrMetallicRoughness":{{"baseColorFactor":[{},{},{},1.0]{tex},"metallicFactor":0.0}}}}"#,
