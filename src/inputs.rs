@@ -276,7 +276,8 @@ fn mesh_seeds_gltf() -> Result<Vec<Vec<u8>>> {
         mesh::write::gltf(&named, true),
         mesh::write::gltf(&named, false),
     ];
-    // The pillar with a base-colour image (a PNG in the buffer) at texture coordinates.
+    // The pillar with a base-colour image (a PNG in the buffer) at texture coordinates, and
+    // vertex normals (round, about its axis at (2, 2)).
     let img = image::RgbaImage::from_fn(8, 8, |x, y| {
         image::Rgba([x as u8 * 30, y as u8 * 30, 9, 255])
     });
@@ -284,7 +285,13 @@ fn mesh_seeds_gltf() -> Result<Vec<Vec<u8>>> {
     img.write_to(&mut png, image::ImageFormat::Png)?;
     let png = png.into_inner();
     let uvs: Vec<[f32; 2]> = parts[1].iter().flatten().map(|p| [p.x, p.z]).collect();
+    let normals: Vec<crate::sim::Vec3> = parts[1]
+        .iter()
+        .flatten()
+        .map(|p| crate::sim::Vec3::new(p.x - 2.0, p.y - 2.0, 0.0))
+        .collect();
     named[1].texture = Some((&png, &uvs));
+    named[1].normals = Some(&normals);
     seeds.push(mesh::write::gltf(&named, true));
     Ok(seeds)
 }

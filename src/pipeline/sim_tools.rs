@@ -212,17 +212,18 @@ pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
     let lib = library(cfg)?;
     let tex = TextureSet::builtin()?;
     let world = World::build(lib.get(env)?, &tex);
-    // Per texture (false: a pool layer; true: an image) and material colour: its triangles and
-    // their vertices' texture coordinates.
-    type Layered = (Vec<[Vec3; 3]>, Vec<[f32; 2]>);
-    type Key = ((bool, u32), [u32; 3]);
+    // Per texture (false: a pool layer; true: an image), material colour and whether it is
+    // shaded smooth: its triangles, their vertices' texture coordinates and normals.
+    type Layered = (Vec<[Vec3; 3]>, Vec<[f32; 2]>, Vec<Vec3>);
+    type Key = ((bool, u32), [u32; 3], bool);
     let mut by_texture: std::collections::BTreeMap<Key, Layered> = Default::default();
     for t in world_triangles(&world) {
         let source = t.image.map_or((false, t.layer), |im| (true, im.index));
         let slot = by_texture
-            .entry((source, t.tint.map(f32::to_bits)))
+            .entry((source, t.tint.map(f32::to_bits), t.smooth.is_some()))
             .or_default();
         slot.0.push(t.v);
+        slot.2.extend(t.smooth.into_iter().flatten());
         match t.image {
             Some(im) => slot.1.extend(im.uv),
             None => slot.1.extend(t.v.map(|p| {
@@ -233,7 +234,7 @@ pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
     }
     let mut pngs = Vec::with_capacity(by_texture.len());
     let mut names = Vec::with_capacity(by_texture.len());
-    for &((image, k), _) in by_texture.keys() {
+    for &((image, k), _, _) in by_texture.keys() {
         let (texels, size, name) = if image {
             (
                 &world.images[k as usize][..],
@@ -258,12 +259,15 @@ pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
     let parts: Vec<NamedPart> = by_texture
         .iter()
         .zip(pngs.iter().zip(&names))
-        .map(|((&(_, tint), (tris, uvs)), (png, name))| NamedPart {
-            name,
-            triangles: tris,
-            colour: tint.map(f32::from_bits),
-            texture: Some((png, uvs)),
-        })
+        .map(
+            |((&(_, tint, smooth), (tris, uvs, normals)), (png, name))| NamedPart {
+                name,
+                triangles: tris,
+                colour: tint.map(f32::from_bits),
+                texture: Some((png, uvs)),
+                normals: smooth.then_some(&normals[..]),
+            },
+        )
         .collect();
     let bytes = gltf(&parts, true);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {

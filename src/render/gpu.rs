@@ -29,12 +29,20 @@ const ZBUFFER_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 struct Vertex {
     pos: [f32; 3],
     normal: [f32; 3],
-    /// A pool texture's layer, or with `mapped` one of the images' array.
+    /// A pool texture's layer, or with `MAPPED` one of the images' array.
     layer: u32,
     tint: [f32; 3],
     uv: [f32; 2],
-    mapped: u32,
+    /// `MAPPED` and `SMOOTH`.
+    flags: u32,
+    /// The vertex normal, with `SMOOTH`.
+    smooth: [f32; 3],
 }
+
+/// The vertex's triangle draws an image at `uv`.
+const MAPPED: u32 = 1;
+/// The vertex's triangle is lit by its vertex normals, interpolated.
+const SMOOTH: u32 = 2;
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -211,7 +219,7 @@ impl GpuRenderer {
                 buffers: &[Some(wgpu::VertexBufferLayout {
                     array_stride: std::mem::size_of::<Vertex>() as u64,
                     step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Float32x3, 4 => Float32x2, 5 => Uint32],
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Uint32, 3 => Float32x3, 4 => Float32x2, 5 => Uint32, 6 => Float32x3],
                 })],
             },
             primitive: wgpu::PrimitiveState {
@@ -455,6 +463,7 @@ fn scene_mesh(world: &World, image_base: u32) -> Vec<Vertex> {
             v: [a, c, b],
             normal: -t.normal,
             image,
+            smooth: t.smooth.map(|n| [n[0], n[2], n[1]]),
             ..*t
         }
     });
@@ -466,7 +475,9 @@ fn scene_mesh(world: &World, image_base: u32) -> Vec<Vertex> {
                 layer: t.image.map_or(t.layer, |im| image_base + im.index),
                 tint: t.tint,
                 uv: t.image.map_or([0.0; 2], |im| im.uv[k]),
-                mapped: u32::from(t.image.is_some()),
+                flags: if t.image.is_some() { MAPPED } else { 0 }
+                    | if t.smooth.is_some() { SMOOTH } else { 0 },
+                smooth: t.smooth.map_or([0.0; 3], |n| n[k].into()),
             });
         }
     }

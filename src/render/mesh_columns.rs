@@ -13,10 +13,10 @@ use anyhow::{bail, Result};
 use super::camera::{brightness, Basis, Camera};
 use super::column::farthest;
 use super::plan_grid::PlanGrid;
-use super::triangles::{albedo, world_triangles};
+use super::triangles::{albedo, shading_normal, world_triangles};
 use super::{Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::mesh::Texels;
-use crate::sim::{DronePose, TextureSet, Tri, Vec3, World};
+use crate::sim::{DronePose, Light, TextureSet, Tri, Vec3, World};
 
 pub struct MeshColumns {
     camera: Camera,
@@ -32,6 +32,7 @@ struct Scene {
     /// Every triangle whole, for its normal and texture where a pixel shows it.
     faces: Vec<Tri>,
     images: Vec<Texels>,
+    light: Light,
     /// Per triangle and side (its normal's, then the other): the material's and the light's
     /// colours times the Lambert and ambient terms, over 255, which a texel's channels are
     /// multiplied by.
@@ -126,8 +127,17 @@ impl MeshColumns {
                 let dir = along + basis.up * self.slope[py];
                 let face = &scene.faces[k as usize];
                 let back = face.normal.dot(dir) > 0.0;
-                let albedo = albedo(&self.textures, &scene.images, face, o + dir * t);
-                let lit = &scene.lit[k as usize][usize::from(back)];
+                let p = o + dir * t;
+                let albedo = albedo(&self.textures, &scene.images, face, p);
+                let smooth: [f32; 3];
+                let lit = match face.smooth {
+                    None => &scene.lit[k as usize][usize::from(back)],
+                    Some(_) => {
+                        let side = if back { -face.normal } else { face.normal };
+                        smooth = lit_by(face, shading_normal(face, p, side), &scene.light);
+                        &smooth
+                    }
+                };
                 for c in 0..3 {
                     // shade()'s colour, rounded by adding a half (round() is a libm call).
                     let x = (albedo[c] as f32 * lit[c]).clamp(0.0, 1.0) * 255.0;
@@ -137,6 +147,13 @@ impl MeshColumns {
             }
         }
     }
+}
+
+/// What a texel's channels of `t` are multiplied by where it is lit by `normal`: its material's
+/// and the light's colours times the Lambert and ambient terms, over 255.
+fn lit_by(t: &Tri, normal: Vec3, light: &Light) -> [f32; 3] {
+    let b = brightness(normal, light);
+    std::array::from_fn(|c| t.tint[c] * light.tint[c] * b / 255.0)
 }
 
 /// One image column's plane.
@@ -228,12 +245,7 @@ impl Renderer for MeshColumns {
         let light = &world.light;
         let lit = all
             .iter()
-            .map(|t| {
-                [t.normal, -t.normal].map(|n| {
-                    let b = brightness(n, light);
-                    std::array::from_fn(|c| t.tint[c] * light.tint[c] * b / 255.0)
-                })
-            })
+            .map(|t| [t.normal, -t.normal].map(|n| lit_by(t, n, light)))
             .collect();
         let tris: Vec<[Vec3; 3]> = all.iter().map(|t| t.v).collect();
         let (w, h) = world.size;
@@ -248,6 +260,7 @@ impl Renderer for MeshColumns {
             tris,
             faces: all,
             images: world.images.clone(),
+            light: light.clone(),
         });
         Ok(SceneId(self.scenes.len() - 1))
     }

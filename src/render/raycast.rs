@@ -7,7 +7,7 @@ use std::sync::Arc;
 use anyhow::{bail, Result};
 
 use super::camera::{face_uv, shade, Basis, Camera};
-use super::triangles::{albedo, Prepared};
+use super::triangles::{albedo, shading_normal, Prepared};
 use super::{Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{Block, DronePose, TextureSet, Tri, Vec3, World};
 
@@ -43,8 +43,10 @@ impl RayCaster {
                 let boxes = nearest_hit(&world.blocks, o, dir, cam.near, cam.far);
                 let far = boxes.map_or(cam.far, |b| b.0);
                 let hit = match nearest_triangle(&world.triangles, o, dir, cam.near, far) {
-                    Some((t, normal, tri)) => {
-                        let albedo = albedo(&self.textures, &world.images, tri, o + dir * t);
+                    Some((t, side, tri)) => {
+                        let p = o + dir * t;
+                        let albedo = albedo(&self.textures, &world.images, tri, p);
+                        let normal = shading_normal(tri, p, side);
                         Some((t, shade(albedo, tri.tint, normal, &world.light)))
                     }
                     None => boxes.map(|(t, normal, layer)| {

@@ -24,8 +24,11 @@ struct VOut {
     // The material's colour, which multiplies the texels (1 for boxes).
     @location(3) @interpolate(flat) tint: vec3f,
     @location(4) uv: vec2f,
-    // 1: `layer` is an image's and `uv` says where on it; 0: a pool texture's, world-space.
-    @location(5) @interpolate(flat) mapped: u32,
+    // Bit 1 (MAPPED): `layer` is an image's and `uv` says where on it; else a pool texture's,
+    // at world-space coordinates. Bit 2 (SMOOTH): lit by `vnormal`, else by `normal`.
+    @location(5) @interpolate(flat) flags: u32,
+    // The vertex normals, interpolated.
+    @location(6) vnormal: vec3f,
 }
 
 @vertex
@@ -35,7 +38,8 @@ fn vs(
     @location(2) layer: u32,
     @location(3) tint: vec3f,
     @location(4) uv: vec2f,
-    @location(5) mapped: u32,
+    @location(5) flags: u32,
+    @location(6) vnormal: vec3f,
 ) -> VOut {
     let d = pos - view.cam.xyz;
     let zc = dot(d, view.fwd.xyz);
@@ -48,7 +52,8 @@ fn vs(
     out.layer = layer;
     out.tint = tint;
     out.uv = uv;
-    out.mapped = mapped;
+    out.flags = flags;
+    out.vnormal = vnormal;
     return out;
 }
 
@@ -61,7 +66,7 @@ struct FOut {
 fn shade(in: VOut) -> vec4f {
     let n = in.normal;
     var albedo: vec3f;
-    if in.mapped != 0u {
+    if (in.flags & 1u) != 0u {
         let size = view.params.z;
         let t = vec2i(min(floor(fract(in.uv) * size), vec2f(size - 1.0)));
         albedo = textureLoad(images, t, in.layer, 0).rgb * in.tint;
@@ -80,7 +85,13 @@ fn shade(in: VOut) -> vec4f {
         let t = vec2i(min(floor(fract(uv) * size), vec2f(size - 1.0)));
         albedo = textureLoad(tex, t, in.layer, 0).rgb * in.tint;
     }
-    let lit = view.tint.w + view.sun.w * max(dot(n, view.sun.xyz), 0.0);
+    var lit_n = n;
+    if (in.flags & 2u) != 0u {
+        // render/triangles.rs's shading_normal: turned to the side the face shows.
+        let s = normalize(in.vnormal);
+        lit_n = select(s, -s, dot(s, n) < 0.0);
+    }
+    let lit = view.tint.w + view.sun.w * max(dot(lit_n, view.sun.xyz), 0.0);
     return vec4f(clamp(albedo * view.tint.rgb * lit, vec3f(0.0), vec3f(1.0)), 1.0);
 }
 

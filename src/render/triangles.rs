@@ -86,21 +86,42 @@ impl Prepared {
     }
 }
 
-/// The texture coordinates at the point `p` of the triangle `v`, whose vertices have `uv`: its
-/// barycentric coordinates (from the nearest point in its plane) weighting theirs.
+/// The barycentric weights of `v[1]` and `v[2]` at the point `p` (of the nearest point in the
+/// triangle's plane); `v[0]`'s is one less both.
 #[inline]
-pub fn uv_at(v: &[Vec3; 3], uv: &[[f32; 2]; 3], p: Vec3) -> (f32, f32) {
+fn barycentric(v: &[Vec3; 3], p: Vec3) -> (f32, f32) {
     let (e1, e2, w) = (v[1] - v[0], v[2] - v[0], p - v[0]);
     let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
     let (w1, w2) = (w.dot(e1), w.dot(e2));
     let den = d11 * d22 - d12 * d12;
     if den <= 0.0 {
-        return (uv[0][0], uv[0][1]);
+        return (0.0, 0.0);
     }
-    let b1 = (d22 * w1 - d12 * w2) / den;
-    let b2 = (d11 * w2 - d12 * w1) / den;
+    ((d22 * w1 - d12 * w2) / den, (d11 * w2 - d12 * w1) / den)
+}
+
+/// The texture coordinates at the point `p` of the triangle `v`, whose vertices have `uv`.
+#[inline]
+pub fn uv_at(v: &[Vec3; 3], uv: &[[f32; 2]; 3], p: Vec3) -> (f32, f32) {
+    let (b1, b2) = barycentric(v, p);
     let at = |c: usize| uv[0][c] + b1 * (uv[1][c] - uv[0][c]) + b2 * (uv[2][c] - uv[0][c]);
     (at(0), at(1))
+}
+
+/// The normal a triangle is lit by at its point `p`, on the side of `side` (its face normal
+/// turned to the camera): its vertex normals interpolated there, or `side` if it is flat.
+#[inline]
+pub fn shading_normal(t: &Tri, p: Vec3, side: Vec3) -> Vec3 {
+    let Some(n) = t.smooth else {
+        return side;
+    };
+    let (b1, b2) = barycentric(&t.v, p);
+    let s = (n[0] + (n[1] - n[0]) * b1 + (n[2] - n[0]) * b2).normalize_or_zero();
+    if s.dot(side) < 0.0 {
+        -s
+    } else {
+        s
+    }
 }
 
 /// The texel a triangle shows at its point `p`: from its own image at its texture coordinates

@@ -40,6 +40,9 @@ pub struct Tri {
     pub tint: [f32; 3],
     /// Where its part has an image of its own: drawn from that, not from `layer`.
     pub image: Option<OnImage>,
+    /// Where its part has vertex normals: those of its vertices, which its shading interpolates
+    /// (else it is shaded flat, by `normal`).
+    pub smooth: Option<[Vec3; 3]>,
 }
 
 /// A triangle's place on one of its world's own images.
@@ -60,6 +63,7 @@ impl Tri {
             layer,
             tint,
             image: None,
+            smooth: None,
         }
     }
 }
@@ -292,6 +296,7 @@ fn mesh_triangles(spec: &EnvSpec, textures: &TextureSet) -> (Vec<Tri>, Vec<Texel
                 index,
                 uv: m.uvs.get(k).copied().unwrap_or_default(),
             });
+            tri.smooth = m.normals.get(k).copied().flatten();
             out.push(tri);
         }
     }

@@ -266,6 +266,19 @@ fn primitive(prim: &gltf::Primitive, world: &Mat4, images: &mut Images) -> Resul
             })
         }
     };
+    let mut normals = vec![];
+    if let Some(a) = prim.get(&gltf::Semantic::Normals) {
+        if a.dimensions() != Dimensions::Vec3 || a.data_type() != DataType::F32 {
+            return Err(parse("NORMAL must be float VEC3".into()));
+        }
+        checked(&a, buffers, file)?;
+        let m = normal_matrix(world);
+        normals = reader
+            .read_normals()
+            .ok_or_else(|| parse("NORMAL cannot be read".into()))?
+            .map(|n| turn(&m, n))
+            .collect();
+    }
     let pbr = prim.material().pbr_metallic_roughness();
     let c = pbr.base_color_factor();
     let (mut image, mut uvs) = (None, vec![]);
@@ -302,6 +315,7 @@ fn primitive(prim: &gltf::Primitive, world: &Mat4, images: &mut Images) -> Resul
         colour: Some([c[0], c[1], c[2]]),
         image,
         uvs,
+        normals,
     })
 }
 
@@ -369,6 +383,29 @@ fn transform(m: &Mat4, p: [f32; 3]) -> [f32; 3] {
     [r(0), r(1), r(2)]
 }
 
+/// What turns normals as `m` turns positions: the inverse transpose of its 3 x 3 part (its
+/// cofactors; the determinant's size does not matter, since normals are made unit length
+/// later, but its sign does).
+fn normal_matrix(m: &Mat4) -> [[f32; 3]; 3] {
+    let a = |r: usize, c: usize| m[c][r];
+    let mut out = [[0.0; 3]; 3];
+    for (r, row) in out.iter_mut().enumerate() {
+        for (c, v) in row.iter_mut().enumerate() {
+            let (r1, r2) = ((r + 1) % 3, (r + 2) % 3);
+            let (c1, c2) = ((c + 1) % 3, (c + 2) % 3);
+            *v = a(r1, c1) * a(r2, c2) - a(r1, c2) * a(r2, c1);
+        }
+    }
+    let det: f32 = (0..3).map(|c| a(0, c) * out[0][c]).sum();
+    let sign = if det < 0.0 { -1.0 } else { 1.0 };
+    out.map(|row| row.map(|v| v * sign))
+}
+
+/// `n` turned by the row-major normal matrix `m`.
+fn turn(m: &[[f32; 3]; 3], n: [f32; 3]) -> [f32; 3] {
+    m.map(|row| row[0] * n[0] + row[1] * n[1] + row[2] * n[2])
+}
+
 /// The bytes of a `data:...;base64,` URI.
 fn data_uri(u: &str) -> Option<Vec<u8>> {
     let (head, body) = u.split_once(',')?;
@@ -408,6 +445,22 @@ mod tests {
             b"hello world"
         );
         assert!(data_uri("data:text/plain,hello").is_none());
+    }
+
+    #[test]
+    fn normals_turn_with_the_inverse_transpose() {
+        // Squashed to half its height: a 45-degree slope's normal tilts towards the vertical.
+        let mut m = IDENTITY;
+        m[1][1] = 0.5;
+        let n = turn(&normal_matrix(&m), [1.0, 1.0, 0.0]);
+        assert!((n[1] / n[0] - 2.0).abs() < 1e-6, "{n:?}");
+        // A mirror turns the normal with the surface.
+        let mut mirror = IDENTITY;
+        mirror[0][0] = -1.0;
+        assert_eq!(
+            turn(&normal_matrix(&mirror), [1.0, 0.0, 0.0]),
+            [-1.0, 0.0, 0.0]
+        );
     }
 
     #[test]

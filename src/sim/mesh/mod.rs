@@ -86,6 +86,9 @@ pub struct Part {
     /// vertex's coordinates on it, glTF's way (v downwards); `uvs` is empty without an image.
     pub image: Option<Texels>,
     pub uvs: Vec<[f32; 2]>,
+    /// Each vertex's normal (glTF `NORMAL`, OBJ `vn`), in the same axes as the positions;
+    /// empty without them (the part is shaded flat).
+    pub normals: Vec<[f32; 3]>,
 }
 
 /// A mesh placed in the world: triangles and which part each belongs to.
@@ -104,6 +107,9 @@ pub struct LoadedMesh {
     /// Per triangle, where its part has an image: each vertex's coordinates on it (empty when
     /// no part has one).
     pub uvs: Arc<[[[f32; 2]; 3]]>,
+    /// Per triangle, where its part has vertex normals and all three are usable (finite, not
+    /// zero): the unit normals its shading interpolates (empty when no triangle has them).
+    pub normals: Arc<[Option<[Vec3; 3]>]>,
     /// Degenerate and zero-area triangles left out.
     pub dropped: usize,
 }
@@ -145,10 +151,13 @@ pub fn load_bytes(
     let mut triangles = Vec::with_capacity(total);
     let mut part_of = Vec::with_capacity(total);
     let mut uvs = vec![];
+    let mut normals = vec![];
+    let turn = turning(entry);
     let mut dropped = 0;
     let mut seen = 0;
     for (k, part) in parts.iter().enumerate() {
         let mapped = part_images[k].is_some();
+        let smooth = part.normals.len() == part.positions.len();
         let mut placed = Vec::with_capacity(part.positions.len());
         for (i, p) in part.positions.iter().enumerate() {
             if !p.iter().all(|v| v.is_finite()) {
@@ -186,9 +195,20 @@ pub fn load_bytes(
                     [[0.0; 2]; 3]
                 });
             }
+            if smooth || !normals.is_empty() {
+                normals.resize(triangles.len(), None);
+                normals.push(
+                    smooth
+                        .then(|| vertex_normals(&part.normals, t, &turn))
+                        .flatten(),
+                );
+            }
             triangles.push([a, b, c]);
             part_of.push(k as u32);
         }
+    }
+    if normals.iter().all(Option::is_none) {
+        normals.clear();
     }
     if triangles.is_empty() {
         return Err(MeshError::Empty { file, dropped });
@@ -232,6 +252,7 @@ pub fn load_bytes(
         part_colours,
         part_images,
         uvs: uvs.into(),
+        normals: normals.into(),
         dropped,
     })
 }
@@ -348,6 +369,30 @@ fn placement(e: &MeshEntry) -> impl Fn([f32; 3]) -> Vec3 {
         } * scale;
         Vec3::new(c * p.x - s * p.y, s * p.x + c * p.y, p.z) + offset
     }
+}
+
+/// What the entry's transform does to a direction: the up axis to +z and the yaw; a negative
+/// scale turns normals round (uniform scaling leaves their directions alone).
+fn turning(e: &MeshEntry) -> impl Fn([f32; 3]) -> Vec3 {
+    let place = placement(&MeshEntry {
+        offset: [0.0; 3],
+        scale: e.scale.signum(),
+        ..e.clone()
+    });
+    move |n| place(n)
+}
+
+/// Triangle `t`'s vertex normals, placed and made unit length; None if one is not finite or
+/// zero (the triangle is then shaded flat).
+fn vertex_normals(
+    normals: &[[f32; 3]],
+    t: &[u32; 3],
+    turn: &impl Fn([f32; 3]) -> Vec3,
+) -> Option<[Vec3; 3]> {
+    let n = t.map(|i| turn(normals[i as usize]));
+    n.iter()
+        .all(|v| v.is_finite() && v.length_squared() > 1e-12)
+        .then(|| n.map(Vec3::normalize))
 }
 
 /// A whole file, with its name in the error.

@@ -1,5 +1,5 @@
 //! Wavefront OBJ (+ MTL) through `tobj`: faces triangulated, one part per object and material,
-//! with its `Kd` colour and its `map_Kd` image.
+//! with its `Kd` colour, its `map_Kd` image and its vertices' normals (`vn`).
 
 use std::cell::RefCell;
 use std::io::BufReader;
@@ -91,6 +91,11 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
             .chunks_exact(2)
             .map(|t| [t[0], 1.0 - t[1]])
             .collect();
+        let normals = mesh
+            .normals
+            .chunks_exact(3)
+            .map(|n| [n[0], n[1], n[2]])
+            .collect();
         parts.push(Part {
             name: material.map_or(m.name.clone(), |mat| mat.name.clone()),
             positions,
@@ -98,6 +103,7 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
             colour: material.and_then(|mat| mat.diffuse),
             image,
             uvs,
+            normals,
         });
     }
     Ok(parts)

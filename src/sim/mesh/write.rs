@@ -13,6 +13,8 @@ pub struct NamedPart<'a> {
     pub colour: [f32; 3],
     /// glTF only: a PNG base-colour texture and each vertex's coordinates on it (3 a triangle).
     pub texture: Option<(&'a [u8], &'a [[f32; 2]])>,
+    /// glTF only: each vertex's normal (3 a triangle), in navrl's axes.
+    pub normals: Option<&'a [Vec3]>,
 }
 
 impl<'a> NamedPart<'a> {
@@ -23,6 +25,7 @@ impl<'a> NamedPart<'a> {
             triangles,
             colour,
             texture: None,
+            normals: None,
         }
     }
 }
@@ -52,46 +55,36 @@ pub fn gltf(parts: &[NamedPart], binary: bool) -> Vec<u8> {
     let (mut views, mut accessors, mut prims, mut materials) = (vec![], vec![], vec![], vec![]);
     let (mut images, mut textures) = (vec![], vec![]);
     for (k, p) in parts.iter().enumerate() {
+        let y_up = |v: &Vec3| [v.x, v.z, -v.y];
         let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-        let start = bin.len();
         for v in p.triangles.iter().flatten() {
-            let y_up = Vec3::new(v.x, v.z, -v.y);
-            lo = lo.min(y_up);
-            hi = hi.max(y_up);
-            for c in [y_up.x, y_up.y, y_up.z] {
-                bin.extend_from_slice(&c.to_le_bytes());
-            }
+            let v = Vec3::from(y_up(v));
+            lo = lo.min(v);
+            hi = hi.max(v);
         }
         let count = 3 * p.triangles.len();
-        views.push(format!(
-            r#"{{"buffer":0,"byteOffset":{start},"byteLength":{},"target":34962}}"#,
-            bin.len() - start
-        ));
-        accessors.push(format!(
-            r#"{{"bufferView":{},"componentType":5126,"count":{count},"type":"VEC3","min":[{},{},{}],"max":[{},{},{}]}}"#,
-            views.len() - 1,
+        let bounds = format!(
+            r#","min":[{},{},{}],"max":[{},{},{}]"#,
             lo.x, lo.y, lo.z, hi.x, hi.y, hi.z
-        ));
-        let position = accessors.len() - 1;
+        );
+        let floats = p.triangles.iter().flatten().flat_map(y_up);
+        let mut out = Buffers {
+            bin: &mut bin,
+            views: &mut views,
+            accessors: &mut accessors,
+        };
+        let position = out.attribute(floats, count, "VEC3", &bounds);
+        let mut normal = String::new();
+        if let Some(ns) = p.normals {
+            let k = out.attribute(ns.iter().flat_map(y_up), ns.len(), "VEC3", "");
+            normal = format!(r#","NORMAL":{k}"#);
+        }
         let c = p.colour;
         // glTF's base colour is the factor times the texture, as navrl draws it.
         let (factor, mut uv, mut tex) = ([c[0], c[1], c[2]], String::new(), String::new());
         if let Some((png, uvs)) = p.texture {
-            let start = bin.len();
-            for t in uvs {
-                bin.extend_from_slice(&t[0].to_le_bytes());
-                bin.extend_from_slice(&t[1].to_le_bytes());
-            }
-            views.push(format!(
-                r#"{{"buffer":0,"byteOffset":{start},"byteLength":{},"target":34962}}"#,
-                bin.len() - start
-            ));
-            accessors.push(format!(
-                r#"{{"bufferView":{},"componentType":5126,"count":{},"type":"VEC2"}}"#,
-                views.len() - 1,
-                uvs.len()
-            ));
-            uv = format!(r#","TEXCOORD_0":{}"#, accessors.len() - 1);
+            let k = out.attribute(uvs.iter().flatten().copied(), uvs.len(), "VEC2", "");
+            uv = format!(r#","TEXCOORD_0":{k}"#);
             let start = bin.len();
             bin.extend_from_slice(png);
             views.push(format!(
@@ -113,7 +106,7 @@ pub fn gltf(parts: &[NamedPart], binary: bool) -> Vec<u8> {
             p.name, factor[0], factor[1], factor[2]
         ));
         prims.push(format!(
-            r#"{{"attributes":{{"POSITION":{position}{uv}}},"material":{k}}}"#
+            r#"{{"attributes":{{"POSITION":{position}{normal}{uv}}},"material":{k}}}"#
         ));
     }
     // Nearest texels, repeated: the simulator's own sampling.
@@ -146,6 +139,39 @@ pub fn gltf(parts: &[NamedPart], binary: bool) -> Vec<u8> {
         return json.into_bytes();
     }
     glb(json.into_bytes(), bin)
+}
+
+/// The binary buffer being written and the views and accessors into it.
+struct Buffers<'a> {
+    bin: &'a mut Vec<u8>,
+    views: &'a mut Vec<String>,
+    accessors: &'a mut Vec<String>,
+}
+
+impl Buffers<'_> {
+    /// `values` as a float vertex attribute of `count` elements of `kind` (`VEC2`, `VEC3`), with
+    /// `extra` JSON in its accessor: the accessor's index.
+    fn attribute(
+        &mut self,
+        values: impl IntoIterator<Item = f32>,
+        count: usize,
+        kind: &str,
+        extra: &str,
+    ) -> usize {
+        let start = self.bin.len();
+        for v in values {
+            self.bin.extend_from_slice(&v.to_le_bytes());
+        }
+        self.views.push(format!(
+            r#"{{"buffer":0,"byteOffset":{start},"byteLength":{},"target":34962}}"#,
+            self.bin.len() - start
+        ));
+        self.accessors.push(format!(
+            r#"{{"bufferView":{},"componentType":5126,"count":{count},"type":"{kind}"{extra}}}"#,
+            self.views.len() - 1
+        ));
+        self.accessors.len() - 1
+    }
 }
 
 /// The GLB container: header, JSON chunk (space-padded), BIN chunk (zero-padded).

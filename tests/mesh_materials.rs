@@ -1,18 +1,19 @@
-//! Mesh parts with their own base-colour images: a picture of four coloured quadrants hung in a
-//! room, as glTF (the image in the binary buffer, or a PNG file beside it) and as OBJ + MTL
-//! (`map_Kd`, with OBJ's upward v), drawn the right way up by the oracle, the mesh column
-//! renderer and wgpu; `images = false` and `part_textures` draw pool textures instead; and bad
-//! images or texture coordinates refused with the file and the cause.
+//! What a mesh part's material and vertices bring. Its own base-colour image: a picture of four
+//! coloured quadrants hung in a room, as glTF (the image in the binary buffer, or a PNG file
+//! beside it) and as OBJ + MTL (`map_Kd`, with OBJ's upward v), drawn the right way up by the
+//! oracle, the mesh column renderer and wgpu; `images = false` and `part_textures` draw pool
+//! textures instead; bad images or texture coordinates refused with the file and the cause.
+//! Its vertex normals: a faceted pillar lit as the round one it stands for.
 
 use std::path::Path;
 use std::sync::Arc;
 
 mod common;
 
-use common::mesh::{camera, draw, env_file};
+use common::mesh::{camera, draw, env_file, LIGHT};
 use common::mismatch;
-use navrl::render::{CpuRenderer, Frame, GpuRenderer, RayCaster};
-use navrl::sim::mesh::shapes::{cuboid, quad, Soup};
+use navrl::render::{Camera, CpuRenderer, Frame, GpuRenderer, RayCaster};
+use navrl::sim::mesh::shapes::{cuboid, cylinder, quad, Soup};
 use navrl::sim::mesh::write::{gltf, NamedPart};
 use navrl::sim::{DronePose, Library, TextureSet, Vec3, World};
 
@@ -80,6 +81,7 @@ fn write_fixtures(dir: &Path) {
             triangles: &picture,
             colour: [1.0; 3],
             texture: Some((&png, &uvs)),
+            normals: None,
         },
     ];
     std::fs::write(dir.join("pic.glb"), gltf(&parts, true)).unwrap();
@@ -200,31 +202,19 @@ fn a_parts_own_image_is_drawn_the_right_way_up_from_gltf_and_obj() {
     for name in ["pic_gltf", "pic_obj"] {
         let w = world(name);
         assert_eq!(w.images, glb.images, "{name}");
-        for (a, b) in oracle(&w).iter().zip(&reference) {
-            let m = mismatch(&a.rgb, &b.rgb, 1);
-            assert!(m < 0.005, "{name}: {:.2}% of pixels differ", m * 100.0);
-        }
+        agrees(name, &oracle(&w), &reference, 1, 0.005);
     }
     // The other renderers: the oracle's pictures but at triangle edges and texel borders.
     let columns = draw(&mut CpuRenderer::new(cam, tex.clone()), &glb, &poses);
-    for (a, b) in columns.iter().zip(&reference) {
-        let m = mismatch(&a.rgb, &b.rgb, 2);
-        assert!(m < 0.03, "mesh columns: {:.2}% of pixels differ", m * 100.0);
-    }
-    if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
-        eprintln!("NAVRL_SKIP_GPU set: skipping wgpu");
+    agrees("mesh columns", &columns, &reference, 2, 0.03);
+    let Some(mut gpu) = wgpu(cam, &tex) else {
         return;
-    }
-    let mut gpu = GpuRenderer::new(cam, tex.clone())
-        .expect("no wgpu adapter: install mesa-vulkan-drivers, or set NAVRL_SKIP_GPU=1");
+    };
     // A scene without images first, so the picture's is not the array's first layer.
     draw(&mut gpu, &world("pic_off"), &poses);
     let obj = world("pic_obj");
     for w in [&glb, &obj] {
-        for (a, b) in draw(&mut gpu, w, &poses).iter().zip(&reference) {
-            let m = mismatch(&a.rgb, &b.rgb, 2);
-            assert!(m < 0.04, "wgpu: {:.2}% of pixels differ", m * 100.0);
-        }
+        agrees("wgpu", &draw(&mut gpu, w, &poses), &reference, 2, 0.04);
     }
 }
 
@@ -339,5 +329,225 @@ fn bad_images_and_texture_coordinates_are_refused_with_the_file_and_the_cause() 
         for w in want {
             assert!(e.contains(w), "want {w:?} in: {e}");
         }
+    }
+}
+
+/// That every frame of `frames` shows `reference`'s picture but in fewer than `share` of its
+/// pixels (a channel off by more than `tol`).
+fn agrees(what: &str, frames: &[Frame], reference: &[Frame], tol: u8, share: f32) {
+    for (a, b) in frames.iter().zip(reference) {
+        let m = mismatch(&a.rgb, &b.rgb, tol);
+        assert!(m < share, "{what}: {:.2}% of pixels differ", m * 100.0);
+    }
+}
+
+/// wgpu on this machine's adapter, unless `NAVRL_SKIP_GPU` is set.
+fn wgpu(cam: Camera, tex: &Arc<TextureSet>) -> Option<GpuRenderer> {
+    if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
+        eprintln!("NAVRL_SKIP_GPU set: skipping wgpu");
+        return None;
+    }
+    let gpu = GpuRenderer::new(cam, tex.clone())
+        .expect("no wgpu adapter: install mesa-vulkan-drivers, or set NAVRL_SKIP_GPU=1");
+    Some(gpu)
+}
+
+/// The pillar of the shading test: 12 flat sides about (3, 2), radius 0.6.
+const PILLAR: (f32, f32, f32) = (3.0, 2.0, 0.6);
+const GREY: u8 = 200;
+
+/// A room with a 12-sided pillar in one uniform grey (a 1 x 1 image), as `smooth_glb` (with
+/// `NORMAL`s: round ones on its sides), `smooth_obj` (the same as `vn`s) and `flat_glb`
+/// (without normals).
+fn write_pillar_fixtures(dir: &Path) {
+    let mut room = Soup::new();
+    cuboid(&mut room, Vec3::ZERO, Vec3::new(6.0, 4.0, 3.0), true);
+    let mut pillar = Soup::new();
+    cylinder(
+        &mut pillar,
+        (PILLAR.0, PILLAR.1),
+        PILLAR.2,
+        0.0,
+        3.0,
+        12,
+        false,
+    );
+    let normals: Vec<Vec3> = pillar
+        .iter()
+        .flat_map(|t| {
+            let face = (t[1] - t[0]).cross(t[2] - t[0]).normalize();
+            t.map(|v| {
+                if face.z.abs() > 0.9 {
+                    face
+                } else {
+                    Vec3::new(v.x - PILLAR.0, v.y - PILLAR.1, 0.0).normalize()
+                }
+            })
+        })
+        .collect();
+    let mut png = std::io::Cursor::new(Vec::new());
+    image::RgbaImage::from_pixel(1, 1, image::Rgba([GREY, GREY, GREY, 255]))
+        .write_to(&mut png, image::ImageFormat::Png)
+        .unwrap();
+    let png = png.into_inner();
+    let uvs = vec![[0.5f32; 2]; 3 * pillar.len()];
+    std::fs::write(dir.join("grey.png"), &png).unwrap();
+    for (file, smooth) in [("smooth.glb", true), ("flat.glb", false)] {
+        let parts = [
+            NamedPart::new("room", &room, [0.8; 3]),
+            NamedPart {
+                name: "pillar",
+                triangles: &pillar,
+                colour: [1.0; 3],
+                texture: Some((&png, &uvs)),
+                normals: smooth.then_some(&normals[..]),
+            },
+        ];
+        std::fs::write(dir.join(file), gltf(&parts, true)).unwrap();
+    }
+    // The room first, as in the glTF files, so its parts draw the same pool textures.
+    let mut obj = String::from("mtllib smooth.mtl\no room\nusemtl room\n");
+    for (k, t) in room.iter().enumerate() {
+        for p in t {
+            obj += &format!("v {} {} {}\n", p.x, p.y, p.z);
+        }
+        let i = 1 + 3 * k;
+        obj += &format!("f {i} {} {}\n", i + 1, i + 2);
+    }
+    obj += "o pillar\nusemtl pillar\n";
+    for (p, n) in pillar.iter().flatten().zip(&normals) {
+        obj += &format!(
+            "v {} {} {}\nvn {} {} {}\nvt 0.5 0.5\n",
+            p.x, p.y, p.z, n.x, n.y, n.z
+        );
+    }
+    // Positions count on from the room's; normals and texture coordinates from 1.
+    let base = 1 + 3 * room.len();
+    for k in 0..pillar.len() {
+        let (i, j) = (base + 3 * k, 1 + 3 * k);
+        obj += &format!(
+            "f {i}/{j}/{j} {}/{}/{} {}/{}/{}\n",
+            i + 1,
+            j + 1,
+            j + 1,
+            i + 2,
+            j + 2,
+            j + 2
+        );
+    }
+    std::fs::write(dir.join("smooth.obj"), obj).unwrap();
+    std::fs::write(
+        dir.join("smooth.mtl"),
+        "newmtl pillar\nKd 1 1 1\nmap_Kd grey.png\nnewmtl room\nKd 0.8 0.8 0.8\n",
+    )
+    .unwrap();
+    for (name, mesh) in [
+        ("smooth_glb", "file = \"smooth.glb\""),
+        ("smooth_obj", "file = \"smooth.obj\"\nup = \"z\""),
+        ("flat_glb", "file = \"flat.glb\""),
+    ] {
+        let text = env_file(name, &format!("[[mesh]]\n{mesh}"), START);
+        std::fs::write(dir.join(format!("{name}.toml")), text).unwrap();
+    }
+}
+
+/// Lambert with ambient under the tests' light (`LIGHT`: ambient 0.4, intensity 0.6, white).
+fn lambert(n: Vec3) -> f32 {
+    assert!(LIGHT.contains("ambient = 0.4") && LIGHT.contains("sun = [0.3, 0.2, 1.0]"));
+    let sun = Vec3::new(0.3, 0.2, 1.0).normalize();
+    0.4 + 0.6 * n.dot(sun).max(0.0)
+}
+
+#[test]
+fn vertex_normals_light_a_faceted_pillar_as_a_round_one() {
+    let dir = tempfile::tempdir().unwrap();
+    write_pillar_fixtures(dir.path());
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let world = |name: &str| Arc::new(World::build(lib.get(name).unwrap(), &tex));
+    let (smooth, flat) = (world("smooth_glb"), world("flat_glb"));
+    let room_tris = 12;
+    assert!(smooth.triangles[..room_tris]
+        .iter()
+        .all(|t| t.smooth.is_none()));
+    assert!(smooth.triangles[room_tris..]
+        .iter()
+        .all(|t| t.smooth.is_some()));
+    assert!(flat.triangles.iter().all(|t| t.smooth.is_none()));
+    let cam = camera(96, 64);
+    // Looking at the pillar from four sides, so its lit and its dark half are both seen.
+    let poses: Vec<DronePose> = (0..4)
+        .map(|k| {
+            let a = k as f32 * std::f32::consts::FRAC_PI_2 + 0.3;
+            DronePose {
+                pos: Vec3::new(PILLAR.0 - 1.5 * a.cos(), PILLAR.1 - 1.5 * a.sin(), 1.5),
+                yaw: a,
+            }
+        })
+        .collect();
+    let oracle = |w: &Arc<World>| draw(&mut RayCaster::new(cam, tex.clone()), w, &poses);
+    let (a, b) = (oracle(&smooth), oracle(&flat));
+    let (mut greys_smooth, mut greys_flat, mut pixels) = (vec![], vec![], 0);
+    for ((fs, ff), pose) in a.iter().zip(&b).zip(&poses) {
+        let (s, c) = pose.yaw.sin_cos();
+        let (w, h) = (cam.width as usize, cam.height as usize);
+        for i in 0..w * h {
+            // Nearer than 1.5 m (the pillar's near side is 0.9 m away): the pillar.
+            let t = fs.depth[i];
+            if t > 1.5 {
+                continue;
+            }
+            pixels += 1;
+            let (px, py) = (i % w, i / w);
+            let nx = 2.0 * (px as f32 + 0.5) / w as f32 - 1.0;
+            let ny = 1.0 - 2.0 * (py as f32 + 0.5) / h as f32;
+            let dir = Vec3::new(c, s, 0.0) * 1.0
+                + Vec3::new(s, -c, 0.0) * (nx * cam.tan_h)
+                + Vec3::Z * (ny * cam.tan_v);
+            let p = pose.pos + dir * t;
+            // Interpolated between two sides' round normals: the round normal at the point.
+            let round = Vec3::new(p.x - PILLAR.0, p.y - PILLAR.1, 0.0).normalize();
+            let want = (GREY as f32 / 255.0 * lambert(round) * 255.0).round();
+            let got = fs.rgb[3 * i];
+            assert!(
+                (got as f32 - want).abs() <= 1.0,
+                "pixel {i}: {got}, the round pillar's {want}"
+            );
+            greys_smooth.push(got);
+            greys_flat.push(ff.rgb[3 * i]);
+        }
+    }
+    assert!(pixels > 2000, "{pixels}");
+    for g in [&mut greys_smooth, &mut greys_flat] {
+        g.sort();
+        g.dedup();
+    }
+    // Each flat side is one grey; the round one shades smoothly across them.
+    assert!(greys_flat.len() <= 12, "{greys_flat:?}");
+    assert!(greys_smooth.len() > 20, "{greys_smooth:?}");
+    // export-mesh writes the normals back: the exported world is lit the same way.
+    let mut cfg = navrl::config::Config::load("tiny", &[]).unwrap();
+    cfg.library.env_dirs = vec![dir.path().to_path_buf()];
+    let out = dir.path().join("exported.glb");
+    navrl::pipeline::sim_tools::export_mesh(&cfg, "smooth_glb", &out).unwrap();
+    let text = env_file("exported", "[[mesh]]\nfile = \"exported.glb\"", START);
+    std::fs::write(dir.path().join("exported.toml"), text).unwrap();
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let exported = Arc::new(World::build(lib.get("exported").unwrap(), &tex));
+    assert_eq!(
+        exported
+            .triangles
+            .iter()
+            .filter(|t| t.smooth.is_some())
+            .count(),
+        smooth.triangles.len() - room_tris
+    );
+    // The OBJ's vn, the exported file, the mesh column renderer and wgpu light it the same way.
+    agrees("exported", &oracle(&exported), &a, 1, 0.005);
+    agrees("obj", &oracle(&world("smooth_obj")), &a, 1, 0.005);
+    let columns = draw(&mut CpuRenderer::new(cam, tex.clone()), &smooth, &poses);
+    agrees("mesh columns", &columns, &a, 2, 0.03);
+    if let Some(mut gpu) = wgpu(cam, &tex) {
+        agrees("wgpu", &draw(&mut gpu, &smooth, &poses), &a, 2, 0.04);
     }
 }
