@@ -5,6 +5,8 @@
 mod checkpoint;
 mod config;
 mod device;
+#[cfg(feature = "flex")]
+pub mod head_slices;
 mod input;
 mod kernels;
 mod net;

@@ -148,17 +148,32 @@ impl AlexNetDuel {
 
     /// Q-values [batch, actions] of standardised images [batch, 3, H, W].
     pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
-        self.head(self.trunk(x, 0), 0)
+        self.forward_observed(x, &mut || {})
+    }
+
+    /// [`forward`](Self::forward), calling `after` once each layer of
+    /// [`NetSpec::layers`](super::NetSpec::layers) is done, in that order (the pools and the
+    /// streams' fc levels apart): a per-layer profile times the gaps. CPU backends run each
+    /// op when it is called; an asynchronous one would need a sync in `after`.
+    pub fn forward_observed(&self, x: Tensor<4>, after: &mut dyn FnMut()) -> Tensor<2> {
+        let flat = self.trunk_observed(x, 0, after);
+        self.head_observed(flat, 0, after)
     }
 
     /// The convolutions and the first `cut` fc levels of both streams. For cut 0 the output is
     /// the flattened convolutions; otherwise [A-stream | V-stream] side by side.
     pub fn trunk(&self, x: Tensor<4>, cut: usize) -> Tensor<2> {
+        self.trunk_observed(x, cut, &mut || {})
+    }
+
+    fn trunk_observed(&self, x: Tensor<4>, cut: usize, after: &mut dyn FnMut()) -> Tensor<2> {
         let mut x = x;
         for (conv, &pool) in self.convs.iter().zip(&self.pools) {
             x = conv2d_relu(conv, x);
+            after();
             if pool {
                 x = max_pool2d(&self.pool, x);
+                after();
             }
         }
         let flat: Tensor<2> = x.flatten(1, 3);
@@ -168,13 +183,19 @@ impl AlexNetDuel {
         let (mut a, mut v) = (flat.clone(), flat);
         for l in 0..cut {
             a = relu(linear(&self.adv[l], a));
+            after();
             v = relu(linear(&self.val[l], v));
+            after();
         }
         Tensor::cat(vec![a, v], 1)
     }
 
     /// Q-values from trunk features at `cut` (see [`trunk`](Self::trunk)).
     pub fn head(&self, features: Tensor<2>, cut: usize) -> Tensor<2> {
+        self.head_observed(features, cut, &mut || {})
+    }
+
+    fn head_observed(&self, features: Tensor<2>, cut: usize, after: &mut dyn FnMut()) -> Tensor<2> {
         let (mut a, mut v) = if cut == 0 {
             (features.clone(), features)
         } else {
@@ -182,12 +203,17 @@ impl AlexNetDuel {
             (features.clone().narrow(1, 0, w), features.narrow(1, w, w))
         };
         for l in cut..FC_LEVELS {
+            let last = l + 1 == FC_LEVELS;
             a = linear(&self.adv[l], a);
-            v = linear(&self.val[l], v);
-            if l + 1 < FC_LEVELS {
+            if !last {
                 a = relu(a);
+            }
+            after();
+            v = linear(&self.val[l], v);
+            if !last {
                 v = relu(v);
             }
+            after();
         }
         let mean = a.clone().mean_dim(1);
         v + a - mean
@@ -219,5 +245,29 @@ impl AlexNetDuel {
             self.adv[l] = online.adv[l].valid();
             self.val[l] = online.val[l].valid();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::model::{device_for, frames_to_tensor, Backend};
+
+    /// The observed forward calls back once per layer of the spec's table and gives the plain
+    /// forward's Q-values.
+    #[test]
+    fn the_observed_forward_marks_every_layer_and_changes_nothing() {
+        let dev = device_for(Backend::Flex).unwrap();
+        let spec = Config::load("tiny", &[]).unwrap().net_spec().unwrap();
+        let net = AlexNetDuel::init(&spec, 3, &dev);
+        let [h, w] = spec.input;
+        let frame: Vec<u8> = (0..h * w * 3).map(|i| (i * 7 % 253) as u8).collect();
+        let x = || frames_to_tensor(&[&frame, &frame], w, h, &dev);
+        let mut marks = 0;
+        let observed = net.forward_observed(x(), &mut || marks += 1);
+        assert_eq!(marks, spec.layers().len());
+        let plain: Vec<f32> = net.forward(x()).into_data().try_to_vec().unwrap();
+        assert_eq!(observed.into_data().try_to_vec::<f32>().unwrap(), plain);
     }
 }

@@ -45,12 +45,25 @@ fn q_values_in(
     let parts: Vec<&[&[u8]]> = (0..shares)
         .map(|i| &frames[i * n / shares..(i + 1) * n / shares])
         .collect();
+    #[cfg(feature = "flex")]
+    let head = on_flex(device)
+        .then(|| super::head_slices::Head::of(model, 0))
+        .flatten();
     let one = |part: &[&[u8]]| {
-        model
-            .forward(frames_to_tensor(part, width, height, device))
-            .into_data()
-            .try_into_vec::<f32>()
-            .map_err(|e| anyhow!("reading Q-values: {e:?}"))
+        let x = frames_to_tensor(part, width, height, device);
+        let read = |t: Tensor<2>| {
+            t.into_data()
+                .try_into_vec::<f32>()
+                .map_err(|e| anyhow!("reading Q-values: {e:?}"))
+        };
+        // The fc levels in slices where they lie: a few small layers cost less as kernel
+        // calls than as tensors and ops through burn.
+        #[cfg(feature = "flex")]
+        if let Some(head) = &head {
+            let flat = read(model.trunk(x, 0))?;
+            return Ok(head.forward_flat(flat, part.len()));
+        }
+        read(model.forward(x))
     };
     let q = in_parallel(parts, one);
     Ok(q.into_iter().collect::<Result<Vec<_>>>()?.concat())
@@ -81,7 +94,8 @@ mod tests {
 
     /// Acting's path (a few frames: the convolutions' products cut over the cores, fc weight
     /// rows read straight) gives the batch path's Q-values up to the fc layers' order of the
-    /// sums, at every preset (the convolutions agree bit for bit: `conv_few`'s test).
+    /// sums, at every preset (the convolutions agree bit for bit: `conv_few`'s test), and
+    /// both give burn's forward.
     #[test]
     fn a_few_frames_give_the_batchs_q_values() {
         let dev = device_for(Backend::Flex).unwrap();
@@ -91,6 +105,16 @@ mod tests {
             let frames: Vec<&[u8]> = bytes.chunks(3 * h * w).collect();
             let batch = q_values_in(&model, &frames, w, h, &dev, 1).unwrap();
             let scale = batch.iter().fold(0f32, |m, q| m.max(q.abs())).max(1e-3);
+            // The fc levels in slices give burn's forward, up to the dueling mean's sum order.
+            let burn: Vec<f32> = model
+                .forward(frames_to_tensor(&frames, w, h, &dev))
+                .into_data()
+                .try_into_vec()
+                .unwrap();
+            assert_eq!(burn.len(), batch.len());
+            for (a, b) in batch.iter().zip(&burn) {
+                assert!((a - b).abs() <= 1e-5 * scale, "{preset}: {a} vs burn's {b}");
+            }
             for (at, n) in [(0, 1), (3, 2), (5, 4)] {
                 let q = q_values_in(&model, &frames[at..at + n], w, h, &dev, 1).unwrap();
                 let want = &batch[at * spec.actions..][..n * spec.actions];

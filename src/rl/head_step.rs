@@ -7,129 +7,37 @@
 //! and the learner's thread set the pace of a fine-tune.
 
 use anyhow::{anyhow, Result};
-use burn::nn::Linear;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 
 use super::replay::Batch;
 use super::step::{Share, StepContext, Trainable};
-use crate::model::{
-    linear_backward_weight, linear_backward_x, linear_forward, AlexNetDuel, HostValues, FC_LEVELS,
-};
+use crate::model::head_slices::{Activations, Head, Layer};
+use crate::model::{linear_backward_weight, linear_backward_x};
 use crate::rl::{argmax, Reduction};
 
-/// One fc layer's weight [k][n] and bias [n], where they lie.
-struct Layer {
-    w: HostValues,
-    b: HostValues,
-    k: usize,
-    n: usize,
-}
-
-impl Layer {
-    fn of(l: &Linear) -> Option<Layer> {
-        let weight = l.weight.val();
-        let [k, n] = weight.dims();
-        Some(Layer {
-            w: HostValues::of(&weight)?,
-            b: HostValues::of(&l.bias.as_ref()?.val())?,
-            k,
-            n,
-        })
-    }
-}
-
-/// The layers of a network after `cut`, per stream, on Flex.
-struct Head {
-    adv: Vec<Layer>,
-    val: Vec<Layer>,
-}
-
-/// Each layer's output (after its ReLU, but for the last) for one stream, first to last.
-type Activations = Vec<Vec<f32>>;
-
-impl Head {
-    fn of(net: &AlexNetDuel, cut: usize) -> Option<Head> {
-        let stream = |s: &[Linear]| {
-            s[cut..FC_LEVELS]
-                .iter()
-                .map(Layer::of)
-                .collect::<Option<Vec<_>>>()
-        };
-        Some(Head {
-            adv: stream(&net.adv)?,
-            val: stream(&net.val)?,
-        })
-    }
-
-    /// Q-values [m][actions] of `m` feature rows (the advantage stream's half of each row
-    /// first, as [`AlexNetDuel::head`] reads them), and each stream's activations.
-    fn forward(&self, features: &[f32], m: usize) -> (Vec<f32>, [Activations; 2]) {
-        let w = features.len() / m / 2;
-        let half = |off: usize| -> Vec<f32> {
-            let mut x = Vec::with_capacity(m * w);
-            for row in features.chunks_exact(2 * w) {
-                x.extend_from_slice(&row[off..off + w]);
-            }
-            x
-        };
-        let run = |layers: &[Layer], x: Vec<f32>| -> Activations {
-            let mut acts: Activations = Vec::with_capacity(layers.len() + 1);
-            acts.push(x);
-            for (i, l) in layers.iter().enumerate() {
-                let x = acts.last().expect("the input is first");
-                let mut y = linear_forward(x, l.w.values(), l.b.values(), m, l.k, l.n);
-                if i + 1 < layers.len() {
-                    y.iter_mut().for_each(|v| *v = v.max(0.0));
+/// The gradients (weight, bias) of one stream's layers, first to last, given the gradient
+/// `dy` of its output; `acts` from [`Head::forward`].
+fn backward(layers: &[Layer], acts: &Activations, dy: Vec<f32>, m: usize) -> Vec<[Vec<f32>; 2]> {
+    let mut grads = Vec::with_capacity(layers.len());
+    let mut dz = dy;
+    for (i, l) in layers.iter().enumerate().rev() {
+        let x = &acts[i];
+        let (dw, db) = linear_backward_weight(x, &dz, m, l.k, l.n);
+        if i > 0 {
+            let mut dx = linear_backward_x(l.w.values(), &dz, m, l.k, l.n);
+            // Through the ReLU on this layer's input: zero where it was cut off.
+            for (d, &h) in dx.iter_mut().zip(x) {
+                if h <= 0.0 {
+                    *d = 0.0;
                 }
-                acts.push(y);
             }
-            acts
-        };
-        let adv = run(&self.adv, half(0));
-        let val = run(&self.val, half(w));
-        let (a, v) = (last(&adv), last(&val));
-        let actions = a.len() / m;
-        let mut q = Vec::with_capacity(a.len());
-        for (row, &v) in a.chunks_exact(actions).zip(v) {
-            let mean = row.iter().sum::<f32>() / actions as f32;
-            q.extend(row.iter().map(|&x| (v + x) - mean));
+            dz = dx;
         }
-        (q, [adv, val])
+        grads.push([dw, db]);
     }
-
-    /// The gradients (weight, bias) of one stream's layers, first to last, given the
-    /// gradient `dy` of its output; `acts` from [`forward`](Self::forward).
-    fn backward(
-        layers: &[Layer],
-        acts: &Activations,
-        dy: Vec<f32>,
-        m: usize,
-    ) -> Vec<[Vec<f32>; 2]> {
-        let mut grads = Vec::with_capacity(layers.len());
-        let mut dz = dy;
-        for (i, l) in layers.iter().enumerate().rev() {
-            let x = &acts[i];
-            let (dw, db) = linear_backward_weight(x, &dz, m, l.k, l.n);
-            if i > 0 {
-                let mut dx = linear_backward_x(l.w.values(), &dz, m, l.k, l.n);
-                // Through the ReLU on this layer's input: zero where it was cut off.
-                for (d, &h) in dx.iter_mut().zip(x) {
-                    if h <= 0.0 {
-                        *d = 0.0;
-                    }
-                }
-                dz = dx;
-            }
-            grads.push([dw, db]);
-        }
-        grads.reverse();
-        grads
-    }
-}
-
-fn last(acts: &Activations) -> &[f32] {
-    acts.last().expect("the input is first")
+    grads.reverse();
+    grads
 }
 
 impl StepContext {
@@ -199,7 +107,7 @@ impl StepContext {
             (&t.online.val, &online.val, &val, g),
         ];
         for (params, layers, acts, dy) in streams {
-            let grads_of = Head::backward(layers, acts, dy, n);
+            let grads_of = backward(layers, acts, dy, n);
             for ((p, layer), [dw, db]) in params[cut..].iter().zip(layers).zip(grads_of) {
                 let bias = p
                     .bias

@@ -18,7 +18,27 @@ pub const FEW_IMAGES: usize = 4;
 
 /// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`.
 pub fn forward(g: &Geometry, x: &[f32], weight: &[f32], bias: &[f32], relu: bool) -> Vec<f32> {
-    forward_in(g, x, weight, bias, relu, threads())
+    forward_laid_out(g, x, &im2row_weight(g, weight), bias, relu)
+}
+
+/// [`forward`] with the weight already in im2row's order ([`im2row_weight`]): acting meets
+/// the same weights frame after frame, and at 64 px laying them out was a seventh of a
+/// forward pass.
+pub fn forward_laid_out(g: &Geometry, x: &[f32], wt: &[f32], bias: &[f32], relu: bool) -> Vec<f32> {
+    forward_in(g, x, wt, bias, relu, threads())
+}
+
+/// The weight [c_out][c_in][kh][kw] in im2row's order [c_out][kh][kw][c_in], by blocks of
+/// output channels on the cores.
+pub fn im2row_weight(g: &Geometry, weight: &[f32]) -> Vec<f32> {
+    let k = g.k();
+    let mut wt = vec![0.0; weight.len()];
+    let layout = channel_parts(g.c_out, usize::MAX, threads());
+    let work = per_chunk(&mut wt, &layout, k);
+    for_each(work, weight.len(), |((o0, rows), t)| {
+        transpose_each(&weight[o0 * k..][..rows * k], rows, g.c_in, g.kh * g.kw, t)
+    });
+    wt
 }
 
 /// Fewest output channels a product block takes, and fewest columns (pixels of the images a
@@ -45,13 +65,13 @@ fn channel_parts(c_out: usize, columns: usize, blocks: usize) -> Vec<(usize, usi
         .collect()
 }
 
-/// [`forward`] with each product cut into up to `blocks` parts. One part per thread: gemm
-/// packs the im2row matrix again for every part, so more parts than threads cost packing
+/// [`forward_laid_out`] with each product cut into up to `blocks` parts. One part per thread:
+/// gemm packs the im2row matrix again for every part, so more parts than threads cost packing
 /// and save nothing.
 fn forward_in(
     g: &Geometry,
     x: &[f32],
-    weight: &[f32],
+    wt: &[f32],
     bias: &[f32],
     relu: bool,
     blocks: usize,
@@ -62,15 +82,8 @@ fn forward_in(
     let widest = chunks.iter().map(|c| c.1).max().unwrap_or(0);
     let cols = widest * n;
     with_scratch(
-        [weight.len(), widest * per_x, k * cols, g.c_out * cols],
-        |[wt, xt, col, prod]| {
-            // The weight [c_out][c_in][kh][kw] in im2row's order [c_out][kh][kw][c_in].
-            let layout = channel_parts(g.c_out, usize::MAX, blocks);
-            let work = per_chunk(wt, &layout, k);
-            for_each(work, weight.len(), |((o0, rows), t)| {
-                transpose_each(&weight[o0 * k..][..rows * k], rows, g.c_in, g.kh * g.kw, t)
-            });
-            let wt: &[f32] = wt;
+        [widest * per_x, k * cols, g.c_out * cols],
+        |[xt, col, prod]| {
             // The batch path's chunks of images, so each product has the batch path's shape.
             for ((b0, images), out) in per_chunk(&mut y, &chunks, g.c_out * n) {
                 let cn = images * n;
@@ -128,9 +141,10 @@ mod tests {
             );
             for relu in [false, true] {
                 let batch = super::super::conv::forward(&g, &xs, &ws, &bs, relu);
+                let wt = im2row_weight(&g, &ws);
                 for blocks in [1, 2, 3, 7] {
                     assert!(
-                        forward_in(&g, &xs, &ws, &bs, relu, blocks) == batch,
+                        forward_in(&g, &xs, &wt, &bs, relu, blocks) == batch,
                         "{g:?}: {blocks} blocks of output channels give other floats"
                     );
                 }

@@ -19,6 +19,7 @@ use burn::tensor::TensorData;
 
 use super::conv::{self, Geometry};
 use super::conv_few;
+use super::laid_out;
 use super::linear;
 use super::pool::{self, PoolGeometry};
 
@@ -127,12 +128,15 @@ impl FastConv for Flex {
             let y = Flex::conv2d(x, weight, Some(bias), params.options());
             return flex_relu(y, params.relu);
         };
-        let conv = if g.batch <= conv_few::FEW_IMAGES {
-            conv_few::forward
-        } else {
-            conv::forward
+        let (xs, bs) = (f32s(&x), f32s(&bias));
+        let y = match (g.batch <= conv_few::FEW_IMAGES, weight.as_slice::<f32>()) {
+            (true, Some(w)) => {
+                let wt = laid_out::weight(&weight, w, &g);
+                conv_few::forward_laid_out(&g, &xs, &wt, &bs, params.relu)
+            }
+            (true, None) => conv_few::forward(&g, &xs, &f32s(&weight), &bs, params.relu),
+            (false, _) => conv::forward(&g, &xs, &f32s(&weight), &bs, params.relu),
         };
-        let y = conv(&g, &f32s(&x), &f32s(&weight), &f32s(&bias), params.relu);
         tensor(y, vec![g.batch, g.c_out, g.oh, g.ow])
     }
 

@@ -9,6 +9,8 @@ mod conv_few;
 mod flex;
 mod gemm;
 mod heap;
+#[cfg(feature = "flex")]
+mod laid_out;
 mod layout;
 mod linear;
 mod pool;

@@ -1,0 +1,119 @@
+//! Convolution weights in im2row's order, kept for the weight tensors acting meets again: an
+//! acting forward pass runs on the same weights frame after frame, and laying them out anew
+//! was a seventh of a 64-px pass and a fifteenth of a 227-px one.
+//!
+//! An entry keeps a handle on its weight tensor. Flex's storage is copy-on-write behind an
+//! `Arc`, so while the handle lives the buffer can be neither changed in place nor freed and
+//! its address given to another tensor: the address and length name the values exactly. A
+//! trained layer's new weights are a new buffer, and miss.
+
+use std::sync::{Arc, Mutex};
+
+use burn::backend::flex::FlexTensor;
+
+use super::conv::Geometry;
+use super::conv_few::im2row_weight;
+
+/// Entries kept, the most recently used last: one network's five convolutions, with room for
+/// the weights a training step replaced them with.
+const CAPACITY: usize = 8;
+
+struct Entry {
+    /// Keeps the buffer's values and address fixed (see the module's docs).
+    _tensor: FlexTensor,
+    key: (usize, usize, [usize; 4]),
+    wt: Arc<[f32]>,
+}
+
+static CACHE: Mutex<Vec<Entry>> = Mutex::new(Vec::new());
+
+/// `weight`, contiguous f32 of the shape `g` says, in im2row's order: laid out once, then
+/// taken from the cache while the tensor lives.
+pub fn weight(weight: &FlexTensor, values: &[f32], g: &Geometry) -> Arc<[f32]> {
+    let key = (
+        values.as_ptr() as usize,
+        values.len(),
+        [g.c_out, g.c_in, g.kh, g.kw],
+    );
+    // A poisoned lock only means a panic elsewhere while it was held: the entries are whole.
+    let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(i) = cache.iter().position(|e| e.key == key) {
+        let e = cache.remove(i);
+        let wt = e.wt.clone();
+        cache.push(e);
+        return wt;
+    }
+    drop(cache);
+    let wt: Arc<[f32]> = im2row_weight(g, values).into();
+    let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    // Another thread may have laid the same weight out meanwhile.
+    if cache.iter().any(|e| e.key == key) {
+        return wt;
+    }
+    if cache.len() >= CAPACITY {
+        cache.remove(0);
+    }
+    cache.push(Entry {
+        _tensor: weight.clone(),
+        key,
+        wt: wt.clone(),
+    });
+    wt
+}
+
+/// How many weights the cache holds (for the tests).
+#[cfg(test)]
+pub fn held() -> usize {
+    CACHE.lock().map_or(0, |c| c.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::backend::ops::FloatTensorOps;
+    use burn::backend::Flex;
+    use burn::tensor::TensorData;
+
+    use super::super::conv::{self, tests::data, Geometry};
+    use super::super::flex::{ConvParams, FastConv};
+    use super::*;
+
+    fn flex(values: Vec<f32>, shape: [usize; 4]) -> FlexTensor {
+        FlexTensor::from_data(TensorData::new(values, shape.to_vec()))
+    }
+
+    fn values(t: FlexTensor) -> Vec<f32> {
+        t.into_data().try_into_vec::<f32>().unwrap()
+    }
+
+    /// A frame through a layer on its cached weights gives the batch path's floats; a weight
+    /// changed where it lies, as an optimiser step on a tensor nobody else holds would change
+    /// it, is laid out again, not taken from the cache.
+    #[test]
+    fn cached_weights_give_the_batch_paths_floats_and_never_stale_ones() {
+        let (xs, ws) = ([1, 8, 9, 9], [24, 8, 3, 3]);
+        let g = Geometry::new(xs, ws, [1, 1], [1, 1]).unwrap();
+        let (x, w, b) = (data(8 * 81, 0.3), data(24 * 72, 0.9), data(24, 1.1));
+        let params = ConvParams {
+            stride: [1, 1],
+            pad: [1, 1],
+            relu: true,
+        };
+        let run = |weight: &FlexTensor| {
+            values(Flex::navrl_conv2d(
+                flex(x.clone(), xs),
+                weight.clone(),
+                FlexTensor::from_data(TensorData::new(b.clone(), vec![24])),
+                params,
+            ))
+        };
+        let weight = flex(w.clone(), ws);
+        let want = conv::forward(&g, &x, &w, &b, true);
+        assert!(run(&weight) == want && run(&weight) == want);
+        assert!(held() >= 1);
+        // Only the cache holds the buffer besides `weight`: without its handle the add would
+        // run in place, at the address the cache knows.
+        let moved = Flex::float_add_scalar(weight, 0.5.into());
+        let w2: Vec<f32> = w.iter().map(|v| v + 0.5).collect();
+        assert!(run(&moved) == conv::forward(&g, &x, &w2, &b, true));
+    }
+}
