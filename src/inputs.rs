@@ -239,7 +239,7 @@ fn env_file_seeds() -> Result<Vec<Vec<u8>>> {
 /// does not exist, so a case reads nothing from the disk.
 fn mesh(kind: mesh::Format, file: &str, data: &[u8]) -> Result<()> {
     let root = Path::new("/nonexistent/navrl-fuzz");
-    let parts = mesh::parse(kind, root, &root.join(file), data)?;
+    let parts = mesh::parse(kind, root, &root.join(file), data, true)?;
     let _ = parts.iter().map(|p| p.triangles.len()).sum::<usize>();
     Ok(())
 }

@@ -246,6 +246,20 @@ fn images_off_or_a_named_family_draw_pool_textures() {
     let all: Vec<u32> = tex.pool.iter().chain(&tex.unseen).copied().collect();
     let picture = &brick.triangles[brick.triangles.len() - 1];
     assert!(tex.family_layers(&all, "brick").contains(&picture.layer));
+    // With images off, an image is not even read: a broken one does not refuse the file.
+    std::fs::write(dir.path().join("picture.png"), b"not a picture").unwrap();
+    for name in ["pic_gltf", "pic_obj"] {
+        let text = std::fs::read_to_string(dir.path().join(format!("{name}.toml"))).unwrap();
+        let text = text.replace("[[mesh]]\n", "[[mesh]]\nimages = false\n");
+        std::fs::write(dir.path().join(format!("{name}.toml")), text).unwrap();
+    }
+    let lib = Library::load(&[dir.path()]).unwrap();
+    for name in ["pic_gltf", "pic_obj"] {
+        assert!(
+            World::build(lib.get(name).unwrap(), &tex).images.is_empty(),
+            "{name}"
+        );
+    }
 }
 
 /// The picture's files, with `edit` applied to them, loaded: the error.

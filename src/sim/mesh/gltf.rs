@@ -20,7 +20,7 @@ const MAX_DEPTH: usize = 64;
 
 /// The parts (one per primitive) of the glTF file `file` holding `bytes`, in world space of its
 /// default scene; the buffers it names must lie inside `root`.
-pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshError> {
+pub fn parse(root: &Path, file: &Path, bytes: &[u8], images: bool) -> Result<Vec<Part>, MeshError> {
     let parse = |message: String| MeshError::Parse {
         file: file.to_path_buf(),
         message,
@@ -109,6 +109,7 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
     }
 
     let mut images = Images {
+        read: images,
         decoded: vec![None; gltf.images().len()],
         doc: &gltf.document,
         buffers: &buffers,
@@ -142,6 +143,8 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
 
 /// The file's images, each decoded once however many materials name it.
 struct Images<'a> {
+    /// The entry's `images`: off, no part gets one.
+    read: bool,
     decoded: Vec<Option<Texels>>,
     doc: &'a gltf::Document,
     buffers: &'a [Vec<u8>],
@@ -282,7 +285,7 @@ fn primitive(prim: &gltf::Primitive, world: &Mat4, images: &mut Images) -> Resul
     let pbr = prim.material().pbr_metallic_roughness();
     let c = pbr.base_color_factor();
     let (mut image, mut uvs) = (None, vec![]);
-    if let Some(info) = pbr.base_color_texture() {
+    if let Some(info) = pbr.base_color_texture().filter(|_| images.read) {
         let set = info.tex_coord();
         // The texture's sampler's wrap modes are read as repeat; its filters as nearest.
         image = Some(images.get(info.texture().source().index())?);

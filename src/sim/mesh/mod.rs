@@ -137,7 +137,7 @@ pub fn load_bytes(
     budget: &mut usize,
 ) -> Result<LoadedMesh, MeshError> {
     let kind = Format::of(&file)?;
-    let parts = parse(kind, root, &file, bytes)?;
+    let parts = parse(kind, root, &file, bytes, entry.images)?;
     let total: usize = parts.iter().map(|p| p.triangles.len()).sum();
     if total > *budget {
         return Err(MeshError::TooLarge {
@@ -341,10 +341,17 @@ impl Format {
 }
 
 /// The parts of a mesh file's bytes, in the file's own axes; files it names must lie in `root`.
-pub fn parse(kind: Format, root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshError> {
+/// With `images` off, no image is read (nor can a bad one refuse the file).
+pub fn parse(
+    kind: Format,
+    root: &Path,
+    file: &Path,
+    bytes: &[u8],
+    images: bool,
+) -> Result<Vec<Part>, MeshError> {
     match kind {
-        Format::Gltf => gltf::parse(root, file, bytes),
-        Format::Obj => obj::parse(root, file, bytes),
+        Format::Gltf => gltf::parse(root, file, bytes, images),
+        Format::Obj => obj::parse(root, file, bytes, images),
     }
 }
 

@@ -10,7 +10,7 @@ use super::texels::{self, Texels};
 use super::{uri, Part};
 
 /// The parts of the OBJ file `file` holding `bytes`; its `mtllib` must lie inside `root`.
-pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshError> {
+pub fn parse(root: &Path, file: &Path, bytes: &[u8], images: bool) -> Result<Vec<Part>, MeshError> {
     let dir = file.parent().unwrap_or(Path::new("."));
     let refused: RefCell<Option<MeshError>> = RefCell::new(None);
     // map_Kd names files relative to its MTL file.
@@ -66,7 +66,9 @@ pub fn parse(root: &Path, file: &Path, bytes: &[u8]) -> Result<Vec<Part>, MeshEr
             .chunks_exact(3)
             .map(|t| [t[0], t[1], t[2]])
             .collect();
-        let map = material.and_then(|mat| mat.diffuse_texture.as_deref());
+        let map = material
+            .and_then(|mat| mat.diffuse_texture.as_deref())
+            .filter(|_| images);
         let image = match map.map(texture_file) {
             Some(name) => {
                 let path = uri::resolve(root, &mtl_dir, name, file)?;
