@@ -5,31 +5,13 @@ use std::sync::Arc;
 
 mod common;
 
+use common::mesh::{camera, depth_agreement};
 use common::mismatch;
-use navrl::config::Config;
 use navrl::render::{
-    find_adapter, is_software, Camera, Choice, ColumnRenderer, Frame, GpuRenderer, RayCaster,
-    Renderer, RendererKind,
+    find_adapter, is_software, Choice, ColumnRenderer, GpuRenderer, RayCaster, Renderer,
+    RendererKind,
 };
 use navrl::sim::{Drone, DronePose, Library, TextureSet, Vec3, World};
-
-/// Share of depths within 1 % of the oracle's.
-fn depth_agreement(a: &Frame, oracle: &Frame) -> f32 {
-    let close = a
-        .depth
-        .iter()
-        .zip(&oracle.depth)
-        .filter(|(x, y)| (*x - *y).abs() <= 0.01 * y.max(0.1))
-        .count();
-    close as f32 / a.depth.len() as f32
-}
-
-fn camera(width: u32, height: u32) -> Camera {
-    let mut cfg = Config::load("tiny", &[]).unwrap();
-    cfg.camera.width = width;
-    cfg.camera.height = height;
-    Camera::from_config(&cfg.camera)
-}
 
 #[test]
 fn gpu_and_ray_caster_images_agree() {
