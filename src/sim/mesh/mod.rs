@@ -366,8 +366,18 @@ fn degenerate(a: Vec3, b: Vec3, c: Vec3) -> bool {
 
 /// The entry's transform: the file's up axis to +z, then scale, yaw and offset.
 fn placement(e: &MeshEntry) -> impl Fn([f32; 3]) -> Vec3 {
-    let (s, c) = e.yaw_deg.to_radians().sin_cos();
-    let (up, scale, offset) = (e.up, e.scale, Vec3::from(e.offset));
+    transform(e.up, e.scale, e.yaw_deg, Vec3::from(e.offset))
+}
+
+/// What the entry's transform does to a direction: the up axis to +z and the yaw; a negative
+/// scale turns normals round (uniform scaling leaves their directions alone).
+fn turning(e: &MeshEntry) -> impl Fn([f32; 3]) -> Vec3 {
+    transform(e.up, e.scale.signum(), e.yaw_deg, Vec3::ZERO)
+}
+
+/// The file's up axis to +z, then `scale`, the turn by `yaw_deg` and `offset`.
+fn transform(up: Up, scale: f32, yaw_deg: f32, offset: Vec3) -> impl Fn([f32; 3]) -> Vec3 {
+    let (s, c) = yaw_deg.to_radians().sin_cos();
     move |p| {
         let p = match up {
             // A right-handed turn of 90 degrees about x: +y becomes +z, +z becomes -y.
@@ -376,17 +386,6 @@ fn placement(e: &MeshEntry) -> impl Fn([f32; 3]) -> Vec3 {
         } * scale;
         Vec3::new(c * p.x - s * p.y, s * p.x + c * p.y, p.z) + offset
     }
-}
-
-/// What the entry's transform does to a direction: the up axis to +z and the yaw; a negative
-/// scale turns normals round (uniform scaling leaves their directions alone).
-fn turning(e: &MeshEntry) -> impl Fn([f32; 3]) -> Vec3 {
-    let place = placement(&MeshEntry {
-        offset: [0.0; 3],
-        scale: e.scale.signum(),
-        ..e.clone()
-    });
-    move |n| place(n)
 }
 
 /// Triangle `t`'s vertex normals, placed and made unit length; None if one is not finite or
