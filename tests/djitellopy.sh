@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
 # A widely used client against the emulator: djitellopy (PyPI) flies `navrl fake-tello`.
-# Installs djitellopy into target/djitellopy-venv (once), builds navrl as `cargo test` does,
-# runs the check.
+# Installs djitellopy into target/python-venv (once; the venv tests/python.sh uses too), builds
+# navrl as `cargo test` does, runs the check.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-venv=target/djitellopy-venv
-if [ ! -x "$venv/bin/python" ]; then
-  python3 -m venv "$venv"
-  "$venv/bin/pip" install -q "djitellopy==2.5.0"
-fi
+venv=target/python-venv
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+# djitellopy 2.5.0 imports av and numpy; it declares opencv-python and pillow too, which it never
+# imports (opencv is 300 MB on a disk a clean build already fills), so the two it imports
+# are installed by name and djitellopy without its declared ones.
+"$venv/bin/python" -c "import djitellopy, av, numpy" 2>/dev/null ||
+  { "$venv/bin/pip" install -q "av==18.*" numpy &&
+    "$venv/bin/pip" install -q --no-deps "djitellopy==2.5.0"; }
 # The binary `cargo test` builds (and links to target/debug/navrl again when fresh): a plain
 # `cargo build` resolves the dependencies' features without the dev-dependencies and so
 # compiles burn, wgpu and parry a second time.
