@@ -6,11 +6,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=target/python-venv
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-# djitellopy 2.5.0 imports av and numpy; it declares opencv-python and pillow too, which it never
-# imports (opencv is 300 MB on a disk a clean build already fills), so the two it imports
-# are installed by name and djitellopy without its declared ones.
-"$venv/bin/python" -c "import djitellopy, av, numpy" 2>/dev/null ||
-  { "$venv/bin/pip" install -q "av==18.*" numpy &&
+# djitellopy 2.5.0 reads frames through av, numpy and pillow (av's `to_image`); it declares
+# opencv-python too, which it never imports and which is 300 MB on a disk a clean build
+# already fills, so those three are installed by name and djitellopy without its own list.
+"$venv/bin/python" -c "import djitellopy, av, numpy, PIL" 2>/dev/null ||
+  { "$venv/bin/pip" install -q "av==18.*" numpy pillow &&
     "$venv/bin/pip" install -q --no-deps "djitellopy==2.5.0"; }
 # The binary `cargo test` builds (and links to target/debug/navrl again when fresh): a plain
 # `cargo build` resolves the dependencies' features without the dev-dependencies and so
