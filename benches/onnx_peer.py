@@ -2,14 +2,17 @@
 forward, on one core, rounds alternated (this machine is noisy): a figure, not a goal.
 
     cargo build --release --bin navrl --example act_cost
-    python benches/onnx_peer.py paper [--rounds 5] [--threads 2]
+    python benches/onnx_peer.py paper [--rounds 5] [--threads 2] [--by-node]
 
 Both run pinned to the first THREADS cores (default 1) with that many threads: navrl's
 `examples/act_cost` (which also saves the seeded weights it timed) and onnxruntime (intra-op
 threads THREADS, inter-op 1) on the graph `navrl export --onnx` wrote from those weights.
+`--by-node` also prints onnxruntime's own profile of the graph, node by node (medians of 30
+runs), beside which `examples/act_ops` is navrl's.
 """
 
 import argparse
+import json
 import os
 import re
 import statistics
@@ -49,6 +52,39 @@ def ort_ms(path, frame, threads, n=20):
     return statistics.median(times)
 
 
+def by_node(path, frame, threads, n=30):
+    """onnxruntime's per-node kernel times (ms, median over n runs), in graph order."""
+    so = ort.SessionOptions()
+    so.intra_op_num_threads = threads
+    so.inter_op_num_threads = 1
+    so.enable_profiling = True
+    so.profile_file_prefix = os.path.join(os.path.dirname(path), "ort")
+    sess = ort.InferenceSession(path, so, providers=["CPUExecutionProvider"])
+    for _ in range(3):
+        sess.run(["q_values"], {"frames": frame})
+    sess.end_profiling()
+    sess = ort.InferenceSession(path, so, providers=["CPUExecutionProvider"])
+    for _ in range(n):
+        sess.run(["q_values"], {"frames": frame})
+    with open(sess.end_profiling()) as f:
+        events = json.load(f)
+    times, ops = {}, {}
+    for e in events:
+        if e.get("cat") == "Node" and e["name"].endswith("_kernel_time"):
+            node = e["name"][: -len("_kernel_time")]
+            times.setdefault(node, []).append(e["dur"] / 1e3)
+            ops[node] = e["args"].get("op_name", "?")
+    print(f"onnxruntime by node, {threads} thread(s), medians of {n} runs")
+    print("| node | op | ms |")
+    print("|---|---|---:|")
+    total = 0.0
+    for node, ts in times.items():
+        m = statistics.median(ts)
+        total += m
+        print(f"| {node} | {ops[node]} | {m:.3f} |")
+    print(f"| sum of medians | | {total:.3f} |")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("preset")
@@ -56,6 +92,7 @@ def main():
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--navrl", default="target/release/navrl")
     ap.add_argument("--act", default="target/release/examples/act_cost")
+    ap.add_argument("--by-node", action="store_true")
     a = ap.parse_args()
     os.sched_setaffinity(0, set(range(a.threads)))
     with tempfile.TemporaryDirectory() as tmp:
@@ -74,6 +111,8 @@ def main():
         print(f"| preset | threads | navrl acting forward (ms) | onnxruntime {ort.__version__} (ms) | navrl / ort |")
         print("|---|---:|---:|---:|---:|")
         print(f"| {a.preset} | {a.threads} | {o:.2f} | {t:.2f} | {o / t:.2f} |")
+        if a.by_node:
+            by_node(graph, frame, a.threads)
 
 
 if __name__ == "__main__":

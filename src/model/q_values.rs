@@ -13,7 +13,9 @@ use super::input::frames_to_tensor;
 use super::kernels::{in_parallel, on_flex, threads};
 use super::net::AlexNetDuel;
 
-/// Fewest frames a share is worth: below it a thread's start costs more than the share.
+/// Fewest frames a share is worth: below it a thread's start costs more than the share. Above
+/// the kernels' few-images limit (4) too, so a share takes the whole batch's path and the
+/// floats do not depend on the cores.
 const MIN_SHARE: usize = 8;
 
 /// Q-values of `frames` (`width` x `height` RGB), row by row: `[frames][actions]`.
@@ -92,9 +94,9 @@ mod tests {
         (spec, model, bytes)
     }
 
-    /// Acting's path (a few frames: the convolutions' products cut over the cores, fc weight
+    /// Acting's path (a few frames: the convolutions as `direct`'s implicit gemm, fc weight
     /// rows read straight) gives the batch path's Q-values up to the fc layers' order of the
-    /// sums, at every preset (the convolutions agree bit for bit: `conv_few`'s test), and
+    /// sums and the convolutions' (`direct`'s test), at every preset, and
     /// both give burn's forward.
     #[test]
     fn a_few_frames_give_the_batchs_q_values() {

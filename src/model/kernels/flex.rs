@@ -18,10 +18,11 @@ use burn::backend::{backend_extension, Autodiff, Backend, DType, Flex, TensorMet
 use burn::tensor::TensorData;
 
 use super::conv::{self, Geometry};
-use super::conv_few;
+use super::direct;
 use super::laid_out;
 use super::linear;
 use super::pool::{self, PoolGeometry};
+use super::threads::threads;
 
 /// Stride and zero padding, per axis (height, width), and whether a ReLU follows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -129,12 +130,15 @@ impl FastConv for Flex {
             return flex_relu(y, params.relu);
         };
         let (xs, bs) = (f32s(&x), f32s(&bias));
-        let y = match (g.batch <= conv_few::FEW_IMAGES, weight.as_slice::<f32>()) {
+        let y = match (g.batch <= direct::FEW_IMAGES, weight.as_slice::<f32>()) {
             (true, Some(w)) => {
-                let wt = laid_out::weight(&weight, w, &g);
-                conv_few::forward_laid_out(&g, &xs, &wt, &bs, params.relu)
+                let packed = laid_out::weight(&weight, w, &g);
+                direct::forward(&g, &xs, &packed, &bs, params.relu, threads())
             }
-            (true, None) => conv_few::forward(&g, &xs, &f32s(&weight), &bs, params.relu),
+            (true, None) => {
+                let packed = direct::pack(&g, &f32s(&weight));
+                direct::forward(&g, &xs, &packed, &bs, params.relu, threads())
+            }
             (false, _) => conv::forward(&g, &xs, &f32s(&weight), &bs, params.relu),
         };
         tensor(y, vec![g.batch, g.c_out, g.oh, g.ow])

@@ -1,4 +1,5 @@
-//! Convolution weights in im2row's order, kept for the weight tensors acting meets again: an
+//! Convolution weights in the acting kernel's blocks (`direct::pack`), kept for the weight
+//! tensors acting meets again: an
 //! acting forward pass runs on the same weights frame after frame, and laying them out anew
 //! was a seventh of a 64-px pass and a fifteenth of a 227-px one.
 //!
@@ -12,7 +13,7 @@ use std::sync::{Arc, Mutex};
 use burn::backend::flex::FlexTensor;
 
 use super::conv::Geometry;
-use super::conv_few::im2row_weight;
+use super::direct::{self, Packed};
 
 /// Entries kept, the most recently used last: one network's five convolutions, with room for
 /// the weights a training step replaced them with.
@@ -22,14 +23,14 @@ struct Entry {
     /// Keeps the buffer's values and address fixed (see the module's docs).
     _tensor: FlexTensor,
     key: (usize, usize, [usize; 4]),
-    wt: Arc<[f32]>,
+    wt: Arc<Packed>,
 }
 
 static CACHE: Mutex<Vec<Entry>> = Mutex::new(Vec::new());
 
-/// `weight`, contiguous f32 of the shape `g` says, in im2row's order: laid out once, then
+/// `weight`, contiguous f32 of the shape `g` says, in the acting kernel's blocks: laid out once, then
 /// taken from the cache while the tensor lives.
-pub fn weight(weight: &FlexTensor, values: &[f32], g: &Geometry) -> Arc<[f32]> {
+pub fn weight(weight: &FlexTensor, values: &[f32], g: &Geometry) -> Arc<Packed> {
     let key = (
         values.as_ptr() as usize,
         values.len(),
@@ -44,7 +45,7 @@ pub fn weight(weight: &FlexTensor, values: &[f32], g: &Geometry) -> Arc<[f32]> {
         return wt;
     }
     drop(cache);
-    let wt: Arc<[f32]> = im2row_weight(g, values).into();
+    let wt = Arc::new(direct::pack(g, values));
     let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
     // Another thread may have laid the same weight out meanwhile.
     if cache.iter().any(|e| e.key == key) {
@@ -73,7 +74,7 @@ mod tests {
     use burn::backend::Flex;
     use burn::tensor::TensorData;
 
-    use super::super::conv::{self, tests::data, Geometry};
+    use super::super::conv::{tests::data, Geometry};
     use super::super::flex::{ConvParams, FastConv};
     use super::*;
 
@@ -85,11 +86,11 @@ mod tests {
         t.into_data().try_into_vec::<f32>().unwrap()
     }
 
-    /// A frame through a layer on its cached weights gives the batch path's floats; a weight
-    /// changed where it lies, as an optimiser step on a tensor nobody else holds would change
-    /// it, is laid out again, not taken from the cache.
+    /// A frame through a layer on its cached weights gives the floats of weights laid out
+    /// afresh; a weight changed where it lies, as an optimiser step on a tensor nobody else
+    /// holds would change it, is laid out again, not taken from the cache.
     #[test]
-    fn cached_weights_give_the_batch_paths_floats_and_never_stale_ones() {
+    fn cached_weights_give_fresh_ones_floats_and_never_stale_ones() {
         let (xs, ws) = ([1, 8, 9, 9], [24, 8, 3, 3]);
         let g = Geometry::new(xs, ws, [1, 1], [1, 1]).unwrap();
         let (x, w, b) = (data(8 * 81, 0.3), data(24 * 72, 0.9), data(24, 1.1));
@@ -107,13 +108,16 @@ mod tests {
             ))
         };
         let weight = flex(w.clone(), ws);
-        let want = conv::forward(&g, &x, &w, &b, true);
+        // What the same kernel gives on weights laid out afresh (its floats are the batch
+        // path's within rounding: `direct`'s test).
+        let fresh = |w: &[f32]| direct::forward(&g, &x, &direct::pack(&g, w), &b, true, 1);
+        let want = fresh(&w);
         assert!(run(&weight) == want && run(&weight) == want);
         assert!(held() >= 1);
         // Only the cache holds the buffer besides `weight`: without its handle the add would
         // run in place, at the address the cache knows.
         let moved = Flex::float_add_scalar(weight, 0.5.into());
         let w2: Vec<f32> = w.iter().map(|v| v + 0.5).collect();
-        assert!(run(&moved) == conv::forward(&g, &x, &w2, &b, true));
+        assert!(run(&moved) == fresh(&w2));
     }
 }

@@ -4,7 +4,7 @@
 
 mod board;
 mod conv;
-mod conv_few;
+mod direct;
 #[cfg(feature = "flex")]
 mod flex;
 mod gemm;

@@ -62,9 +62,15 @@ pub fn forward(g: &PoolGeometry, x: &[f32], indices: bool) -> (Vec<f32>, Option<
         ys.into_iter().zip(is).collect(),
         g.out_len() * g.kernel * g.kernel,
         |(((b0, images), ys), (_, is))| {
+            let mut rows = vec![0.0; if indices { 0 } else { g.w }];
             for p in 0..images * g.channels {
                 let base = (b0 * g.channels + p) * plane;
                 let src = &x[base..][..plane];
+                let dst = &mut ys[p * out_plane..][..out_plane];
+                if !indices {
+                    plane_maxima(g, src, &mut rows, dst);
+                    continue;
+                }
                 for oy in 0..g.oh {
                     for ox in 0..g.ow {
                         let (mut best, mut at) = (f32::NEG_INFINITY, 0);
@@ -76,17 +82,36 @@ pub fn forward(g: &PoolGeometry, x: &[f32], indices: bool) -> (Vec<f32>, Option<
                                 }
                             }
                         }
-                        let o = p * out_plane + oy * g.ow + ox;
-                        ys[o] = best;
-                        if indices {
-                            is[o] = (base + at) as u32;
-                        }
+                        let o = oy * g.ow + ox;
+                        dst[o] = best;
+                        is[p * out_plane + o] = (base + at) as u32;
                     }
                 }
             }
         },
     );
     (y, indices.then_some(idx))
+}
+
+/// One plane's maxima without their places (acting's pool): the window's rows reduced column
+/// by column first (contiguous, so vectorised and free of the data-dependent branches that
+/// tracking a place takes), then each window's columns. NaNs are passed over as the
+/// place-keeping loop passes them (`max` takes the other operand).
+fn plane_maxima(g: &PoolGeometry, src: &[f32], rows: &mut [f32], dst: &mut [f32]) {
+    for (oy, out) in dst.chunks_mut(g.ow).enumerate() {
+        rows.fill(f32::NEG_INFINITY);
+        for ky in 0..g.kernel {
+            let line = &src[(oy * g.stride + ky) * g.w..][..g.w];
+            for (r, &v) in rows.iter_mut().zip(line) {
+                *r = r.max(v);
+            }
+        }
+        for (ox, o) in out.iter_mut().enumerate() {
+            *o = rows[ox * g.stride..][..g.kernel]
+                .iter()
+                .fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+        }
+    }
 }
 
 /// The input's gradient: each output's gradient added at the input its maximum came from.
@@ -121,6 +146,17 @@ mod tests {
         let idx = idx.unwrap();
         let (plain, none) = forward(&g, &x, false);
         assert!(none.is_none() && plain == y);
+        // NaNs are passed over alike, and a window of NaNs alone pools to -inf both ways.
+        let mut holes = x.clone();
+        for i in (0..holes.len())
+            .step_by(5)
+            .chain([0, 1, 2, 6, 7, 8, 12, 13, 14])
+        {
+            holes[i] = f32::NAN;
+        }
+        let ((a, _), (b, _)) = (forward(&g, &holes, true), forward(&g, &holes, false));
+        assert!(a.iter().zip(&b).all(|(a, b)| a.to_bits() == b.to_bits()));
+        assert_eq!(a[0], f32::NEG_INFINITY);
         for p in 0..2 * 3 {
             for oy in 0..3 {
                 for ox in 0..2 {

@@ -66,17 +66,40 @@ pub fn inline<R>(f: impl FnOnce() -> R) -> R {
 const PARALLEL_WORK: usize = 1 << 21;
 
 /// Runs `f` on every item, over up to [`threads`] threads when the items' total `work` is
-/// worth it.
+/// worth it. A caller outside the kernels' pool takes items itself beside `t - 1` of the
+/// pool's threads (each the next untaken item) and spins for the last ones, so no more
+/// threads run than there are cores: a caller asleep in rayon's wait while the pool's own
+/// threads worked left three threads on two cores, and each serial op between two parallel
+/// ones ran beside the pool's threads still spinning for work.
 pub fn for_each<I: Send>(items: Vec<I>, work: usize, f: impl Fn(I) + Sync + Send) {
     let t = if INLINE.get() || work < PARALLEL_WORK {
         1
     } else {
         threads().min(items.len())
     };
-    match (t > 1).then(|| pool(threads())).flatten() {
-        Some(p) => p.install(|| items.into_par_iter().with_max_len(1).for_each(f)),
-        None => items.into_iter().for_each(f),
+    let Some(p) = (t > 1).then(|| pool(threads())).flatten() else {
+        return items.into_iter().for_each(f);
+    };
+    if p.current_thread_index().is_some() {
+        return p.install(|| items.into_par_iter().with_max_len(1).for_each(f));
     }
+    let left = AtomicUsize::new(items.len());
+    let queue = Mutex::new(items.into_iter());
+    let take = || loop {
+        let Some(item) = queue.lock().unwrap_or_else(|e| e.into_inner()).next() else {
+            return;
+        };
+        f(item);
+        left.fetch_sub(1, Ordering::Release);
+    };
+    p.in_place_scope(|s| {
+        for _ in 1..t {
+            s.spawn(|_| take());
+        }
+        take();
+        // Before the scope's own wait, which sleeps.
+        spin_until(|| left.load(Ordering::Acquire) == 0);
+    });
 }
 
 /// `f` of every item, in item order: one item per thread with the kernels inline when the

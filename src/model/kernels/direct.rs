@@ -1,0 +1,621 @@
+//! A convolution for a few images (acting) as an implicit gemm: each output pixel's
+//! receptive field is read where it lies in a zero-padded channels-last copy of the image,
+//! never copied into an im2row matrix, against weights laid out once into the kernel's own
+//! blocks (kept by `laid_out`, so a frame packs nothing). A tile of six pixels times a block
+//! of 64 output channels stays in AVX-512 registers along a span of k whose weights stay in
+//! the L1 cache across all the pixels; each thread takes whole blocks of channels where there
+//! are enough (its share of the weights only) and lays its own channels' planes out.
+//!
+//! At batch 1 the im2row path copied conv1's 3,025 x 363 matrix and gemm packed it again,
+//! more memory traffic than the multiply-adds' time, and the gemm packed every weight anew
+//! for each frame.
+//!
+//! Every output is one fused multiply-add chain along k, in im2row's order (kernel row,
+//! kernel column, channel), at every vector width and whatever the cut of the work over
+//! threads: the floats depend on neither the SIMD level nor the thread count (tested). They
+//! differ from the batch path's gemm, which sums k in blocks, within float rounding (tested).
+
+use super::conv::Geometry;
+use super::threads::{for_each, per_chunk, with_scratch};
+#[cfg(target_arch = "x86_64")]
+use crate::simd::Level;
+
+/// Lanes of a vector: one AVX-512 register of f32 (two AVX2 ones).
+const LANES: usize = 16;
+type Lane = [f32; LANES];
+
+/// A convolution's weights in the kernel's blocks: for each block of `vectors` x 16 output
+/// channels, `[k][vectors]` lanes (channels past c_out are zero).
+pub struct Packed {
+    vectors: usize,
+    blocks: usize,
+    k: usize,
+    c_out: usize,
+    lanes: Vec<Lane>,
+}
+
+impl Packed {
+    /// Output channels of a block, padded.
+    fn width(&self) -> usize {
+        self.vectors * LANES
+    }
+}
+
+/// Pixels of the widest tile: runs of pixels are cut at its multiples.
+const TILE_PIXELS: usize = 24;
+
+/// Vectors a block of output channels takes: the widest of 4, 3, 2, 1 that divides the
+/// channels' vectors (so no block is padded but the last when none does). Four vectors by
+/// six pixels fill AVX-512's registers; six by four, measured on the network's layers, ran
+/// slower (more weights per step, read from the cache).
+fn vectors_for(c_out: usize) -> usize {
+    let v = c_out.div_ceil(LANES).max(1);
+    [4, 3, 2]
+        .into_iter()
+        .find(|&c| v.is_multiple_of(c))
+        .unwrap_or(1)
+}
+
+/// Images at most that take this path: acting's batches (a drone or a few). Larger batches
+/// (training, a probe's share of drones) keep the batch path's gemm.
+pub const FEW_IMAGES: usize = 4;
+
+/// The weight ([c_out][c_in][kh][kw]) in the kernel's blocks, k in im2row's order (kernel
+/// row, kernel column, channel), block by block on the cores.
+pub fn pack(g: &Geometry, weight: &[f32]) -> Packed {
+    let (k, vectors) = (g.k(), vectors_for(g.c_out));
+    assert_eq!(
+        weight.len(),
+        g.c_out * k,
+        "direct::pack: weight of another shape"
+    );
+    let width = vectors * LANES;
+    let blocks = g.c_out.div_ceil(width);
+    let mut lanes = vec![[0.0; LANES]; blocks * k * vectors];
+    let taps = g.kh * g.kw;
+    let work: Vec<_> = lanes.chunks_mut(k * vectors).enumerate().collect();
+    for_each(work, weight.len(), |(b, lanes)| {
+        for j in 0..width.min(g.c_out - b * width) {
+            let o = b * width + j;
+            for (ci, taps_of) in weight[o * k..][..k].chunks_exact(taps).enumerate() {
+                for (t, &v) in taps_of.iter().enumerate() {
+                    lanes[(t * g.c_in + ci) * vectors + j / LANES][j % LANES] = v;
+                }
+            }
+        }
+    });
+    Packed {
+        vectors,
+        blocks,
+        k,
+        c_out: g.c_out,
+        lanes,
+    }
+}
+
+/// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`, with the
+/// pixels of each image cut into up to `parts` runs over the threads.
+pub fn forward(
+    g: &Geometry,
+    x: &[f32],
+    w: &Packed,
+    bias: &[f32],
+    relu: bool,
+    parts: usize,
+) -> Vec<f32> {
+    assert!(
+        w.k == g.k() && w.c_out == g.c_out && bias.len() == g.c_out,
+        "direct::forward: weights laid out for another shape"
+    );
+    let n = g.n();
+    let (hp, wp) = (g.h + 2 * g.pad[0], g.w + 2 * g.pad[1]);
+    let mut y = vec![0.0; g.out_len()];
+    with_scratch([hp * wp * g.c_in, n * w.width() * w.blocks], |[xp, out]| {
+        for (i, y) in y.chunks_exact_mut(g.c_out * n).enumerate() {
+            pad_channels_last(g, &x[i * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w], xp);
+            let xp: &[f32] = xp;
+            // Whole blocks to each thread where there are enough (each reads only its
+            // blocks' weights, and lays its own channels' planes of y out), else runs of
+            // pixels too, laid out after them all.
+            let runs = pixel_runs(n, TILE_PIXELS, parts.div_ceil(w.blocks));
+            let whole = runs.len() == 1;
+            let width = w.width();
+            let mut planes: Vec<Option<&mut [f32]>> = if whole {
+                y.chunks_mut(width * n).map(Some).collect()
+            } else {
+                Vec::new()
+            };
+            planes.resize_with(w.blocks, || None);
+            let work: Vec<_> = out
+                .chunks_exact_mut(n * width)
+                .zip(planes)
+                .enumerate()
+                .flat_map(|(b, (out, y))| {
+                    let mut y = y;
+                    let runs = per_chunk(out, &runs, width);
+                    runs.into_iter()
+                        .map(move |(run, out)| ((b, run), out, y.take()))
+                })
+                .collect();
+            for_each(work, g.c_out * g.k() * n, |((b, (p0, count)), out, y)| {
+                run(g, xp, w, b, p0, count, out);
+                if let Some(y) = y {
+                    bias_relu(n, out, width, &bias[b * width..], relu, y);
+                }
+            });
+            if !whole {
+                for (b, (out, y)) in out
+                    .chunks_exact(n * width)
+                    .zip(y.chunks_mut(width * n))
+                    .enumerate()
+                {
+                    bias_relu(n, out, width, &bias[b * width..], relu, y);
+                }
+            }
+        }
+    });
+    y
+}
+
+/// One image's input, [c_in][h][w], as [h + 2 pad][w + 2 pad][c_in] with zeros around.
+fn pad_channels_last(g: &Geometry, x: &[f32], xp: &mut [f32]) {
+    let (c, [ph, pw]) = (g.c_in, g.pad);
+    let wp = g.w + 2 * pw;
+    xp.fill(0.0);
+    for (ci, plane) in x.chunks_exact(g.h * g.w).enumerate() {
+        for (yy, line) in plane.chunks_exact(g.w).enumerate() {
+            let row = &mut xp[((yy + ph) * wp + pw) * c..][..g.w * c];
+            for (dst, &v) in row.iter_mut().skip(ci).step_by(c).zip(line) {
+                *dst = v;
+            }
+        }
+    }
+}
+
+/// `pixels` cut into up to `parts` runs of whole tiles, as even as the tiles allow:
+/// `(first pixel, pixels)`. A function of the shape and `parts` alone.
+fn pixel_runs(pixels: usize, tile: usize, parts: usize) -> Vec<(usize, usize)> {
+    let tiles = pixels.div_ceil(tile);
+    let parts = parts.clamp(1, tiles.max(1));
+    (0..parts)
+        .map(|i| {
+            let (a, b) = (
+                tiles * i / parts * tile,
+                (tiles * (i + 1) / parts * tile).min(pixels),
+            );
+            (a, b - a)
+        })
+        .collect()
+}
+
+/// Pixels `p0 .. p0 + count` of every block into `out` ([count][blocks x width]).
+#[allow(clippy::too_many_arguments)]
+fn run(g: &Geometry, xp: &[f32], w: &Packed, b: usize, p0: usize, count: usize, out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let level = crate::simd::level();
+        if level >= Level::Avx512 {
+            // SAFETY: `simd::level` is never above what the CPU has: here AVX-512F and FMA.
+            #[allow(unsafe_code)]
+            return unsafe { avx512::run(g, xp, w, b, p0, count, out) };
+        }
+        if level >= Level::Avx2 {
+            // SAFETY: `simd::level` is never above what the CPU has: here AVX2 and FMA.
+            #[allow(unsafe_code)]
+            return unsafe { run_avx2(g, xp, w, b, p0, count, out) };
+        }
+    }
+    run_with(g, xp, w, b, p0, count, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn run_avx2(
+    g: &Geometry,
+    xp: &[f32],
+    w: &Packed,
+    b: usize,
+    p0: usize,
+    count: usize,
+    out: &mut [f32],
+) {
+    run_with(g, xp, w, b, p0, count, out)
+}
+
+/// Tiles of portable code, which the compiler vectorises for the level it is built under:
+/// with AVX2's 16 registers of half a lane, six accumulators.
+#[inline(always)]
+fn run_with(
+    g: &Geometry,
+    xp: &[f32],
+    w: &Packed,
+    b: usize,
+    p0: usize,
+    count: usize,
+    out: &mut [f32],
+) {
+    match w.vectors {
+        4 => blocks::<4, 1>(g, xp, w, b, p0, count, out, tile::<4, 1>, tile::<4, 1>),
+        3 => blocks::<3, 2>(g, xp, w, b, p0, count, out, tile::<3, 2>, tile::<3, 1>),
+        2 => blocks::<2, 3>(g, xp, w, b, p0, count, out, tile::<2, 3>, tile::<2, 1>),
+        _ => blocks::<1, 6>(g, xp, w, b, p0, count, out, tile::<1, 6>, tile::<1, 1>),
+    }
+}
+
+/// A tile's sums: `P` receptive fields at `bases` times one block's weights.
+type Tile<const V: usize, const P: usize> =
+    fn(&[f32], [usize; P], Span, &[Lane], &mut [[Lane; V]; P]);
+
+/// Pixels `p0 .. p0 + count` of block `b` into `out` ([count][width]): span by span of k
+/// (its weights stay in the L1 cache across the pixels), tile by tile; the last pixels,
+/// fewer than a tile, one at a time.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn blocks<const V: usize, const P: usize>(
+    g: &Geometry,
+    xp: &[f32],
+    w: &Packed,
+    b: usize,
+    p0: usize,
+    count: usize,
+    out: &mut [f32],
+    full: Tile<V, P>,
+    one: Tile<V, 1>,
+) {
+    let (k, width) = (w.k, V * LANES);
+    let wp = g.w + 2 * g.pad[1];
+    // Where pixel p's receptive field starts in the padded image.
+    let base = |p: usize| {
+        let (oy, ox) = (p / g.ow, p % g.ow);
+        (oy * g.stride[0] * wp + ox * g.stride[1]) * g.c_in
+    };
+    let (run, row) = (g.kw * g.c_in, wp * g.c_in);
+    let spans = spans(g.kh, run, row, chunk_len::<V>());
+    out.fill(0.0);
+    let wb = &w.lanes[b * k * V..][..k * V];
+    {
+        for &(first, span) in &spans {
+            let ws = &wb[first * V..][..span.steps() * V];
+            let at = |p: usize| base(p0 + p) + first / run * row + first % run;
+            let whole = count - count % P;
+            for t in (0..whole).step_by(P) {
+                let mut acc = [[[0.0; LANES]; V]; P];
+                for (i, a) in acc.iter_mut().enumerate() {
+                    load(a, &out[(t + i) * width..][..width]);
+                }
+                full(xp, std::array::from_fn(|i| at(t + i)), span, ws, &mut acc);
+                for (i, a) in acc.iter().enumerate() {
+                    store(&mut out[(t + i) * width..][..width], a);
+                }
+            }
+            for t in whole..count {
+                let dst = &mut out[t * width..][..width];
+                let mut acc = [[[0.0; LANES]; V]; 1];
+                load(&mut acc[0], dst);
+                one(xp, [at(t)], span, ws, &mut acc);
+                store(dst, &acc[0]);
+            }
+        }
+    }
+}
+
+/// A stretch of k one pass takes: `rows` runs of `len` inputs, `row` apart in the padded
+/// image (several kernel rows when a row's run is short, as conv1's 33 inputs are).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Span {
+    rows: usize,
+    len: usize,
+    row: usize,
+}
+
+impl Span {
+    fn steps(&self) -> usize {
+        self.rows * self.len
+    }
+}
+
+/// k (`kh` runs of `run` inputs, `row` apart) cut into spans of about `chunk` steps, in
+/// order, each with the index of its first step.
+fn spans(kh: usize, run: usize, row: usize, chunk: usize) -> Vec<(usize, Span)> {
+    if run <= chunk {
+        let rows = (chunk / run).min(kh);
+        (0..kh)
+            .step_by(rows)
+            .map(|ky| {
+                let rows = rows.min(kh - ky);
+                (
+                    ky * run,
+                    Span {
+                        rows,
+                        len: run,
+                        row,
+                    },
+                )
+            })
+            .collect()
+    } else {
+        (0..kh)
+            .flat_map(|ky| {
+                (0..run).step_by(chunk).map(move |r| {
+                    let len = chunk.min(run - r);
+                    (ky * run + r, Span { rows: 1, len, row })
+                })
+            })
+            .collect()
+    }
+}
+
+/// Weights of a block one pass over the pixels takes in: about 24 KB, which stays in the
+/// L1 cache while every tile of the run reads it (a whole block, up to 900 KB in conv3, was
+/// streamed from L2 once per tile). Each output's chain along k goes on where the last pass
+/// left it, so the floats do not depend on the chunks.
+fn chunk_len<const V: usize>() -> usize {
+    (384 / V).max(1)
+}
+
+/// The sums of `P` pixels go on along `len` more of k: pixel i's inputs at `bases[i]`
+/// times one block of `V` vectors of output channels (`ws`, [len][V] lanes), one fused
+/// multiply-add per output and step, in order.
+#[inline(always)]
+fn tile<const V: usize, const P: usize>(
+    xp: &[f32],
+    bases: [usize; P],
+    span: Span,
+    ws: &[Lane],
+    acc: &mut [[Lane; V]; P],
+) {
+    let len = span.len;
+    for (rr, ws) in ws.chunks_exact(len * V).take(span.rows).enumerate() {
+        let xs: [&[f32]; P] = std::array::from_fn(|i| &xp[bases[i] + rr * span.row..][..len]);
+        for (r, wr) in ws.chunks_exact(V).enumerate() {
+            for (a, xs) in acc.iter_mut().zip(&xs) {
+                let xv = xs[r];
+                for (a, wv) in a.iter_mut().zip(wr) {
+                    for (a, &wv) in a.iter_mut().zip(wv) {
+                        *a = xv.mul_add(wv, *a);
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn load<const V: usize>(acc: &mut [Lane; V], src: &[f32]) {
+    for (a, s) in acc.iter_mut().zip(src.chunks_exact(LANES)) {
+        a.copy_from_slice(s);
+    }
+}
+
+fn store<const V: usize>(dst: &mut [f32], acc: &[Lane; V]) {
+    for (d, a) in dst.chunks_exact_mut(LANES).zip(acc) {
+        d.copy_from_slice(a);
+    }
+}
+
+/// One block's `out` ([n][width], channels last) plus the bias, through the ReLU when
+/// `relu`, into its channels' planes of the image's NCHW `y` ([channels][n], the last
+/// block's channels fewer than `width`). Pixel by pixel: `out` is read in order, one line of
+/// each plane written at a time.
+fn bias_relu(n: usize, out: &[f32], width: usize, bias: &[f32], relu: bool, y: &mut [f32]) {
+    let floor = if relu { 0.0 } else { f32::NEG_INFINITY };
+    let channels = y.len() / n;
+    for (p, px) in out.chunks_exact(width).take(n).enumerate() {
+        for (o, (&v, &b)) in px.iter().zip(bias).take(channels).enumerate() {
+            y[o * n + p] = (v + b).max(floor);
+        }
+    }
+}
+
+/// The tiles in AVX-512 registers, written with its intrinsics: the portable code left
+/// some shapes unvectorised (conv2 ran at scalar speed). `_mm512_fmadd_ps` rounds once, as
+/// `f32::mul_add` does, so the floats are those of the portable tiles.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::{
+        _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps,
+    };
+
+    use super::{blocks, Geometry, Lane, Packed, Span};
+
+    /// # Safety
+    /// The CPU has AVX-512F.
+    #[target_feature(enable = "avx512f,fma")]
+    pub unsafe fn run(
+        g: &Geometry,
+        xp: &[f32],
+        w: &Packed,
+        b: usize,
+        p0: usize,
+        count: usize,
+        out: &mut [f32],
+    ) {
+        // 24 accumulators, the rest of the 32 registers for a block's weights and the
+        // broadcast input.
+        match w.vectors {
+            4 => blocks::<4, 6>(g, xp, w, b, p0, count, out, tile::<4, 6>, tile::<4, 1>),
+            3 => blocks::<3, 8>(g, xp, w, b, p0, count, out, tile::<3, 8>, tile::<3, 1>),
+            2 => blocks::<2, 12>(g, xp, w, b, p0, count, out, tile::<2, 12>, tile::<2, 1>),
+            _ => blocks::<1, 12>(g, xp, w, b, p0, count, out, tile::<1, 12>, tile::<1, 1>),
+        }
+    }
+
+    fn tile<const V: usize, const P: usize>(
+        xp: &[f32],
+        bases: [usize; P],
+        span: Span,
+        ws: &[Lane],
+        acc: &mut [[Lane; V]; P],
+    ) {
+        // SAFETY: only reached through `run`, whose caller promised AVX-512F.
+        #[allow(unsafe_code)]
+        unsafe {
+            sums::<V, P>(xp, bases, span, ws, acc)
+        }
+    }
+
+    #[target_feature(enable = "avx512f,fma")]
+    fn sums<const V: usize, const P: usize>(
+        xp: &[f32],
+        bases: [usize; P],
+        span: Span,
+        ws: &[Lane],
+        acc: &mut [[Lane; V]; P],
+    ) {
+        let Span { rows, len, row } = span;
+        // Raw pointers inside, checked once here: with slices, each step re-checked every
+        // pixel's bound and the pixels' pointers were spilled to the stack. No closures
+        // either: they do not inherit the target features, and each load became a call.
+        assert!(
+            ws.len() >= len * V,
+            "direct: weights shorter than the chunk"
+        );
+        assert!(
+            bases.iter().all(|&b| b + len <= xp.len()),
+            "direct: a receptive field past the padded image"
+        );
+        let mut sum = [[_mm512_setzero_ps(); V]; P];
+        let mut xs = [xp.as_ptr(); P];
+        for i in 0..P {
+            for v in 0..V {
+                // SAFETY: a lane is 16 floats: one unaligned 512-bit load.
+                #[allow(unsafe_code)]
+                let l = unsafe { _mm512_loadu_ps(acc[i][v].as_ptr()) };
+                sum[i][v] = l;
+            }
+            // SAFETY: `bases[i] + last <= xp.len()` (asserted).
+            #[allow(unsafe_code)]
+            let x = unsafe { xp.as_ptr().add(bases[i]) };
+            xs[i] = x;
+        }
+        let mut wv = [_mm512_setzero_ps(); V];
+        let mut w = ws.as_ptr().cast::<f32>();
+        for rr in 0..rows {
+            for r in rr * row..rr * row + len {
+                for (v, d) in wv.iter_mut().enumerate() {
+                    // SAFETY: rows * len * V lanes of 16 floats are read in all, at most
+                    // ws.len() (asserted).
+                    #[allow(unsafe_code)]
+                    let l = unsafe { _mm512_loadu_ps(w.add(v * super::LANES)) };
+                    *d = l;
+                }
+                // SAFETY: as above; after the span's last step it points just past.
+                #[allow(unsafe_code)]
+                let next = unsafe { w.add(V * super::LANES) };
+                w = next;
+                for i in 0..P {
+                    // SAFETY: r < (rows - 1) * row + len and `bases[i] + last <= xp.len()`.
+                    #[allow(unsafe_code)]
+                    let x = unsafe { *xs[i].add(r) };
+                    let xv = _mm512_set1_ps(x);
+                    for v in 0..V {
+                        sum[i][v] = _mm512_fmadd_ps(xv, wv[v], sum[i][v]);
+                    }
+                }
+            }
+        }
+        for i in 0..P {
+            for v in 0..V {
+                // SAFETY: as the loads above, a store.
+                #[allow(unsafe_code)]
+                unsafe {
+                    _mm512_storeu_ps(acc[i][v].as_mut_ptr(), sum[i][v])
+                };
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::conv::tests::data;
+    use super::*;
+    use crate::simd::{capped, Level};
+
+    /// The batch path's convolution within float rounding, for the network's kinds of layer
+    /// and every width of block; the same floats at every SIMD level and however the pixels
+    /// are cut over threads.
+    #[test]
+    fn direct_sums_give_the_batch_paths_convolution_at_every_level_and_cut() {
+        for (x, wshape, s, p) in [
+            ([1, 3, 35, 35], [16, 3, 11, 11], [4, 4], [0, 0]),
+            ([2, 16, 9, 9], [40, 16, 5, 5], [1, 1], [2, 2]),
+            ([1, 8, 6, 7], [96, 8, 3, 3], [1, 1], [1, 1]),
+            ([1, 2, 6, 6], [3, 2, 5, 3], [2, 1], [2, 0]),
+            ([3, 5, 7, 5], [64, 5, 3, 3], [2, 2], [1, 1]),
+            ([1, 6, 13, 13], [48, 6, 3, 3], [1, 1], [1, 1]),
+            ([1, 4, 9, 9], [32, 4, 3, 3], [1, 1], [1, 1]),
+            ([1, 3, 31, 31], [20, 3, 11, 11], [4, 4], [0, 0]),
+        ] {
+            let g = Geometry::new(x, wshape, s, p).unwrap();
+            let (xs, ws, bs) = (
+                data(x.iter().product(), 0.1),
+                data(wshape.iter().product(), 0.7),
+                data(wshape[0], 1.3),
+            );
+            let packed = pack(&g, &ws);
+            for relu in [false, true] {
+                let batch = super::super::conv::forward(&g, &xs, &ws, &bs, relu);
+                let ours = forward(&g, &xs, &packed, &bs, relu, 1);
+                let scale = batch.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+                for (a, b) in ours.iter().zip(&batch) {
+                    assert!(
+                        (a - b).abs() <= 1e-5 * scale,
+                        "{g:?}: {a} vs the batch's {b}"
+                    );
+                }
+                for parts in [2, 3, 7] {
+                    assert!(
+                        forward(&g, &xs, &packed, &bs, relu, parts) == ours,
+                        "{g:?}: {parts} runs of pixels give other floats"
+                    );
+                }
+                for level in Level::ALL {
+                    let capped = capped(level, || forward(&g, &xs, &packed, &bs, relu, 2));
+                    assert!(capped == ours, "{g:?}: {level:?} gives other floats");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn blocks_are_as_wide_as_the_channels_allow() {
+        for (c_out, v) in [
+            (96, 3),
+            (384, 4),
+            (256, 4),
+            (64, 4),
+            (48, 3),
+            (32, 2),
+            (16, 1),
+        ] {
+            assert_eq!(vectors_for(c_out), v, "{c_out} channels");
+        }
+        // 40 channels are 3 vectors: blocks of 3, the last padded.
+        assert_eq!(vectors_for(40), 3);
+        assert_eq!(vectors_for(3), 1);
+        assert_eq!(pixel_runs(10, 4, 2), vec![(0, 4), (4, 6)]);
+        assert_eq!(pixel_runs(3, 12, 4), vec![(0, 3)]);
+    }
+
+    /// Spans take k in order, each step once: several kernel rows at once when a row's run
+    /// is short, a row in pieces when it is long.
+    #[test]
+    fn spans_cover_k_in_order() {
+        for (kh, run, chunk) in [
+            (11, 33, 128),
+            (5, 480, 96),
+            (3, 1152, 96),
+            (3, 7, 7),
+            (4, 5, 9),
+        ] {
+            let mut next = 0;
+            for (first, span) in spans(kh, run, 1000, chunk) {
+                assert_eq!(first, next, "{kh} rows of {run}, chunks of {chunk}");
+                assert!(span.steps() <= chunk.max(run), "a span past its chunk");
+                assert!(span.rows == 1 || span.len == run, "rows of partial runs");
+                next += span.steps();
+            }
+            assert_eq!(next, kh * run);
+        }
+    }
+}
