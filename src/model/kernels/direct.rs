@@ -138,7 +138,15 @@ pub fn forward(
                 })
                 .collect();
             for_each(work, g.c_out * g.k() * n, |((b, (p0, count)), out, y)| {
-                run(g, xp, w, b, p0, count, out);
+                let job = Job {
+                    g,
+                    xp,
+                    w,
+                    b,
+                    p0,
+                    count,
+                };
+                run(&job, out);
                 if let Some(y) = y {
                     bias_relu(n, out, width, &bias[b * width..], relu, y);
                 }
@@ -188,57 +196,51 @@ fn pixel_runs(pixels: usize, tile: usize, parts: usize) -> Vec<(usize, usize)> {
         .collect()
 }
 
-/// Pixels `p0 .. p0 + count` of every block into `out` ([count][blocks x width]).
-#[allow(clippy::too_many_arguments)]
-fn run(g: &Geometry, xp: &[f32], w: &Packed, b: usize, p0: usize, count: usize, out: &mut [f32]) {
+/// Pixels `p0 .. p0 + count` of block `b` of a padded image `xp`.
+#[derive(Clone, Copy)]
+struct Job<'a> {
+    g: &'a Geometry,
+    xp: &'a [f32],
+    w: &'a Packed,
+    b: usize,
+    p0: usize,
+    count: usize,
+}
+
+/// The job's sums into `out` ([count][width]), at the widest level the CPU has.
+fn run(job: &Job, out: &mut [f32]) {
     #[cfg(target_arch = "x86_64")]
     {
         let level = crate::simd::level();
         if level >= Level::Avx512 {
             // SAFETY: `simd::level` is never above what the CPU has: here AVX-512F and FMA.
             #[allow(unsafe_code)]
-            return unsafe { avx512::run(g, xp, w, b, p0, count, out) };
+            return unsafe { avx512::run(job, out) };
         }
         if level >= Level::Avx2 {
             // SAFETY: `simd::level` is never above what the CPU has: here AVX2 and FMA.
             #[allow(unsafe_code)]
-            return unsafe { run_avx2(g, xp, w, b, p0, count, out) };
+            return unsafe { run_avx2(job, out) };
         }
     }
-    run_with(g, xp, w, b, p0, count, out)
+    run_with(job, out)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn run_avx2(
-    g: &Geometry,
-    xp: &[f32],
-    w: &Packed,
-    b: usize,
-    p0: usize,
-    count: usize,
-    out: &mut [f32],
-) {
-    run_with(g, xp, w, b, p0, count, out)
+fn run_avx2(job: &Job, out: &mut [f32]) {
+    run_with(job, out)
 }
 
 /// Tiles of portable code, which the compiler vectorises for the level it is built under:
 /// with AVX2's 16 registers of half a lane, six accumulators.
 #[inline(always)]
-fn run_with(
-    g: &Geometry,
-    xp: &[f32],
-    w: &Packed,
-    b: usize,
-    p0: usize,
-    count: usize,
-    out: &mut [f32],
-) {
-    match w.vectors {
-        4 => blocks::<4, 1>(g, xp, w, b, p0, count, out, tile::<4, 1>, tile::<4, 1>),
-        3 => blocks::<3, 2>(g, xp, w, b, p0, count, out, tile::<3, 2>, tile::<3, 1>),
-        2 => blocks::<2, 3>(g, xp, w, b, p0, count, out, tile::<2, 3>, tile::<2, 1>),
-        _ => blocks::<1, 6>(g, xp, w, b, p0, count, out, tile::<1, 6>, tile::<1, 1>),
+fn run_with(job: &Job, out: &mut [f32]) {
+    match job.w.vectors {
+        4 => blocks(job, out, tile::<4, 1>, tile::<4, 1>),
+        3 => blocks(job, out, tile::<3, 2>, tile::<3, 1>),
+        2 => blocks(job, out, tile::<2, 3>, tile::<2, 1>),
+        _ => blocks(job, out, tile::<1, 6>, tile::<1, 1>),
     }
 }
 
@@ -246,22 +248,24 @@ fn run_with(
 type Tile<const V: usize, const P: usize> =
     fn(&[f32], [usize; P], Span, &[Lane], &mut [[Lane; V]; P]);
 
-/// Pixels `p0 .. p0 + count` of block `b` into `out` ([count][width]): span by span of k
-/// (its weights stay in the L1 cache across the pixels), tile by tile; the last pixels,
-/// fewer than a tile, one at a time.
+/// The job into `out` ([count][width]): span by span of k (its weights stay in the L1
+/// cache across the pixels), tile by tile (`full`); the last pixels, fewer than a tile, one
+/// at a time (`one`).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn blocks<const V: usize, const P: usize>(
-    g: &Geometry,
-    xp: &[f32],
-    w: &Packed,
-    b: usize,
-    p0: usize,
-    count: usize,
+    job: &Job,
     out: &mut [f32],
     full: Tile<V, P>,
     one: Tile<V, 1>,
 ) {
+    let Job {
+        g,
+        xp,
+        w,
+        b,
+        p0,
+        count,
+    } = *job;
     let (k, width) = (w.k, V * LANES);
     let wp = g.w + 2 * g.pad[1];
     // Where pixel p's receptive field starts in the padded image.
@@ -415,27 +419,19 @@ mod avx512 {
         _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps,
     };
 
-    use super::{blocks, Geometry, Lane, Packed, Span};
+    use super::{blocks, Job, Lane, Span};
 
     /// # Safety
     /// The CPU has AVX-512F.
     #[target_feature(enable = "avx512f,fma")]
-    pub unsafe fn run(
-        g: &Geometry,
-        xp: &[f32],
-        w: &Packed,
-        b: usize,
-        p0: usize,
-        count: usize,
-        out: &mut [f32],
-    ) {
+    pub unsafe fn run(job: &Job, out: &mut [f32]) {
         // 24 accumulators, the rest of the 32 registers for a block's weights and the
         // broadcast input.
-        match w.vectors {
-            4 => blocks::<4, 6>(g, xp, w, b, p0, count, out, tile::<4, 6>, tile::<4, 1>),
-            3 => blocks::<3, 8>(g, xp, w, b, p0, count, out, tile::<3, 8>, tile::<3, 1>),
-            2 => blocks::<2, 12>(g, xp, w, b, p0, count, out, tile::<2, 12>, tile::<2, 1>),
-            _ => blocks::<1, 12>(g, xp, w, b, p0, count, out, tile::<1, 12>, tile::<1, 1>),
+        match job.w.vectors {
+            4 => blocks(job, out, tile::<4, 6>, tile::<4, 1>),
+            3 => blocks(job, out, tile::<3, 8>, tile::<3, 1>),
+            2 => blocks(job, out, tile::<2, 12>, tile::<2, 1>),
+            _ => blocks(job, out, tile::<1, 12>, tile::<1, 1>),
         }
     }
 
