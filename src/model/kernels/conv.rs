@@ -108,7 +108,7 @@ pub(super) fn to_channels_last(g: &Geometry, x: &[f32], b0: usize, images: usize
 }
 
 /// The weight [c_out][c_in][kh][kw] in im2row's column order [c_out][kh][kw][c_in].
-fn weight_channels_last(g: &Geometry, w: &[f32]) -> Vec<f32> {
+pub(super) fn weight_channels_last(g: &Geometry, w: &[f32]) -> Vec<f32> {
     let mut out = vec![0.0; w.len()];
     transpose_each(w, g.c_out, g.c_in, g.kh * g.kw, &mut out);
     out

@@ -15,7 +15,7 @@
 //! threads: the floats depend on neither the SIMD level nor the thread count (tested). They
 //! differ from the batch path's gemm, which sums k in blocks, within float rounding (tested).
 
-use super::conv::Geometry;
+use super::conv::{weight_channels_last, Geometry};
 use super::threads::{for_each, per_chunk, with_scratch};
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Level;
@@ -69,18 +69,15 @@ pub fn pack(g: &Geometry, weight: &[f32]) -> Packed {
         g.c_out * k,
         "direct::pack: weight of another shape"
     );
+    let wt = weight_channels_last(g, weight);
     let width = vectors * LANES;
     let blocks = g.c_out.div_ceil(width);
     let mut lanes = vec![[0.0; LANES]; blocks * k * vectors];
-    let taps = g.kh * g.kw;
     let work: Vec<_> = lanes.chunks_mut(k * vectors).enumerate().collect();
     for_each(work, weight.len(), |(b, lanes)| {
-        for j in 0..width.min(g.c_out - b * width) {
-            let o = b * width + j;
-            for (ci, taps_of) in weight[o * k..][..k].chunks_exact(taps).enumerate() {
-                for (t, &v) in taps_of.iter().enumerate() {
-                    lanes[(t * g.c_in + ci) * vectors + j / LANES][j % LANES] = v;
-                }
+        for (j, row) in wt.chunks_exact(k).skip(b * width).take(width).enumerate() {
+            for (kk, &v) in row.iter().enumerate() {
+                lanes[kk * vectors + j / LANES][j % LANES] = v;
             }
         }
     });
@@ -93,8 +90,9 @@ pub fn pack(g: &Geometry, weight: &[f32]) -> Packed {
     }
 }
 
-/// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`, with the
-/// pixels of each image cut into up to `parts` runs over the threads.
+/// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`, each
+/// image's work cut into at least `parts` shares over the threads (whole blocks of output
+/// channels, and runs of pixels when the blocks are fewer).
 pub fn forward(
     g: &Geometry,
     x: &[f32],
@@ -120,18 +118,11 @@ pub fn forward(
             let runs = pixel_runs(n, TILE_PIXELS, parts.div_ceil(w.blocks));
             let whole = runs.len() == 1;
             let width = w.width();
-            let mut planes: Vec<Option<&mut [f32]>> = if whole {
-                y.chunks_mut(width * n).map(Some).collect()
-            } else {
-                Vec::new()
-            };
-            planes.resize_with(w.blocks, || None);
             let work: Vec<_> = out
                 .chunks_exact_mut(n * width)
-                .zip(planes)
+                .zip(y.chunks_mut(width * n).map(|plane| whole.then_some(plane)))
                 .enumerate()
-                .flat_map(|(b, (out, y))| {
-                    let mut y = y;
+                .flat_map(|(b, (out, mut y))| {
                     let runs = per_chunk(out, &runs, width);
                     runs.into_iter()
                         .map(move |(run, out)| ((b, run), out, y.take()))

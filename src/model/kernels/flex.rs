@@ -130,16 +130,14 @@ impl FastConv for Flex {
             return flex_relu(y, params.relu);
         };
         let (xs, bs) = (f32s(&x), f32s(&bias));
-        let y = match (g.batch <= direct::FEW_IMAGES, weight.as_slice::<f32>()) {
-            (true, Some(w)) => {
-                let packed = laid_out::weight(&weight, w, &g);
-                direct::forward(&g, &xs, &packed, &bs, params.relu, threads())
-            }
-            (true, None) => {
-                let packed = direct::pack(&g, &f32s(&weight));
-                direct::forward(&g, &xs, &packed, &bs, params.relu, threads())
-            }
-            (false, _) => conv::forward(&g, &xs, &f32s(&weight), &bs, params.relu),
+        let y = if g.batch <= direct::FEW_IMAGES {
+            let packed = match weight.as_slice::<f32>() {
+                Some(w) => laid_out::weight(&weight, w, &g),
+                None => Arc::new(direct::pack(&g, &f32s(&weight))),
+            };
+            direct::forward(&g, &xs, &packed, &bs, params.relu, threads())
+        } else {
+            conv::forward(&g, &xs, &f32s(&weight), &bs, params.relu)
         };
         tensor(y, vec![g.batch, g.c_out, g.oh, g.ow])
     }
