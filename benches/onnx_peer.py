@@ -2,13 +2,15 @@
 forward, on one core, rounds alternated (this machine is noisy): a figure, not a goal.
 
     cargo build --release --bin navrl --example act_cost
-    python benches/onnx_peer.py paper [--rounds 5] [--threads 2] [--by-node]
+    python benches/onnx_peer.py paper [--rounds 5] [--threads 2] [--by-node] [--reps 5]
 
 Both run pinned to the first THREADS cores (default 1) with that many threads: navrl's
 `examples/act_cost` (which also saves the seeded weights it timed) and onnxruntime (intra-op
 threads THREADS, inter-op 1) on the graph `navrl export --onnx` wrote from those weights.
 `--by-node` also prints onnxruntime's own profile of the graph, node by node (medians of 30
-runs), beside which `examples/act_ops` is navrl's.
+runs), beside which `examples/act_ops` is navrl's. Each round takes a side's median of `--reps`
+runs of 20 frames (raise it for the 64-px preset, whose frames take a fifth of a millisecond,
+so that a round outlasts the host's hiccups).
 """
 
 import argparse
@@ -28,15 +30,15 @@ def cores(threads):
     return ",".join(str(c) for c in range(threads))
 
 
-def navrl_ms(act, preset, threads, save=None):
-    cmd = ["taskset", "-c", cores(threads), act, preset, "5", "--threads", str(threads)]
+def navrl_ms(act, preset, threads, reps=5, save=None):
+    cmd = ["taskset", "-c", cores(threads), act, preset, str(reps), "--threads", str(threads)]
     cmd += ["--save", save] if save else []
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
     out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env).stdout
     return float(re.search(r"([0-9.]+) ms", out).group(1))
 
 
-def ort_ms(path, frame, threads, n=20):
+def ort_ms(path, frame, threads, reps=5, n=20):
     so = ort.SessionOptions()
     so.intra_op_num_threads = threads
     so.inter_op_num_threads = 1
@@ -44,7 +46,7 @@ def ort_ms(path, frame, threads, n=20):
     for _ in range(3):
         sess.run(["q_values"], {"frames": frame})
     times = []
-    for _ in range(5):
+    for _ in range(reps):
         t = time.perf_counter()
         for _ in range(n):
             sess.run(["q_values"], {"frames": frame})
@@ -93,6 +95,7 @@ def main():
     ap.add_argument("--navrl", default="target/release/navrl")
     ap.add_argument("--act", default="target/release/examples/act_cost")
     ap.add_argument("--by-node", action="store_true")
+    ap.add_argument("--reps", type=int, default=5)
     a = ap.parse_args()
     os.sched_setaffinity(0, set(range(a.threads)))
     with tempfile.TemporaryDirectory() as tmp:
@@ -105,8 +108,8 @@ def main():
         frame = (np.arange(h * w * 3) * 31 % 251).astype(np.uint8).reshape(1, h, w, 3)
         ours, theirs = [], []
         for _ in range(a.rounds):
-            ours.append(navrl_ms(a.act, a.preset, a.threads))
-            theirs.append(ort_ms(graph, frame, a.threads))
+            ours.append(navrl_ms(a.act, a.preset, a.threads, a.reps))
+            theirs.append(ort_ms(graph, frame, a.threads, a.reps))
         o, t = statistics.median(ours), statistics.median(theirs)
         print(f"| preset | threads | navrl acting forward (ms) | onnxruntime {ort.__version__} (ms) | navrl / ort |")
         print("|---|---:|---:|---:|---:|")

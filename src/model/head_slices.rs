@@ -5,8 +5,12 @@
 
 use burn::nn::Linear;
 
-use super::kernels::{linear_forward, HostValues};
+use super::kernels::{in_parallel, linear_forward, HostValues};
 use super::{AlexNetDuel, FC_LEVELS};
+
+/// Rows at most whose streams run side by side, each on one core: acting's (a drone or a
+/// few). Training's batches keep each layer spread over the cores.
+const FEW_ROWS: usize = 4;
 
 /// One fc layer's weight `[k][n]` and bias `[n]`, where they lie.
 pub struct Layer {
@@ -97,8 +101,19 @@ impl Head {
             }
             acts
         };
-        let adv = run(&self.adv, adv_in);
-        let val = run(&self.val, val_in);
+        // A few rows (acting): each stream whole on its own core, one fork for the head
+        // instead of one per layer, where each layer's join on two cores cost as much as
+        // the small layers' work (fc8 and fc9 ran no faster on two threads than on one).
+        // Every output's sum runs the same way on one thread as over several, so the
+        // floats are the same.
+        let [adv, val]: [Activations; 2] = if m <= FEW_ROWS {
+            let both = in_parallel(vec![(&self.adv, adv_in), (&self.val, val_in)], |(l, x)| {
+                run(l, x)
+            });
+            both.try_into().expect("two streams in, two out")
+        } else {
+            [run(&self.adv, adv_in), run(&self.val, val_in)]
+        };
         let (a, v) = (last(&adv), last(&val));
         let actions = a.len() / m;
         let mut q = Vec::with_capacity(a.len());

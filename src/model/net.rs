@@ -13,7 +13,7 @@ use burn::tensor::activation::relu;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::kernels::{conv2d_relu, linear, max_pool2d};
+use super::kernels::{conv2d_relu, conv_chain, linear, max_pool2d};
 use super::spec::NetSpec;
 use super::train_type::TrainType;
 use super::train_type::FC_LEVELS;
@@ -167,15 +167,21 @@ impl AlexNetDuel {
     }
 
     fn trunk_observed(&self, x: Tensor<4>, cut: usize, after: &mut dyn FnMut()) -> Tensor<2> {
-        let mut x = x;
-        for (conv, &pool) in self.convs.iter().zip(&self.pools) {
-            x = conv2d_relu(conv, x);
-            after();
-            if pool {
-                x = max_pool2d(&self.pool, x);
-                after();
+        let x = match conv_chain(&self.convs, &self.pools, &self.pool, &x, after) {
+            Some(y) => y,
+            None => {
+                let mut x = x;
+                for (conv, &pool) in self.convs.iter().zip(&self.pools) {
+                    x = conv2d_relu(conv, x);
+                    after();
+                    if pool {
+                        x = max_pool2d(&self.pool, x);
+                        after();
+                    }
+                }
+                x
             }
-        }
+        };
         let flat: Tensor<2> = x.flatten(1, 3);
         if cut == 0 {
             return flat;
@@ -269,5 +275,50 @@ mod tests {
         assert_eq!(marks, spec.layers().len());
         let plain: Vec<f32> = net.forward(x()).into_data().try_to_vec().unwrap();
         assert_eq!(observed.into_data().try_to_vec::<f32>().unwrap(), plain);
+    }
+
+    /// A few images' convolutions on plain Flex take the chain, with the layer-by-layer
+    /// floats bit for bit; under autodiff they do not (gradients need the graph).
+    #[test]
+    fn acting_takes_the_conv_chain_with_the_layer_by_layer_floats() {
+        use crate::model::kernels::conv_chain;
+        let dev = device_for(Backend::Flex).unwrap();
+        let spec = Config::load("tiny", &[]).unwrap().net_spec().unwrap();
+        let net = AlexNetDuel::init(&spec, 4, &dev);
+        let [h, w] = spec.input;
+        let frames: Vec<Vec<u8>> = (0..3)
+            .map(|f| (0..h * w * 3).map(|i| ((i + f) * 11 % 249) as u8).collect())
+            .collect();
+        let refs: Vec<&[u8]> = frames.iter().map(|f| f.as_slice()).collect();
+        let x = || frames_to_tensor(&refs, w, h, &dev);
+        let chained = conv_chain(&net.convs, &net.pools, &net.pool, &x(), &mut || {})
+            .expect("three images on Flex take the chain");
+        let mut y = x();
+        for (conv, &pool) in net.convs.iter().zip(&net.pools) {
+            y = conv2d_relu(conv, y);
+            if pool {
+                y = max_pool2d(&net.pool, y);
+            }
+        }
+        assert_eq!(chained.dims(), y.dims());
+        let (a, b): (Vec<f32>, Vec<f32>) = (
+            chained.into_data().try_to_vec().unwrap(),
+            y.into_data().try_to_vec().unwrap(),
+        );
+        assert!(a == b, "the chain's floats differ from the layers'");
+        let graph = dev.clone().autodiff();
+        let on_graph = AlexNetDuel::init(&spec, 4, &graph);
+        let xg = frames_to_tensor(&refs, w, h, &graph);
+        assert!(
+            conv_chain(
+                &on_graph.convs,
+                &on_graph.pools,
+                &on_graph.pool,
+                &xg,
+                &mut || {}
+            )
+            .is_none(),
+            "autodiff must keep the graph's ops"
+        );
     }
 }

@@ -36,8 +36,13 @@ pub struct Packed {
 
 impl Packed {
     /// Output channels of a block, padded.
-    fn width(&self) -> usize {
+    pub(super) fn width(&self) -> usize {
         self.vectors * LANES
+    }
+
+    /// Blocks of output channels.
+    pub(super) fn blocks(&self) -> usize {
+        self.blocks
     }
 }
 
@@ -101,63 +106,79 @@ pub fn forward(
     relu: bool,
     parts: usize,
 ) -> Vec<f32> {
-    assert!(
-        w.k == g.k() && w.c_out == g.c_out && bias.len() == g.c_out,
-        "direct::forward: weights laid out for another shape"
-    );
     let n = g.n();
     let (hp, wp) = (g.h + 2 * g.pad[0], g.w + 2 * g.pad[1]);
+    let width = w.width();
     let mut y = vec![0.0; g.out_len()];
-    with_scratch([hp * wp * g.c_in, n * w.width() * w.blocks], |[xp, out]| {
+    with_scratch([hp * wp * g.c_in, n * width * w.blocks], |[xp, out]| {
         for (i, y) in y.chunks_exact_mut(g.c_out * n).enumerate() {
             pad_channels_last(g, &x[i * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w], xp);
-            let xp: &[f32] = xp;
-            // Whole blocks to each thread where there are enough (each reads only its
-            // blocks' weights, and lays its own channels' planes of y out), else runs of
-            // pixels too, laid out after them all.
-            let runs = pixel_runs(n, TILE_PIXELS, parts.div_ceil(w.blocks));
-            let whole = runs.len() == 1;
-            let width = w.width();
-            let work: Vec<_> = out
-                .chunks_exact_mut(n * width)
-                .zip(y.chunks_mut(width * n).map(|plane| whole.then_some(plane)))
-                .enumerate()
-                .flat_map(|(b, (out, mut y))| {
-                    let runs = per_chunk(out, &runs, width);
-                    runs.into_iter()
-                        .map(move |(run, out)| ((b, run), out, y.take()))
-                })
-                .collect();
-            for_each(work, g.c_out * g.k() * n, |((b, (p0, count)), out, y)| {
-                let job = Job {
-                    g,
-                    xp,
-                    w,
-                    b,
-                    p0,
-                    count,
-                };
-                run(&job, out);
-                if let Some(y) = y {
-                    bias_relu(n, out, width, &bias[b * width..], relu, y);
-                }
+            // Each block lays its own channels' planes of y out.
+            let planes = y.chunks_mut(width * n).collect();
+            image_sums(g, xp, w, parts, out, planes, |b, out, y| {
+                bias_relu(n, out, width, &bias[b * width..], relu, y)
             });
-            if !whole {
-                for (b, (out, y)) in out
-                    .chunks_exact(n * width)
-                    .zip(y.chunks_mut(width * n))
-                    .enumerate()
-                {
-                    bias_relu(n, out, width, &bias[b * width..], relu, y);
-                }
-            }
         }
     });
     y
 }
 
+/// One padded image's sums (no bias) into `out`, `[blocks][pixels][width]`, each block's
+/// then handed with its `sink` to `finish`: on the thread that summed it where whole blocks
+/// go to the threads (each reads only its blocks' weights), else once every run of pixels
+/// is done (where the blocks are fewer than `parts`).
+pub(super) fn image_sums<S: Send>(
+    g: &Geometry,
+    xp: &[f32],
+    w: &Packed,
+    parts: usize,
+    out: &mut [f32],
+    sinks: Vec<S>,
+    finish: impl Fn(usize, &[f32], S) + Sync,
+) {
+    assert!(
+        w.k == g.k() && w.c_out == g.c_out && sinks.len() == w.blocks,
+        "direct: weights laid out for another shape"
+    );
+    let (n, width) = (g.n(), w.width());
+    let cost = g.c_out * g.k() * n;
+    let job = |b, p0, count| Job {
+        g,
+        xp,
+        w,
+        b,
+        p0,
+        count,
+    };
+    let runs = pixel_runs(n, TILE_PIXELS, parts.div_ceil(w.blocks));
+    let blocks = out.chunks_exact_mut(n * width).zip(sinks).enumerate();
+    if runs.len() == 1 {
+        for_each(blocks.collect(), cost, |(b, (out, sink))| {
+            run(&job(b, 0, n), out);
+            finish(b, out, sink);
+        });
+        return;
+    }
+    let mut sinks = vec![];
+    let work: Vec<_> = blocks
+        .flat_map(|(b, (out, sink))| {
+            sinks.push(sink);
+            per_chunk(out, &runs, width)
+                .into_iter()
+                .map(move |(run, out)| ((b, run), out))
+        })
+        .collect();
+    for_each(work, cost, |((b, (p0, count)), out)| {
+        run(&job(b, p0, count), out)
+    });
+    let done: Vec<_> = out.chunks_exact(n * width).zip(sinks).enumerate().collect();
+    for_each(done, n * width * w.blocks, |(b, (out, sink))| {
+        finish(b, out, sink)
+    });
+}
+
 /// One image's input, [c_in][h][w], as [h + 2 pad][w + 2 pad][c_in] with zeros around.
-fn pad_channels_last(g: &Geometry, x: &[f32], xp: &mut [f32]) {
+pub(super) fn pad_channels_last(g: &Geometry, x: &[f32], xp: &mut [f32]) {
     let (c, [ph, pw]) = (g.c_in, g.pad);
     let wp = g.w + 2 * pw;
     xp.fill(0.0);

@@ -3,6 +3,8 @@
 //! cores, behind a burn backend extension with their own backward passes. Other backends (libtorch, CUDA) keep burn's ops.
 
 mod board;
+#[cfg(feature = "flex")]
+mod chain;
 mod conv;
 mod direct;
 #[cfg(feature = "flex")]
@@ -104,22 +106,104 @@ pub fn conv2d_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     relu(conv.forward(x))
 }
 
+/// The convolutions of a few images on plain Flex (no autodiff), each with its ReLU and,
+/// where `pools` says, `pool` after it, through one chain on channels-last data
+/// (`chain.rs`): the last one's output, the floats of [`conv2d_relu`] and [`max_pool2d`]
+/// layer by layer. `after` is called as [`AlexNetDuel::forward_observed`] calls it. None
+/// where the chain does not apply: more images (training's batches), autodiff, another
+/// backend, layers the kernels do not take.
+///
+/// [`AlexNetDuel::forward_observed`]: super::AlexNetDuel::forward_observed
+pub fn conv_chain(
+    convs: &[Conv2d],
+    pools: &[bool],
+    pool: &MaxPool2d,
+    x: &Tensor<4>,
+    after: &mut dyn FnMut(),
+) -> Option<Tensor<4>> {
+    #[cfg(feature = "flex")]
+    {
+        let [n, c, h, w] = x.dims();
+        // `HostValues` looks through autodiff, which the chain must not: it keeps no graph.
+        use burn::backend::DispatchTensorKind;
+        let plain = matches!(x.clone().into_dispatch().kind, DispatchTensorKind::Flex(_));
+        if n > direct::FEW_IMAGES || convs.len() != pools.len() || !plain {
+            return None;
+        }
+        let values = HostValues::of(x)?;
+        let [k, s] = pool_params(pool)?;
+        // Each layer's weights (laid out once, then kept by `laid_out`) and bias.
+        let mut layers = vec![];
+        let mut dims = [1, c, h, w];
+        for (conv, &pooled) in convs.iter().zip(pools) {
+            let params = flex_params(conv)?;
+            let weight = conv.weight.val();
+            let (wv, bv) = (
+                HostValues::of(&weight)?,
+                HostValues::of(&conv.bias.as_ref()?.val())?,
+            );
+            let g = conv::Geometry::new(dims, weight.dims(), params.stride, params.pad)?;
+            let pool = match pooled {
+                true => Some(pool::PoolGeometry::new([1, g.c_out, g.oh, g.ow], k, s)?),
+                false => None,
+            };
+            dims = match &pool {
+                Some(p) => [1, g.c_out, p.oh, p.ow],
+                None => [1, g.c_out, g.oh, g.ow],
+            };
+            let packed = laid_out::weight(&wv.0, wv.values(), &g);
+            layers.push((g, packed, bv, pool));
+        }
+        let stages: Vec<chain::Stage> = layers
+            .iter()
+            .map(|(g, packed, bias, pool)| chain::Stage {
+                g: *g,
+                w: packed,
+                bias: bias.values(),
+                relu: true,
+                pool: *pool,
+            })
+            .collect();
+        if !chain::fits(&stages) {
+            return None;
+        }
+        let mut y = Vec::with_capacity(n * dims[1..].iter().product::<usize>());
+        for (i, image) in values.values().chunks_exact(c * h * w).enumerate() {
+            // The observer marks the layers once, as the layer-by-layer path does: the
+            // first image's (a per-layer profile runs one).
+            let mut quiet = || {};
+            let mark: &mut dyn FnMut() = if i == 0 { &mut *after } else { &mut quiet };
+            y.extend(chain::forward(&stages, image, threads(), mark));
+        }
+        let [_, c_out, oh, ow] = dims;
+        return Some(Tensor::from_data(
+            burn::tensor::TensorData::new(y, [n, c_out, oh, ow]),
+            &x.device(),
+        ));
+    }
+    #[allow(unreachable_code)]
+    None
+}
+
+/// (kernel, stride) of a square pool without padding or dilation: what the kernels take.
+fn pool_params(pool: &MaxPool2d) -> Option<[usize; 2]> {
+    let [k, k2] = pool.kernel_size;
+    let [s, s2] = pool.stride;
+    let square = k == k2 && s == s2 && pool.dilation == [1, 1];
+    (square && matches!(pool.padding, PaddingConfig2d::Valid) && !pool.ceil_mode).then_some([k, s])
+}
+
 /// `pool.forward(x)` for a square window without padding or dilation, through navrl's kernel
 /// on Flex.
 pub fn max_pool2d(pool: &MaxPool2d, x: Tensor<4>) -> Tensor<4> {
     #[cfg(feature = "flex")]
-    {
-        let [k, k2] = pool.kernel_size;
-        let [s, s2] = pool.stride;
-        let square = k == k2 && s == s2 && pool.dilation == [1, 1];
-        if square && matches!(pool.padding, PaddingConfig2d::Valid) && !pool.ceil_mode {
-            use burn::backend::Dispatch;
-            let x = x.into_dispatch();
-            if !tensor_on_flex(&x) {
-                return pool.forward(Tensor::from_dispatch(x));
-            }
-            return Tensor::from_dispatch(<Dispatch as flex::FastConv>::navrl_max_pool2d(x, k, s));
+    if let Some([k, s]) = pool_params(pool) {
+        use burn::backend::Dispatch;
+        let x = x.into_dispatch();
+        if !tensor_on_flex(&x) {
+            return pool.forward(Tensor::from_dispatch(x));
         }
+        return Tensor::from_dispatch(<Dispatch as flex::FastConv>::navrl_max_pool2d(x, k, s));
     }
     pool.forward(x)
 }
