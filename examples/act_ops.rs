@@ -1,6 +1,10 @@
 //! navrl's acting forward at batch 1, layer by layer: the median milliseconds of each layer
 //! over `rounds` frames, its share of the pass, its multiply-accumulates and the GFLOP/s they
-//! ran at, so the slow ops and their distance from the machine's peak show.
+//! ran at, so the slow ops and their distance from the machine's peak show. On the CPU
+//! kernels a frame's convolutions run as one chain (`kernels::chain`) with each pool in its
+//! convolution's epilogue: a pool's row then times laying that stage's output out for the
+//! next convolution. The fc rows time burn's head, layer by layer; `q_values` (and
+//! `act_cost`) run the same kernels from slices, the two streams side by side.
 //! `cargo run --release --example act_ops -- PRESET [ROUNDS] [--threads N]` (the kernels on N
 //! threads, default 1; pin it with `taskset` to compare with a peer).
 
