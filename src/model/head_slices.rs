@@ -5,12 +5,8 @@
 
 use burn::nn::Linear;
 
-use super::kernels::{in_parallel, linear_forward, HostValues};
+use super::kernels::{in_parallel, linear_forward, HostValues, FEW_ROWS};
 use super::{AlexNetDuel, FC_LEVELS};
-
-/// Rows at most whose streams run side by side, each on one core: acting's (a drone or a
-/// few). Training's batches keep each layer spread over the cores.
-const FEW_ROWS: usize = 4;
 
 /// One fc layer's weight `[k][n]` and bias `[n]`, where they lie.
 pub struct Layer {
@@ -101,7 +97,8 @@ impl Head {
             }
             acts
         };
-        // A few rows (acting): each stream whole on its own core, one fork for the head
+        // A few rows (acting's, which the fc kernel reads straight): each stream whole on its
+        // own core, one fork for the head
         // instead of one per layer, where each layer's join on two cores cost as much as
         // the small layers' work (fc8 and fc9 ran no faster on two threads than on one).
         // Every output's sum runs the same way on one thread as over several, so the

@@ -12,6 +12,7 @@
 
 use super::conv::Geometry;
 use super::direct::{image_sums, pad_channels_last, Packed};
+use super::layout::transpose_each;
 use super::pool::PoolGeometry;
 use super::threads::with_scratch;
 
@@ -91,17 +92,14 @@ fn padded(g: &Geometry) -> [usize; 2] {
     [g.h + 2 * g.pad[0], g.w + 2 * g.pad[1]]
 }
 
-/// One block's sums `out` ([pixels][width]) plus `bias` (its channels', the last block's
-/// fewer than `width`), through the ReLU and the pool, into `post` ([out pixels][width]).
+/// One block's sums `out` ([pixels][width]) plus `bias` (from its first channel on),
+/// through the ReLU and the pool, into `post` ([out pixels][width]). The last block's
+/// channels past the bias are padding, left as they are: nothing reads them.
 fn epilogue(s: &Stage, bias: &[f32], out: &[f32], width: usize, post: &mut [f32]) {
     let floor = if s.relu { 0.0 } else { f32::NEG_INFINITY };
-    let mut b = vec![0.0; width];
-    for (d, &v) in b.iter_mut().zip(bias) {
-        *d = v;
-    }
     let Some(p) = &s.pool else {
         for (dst, src) in post.chunks_exact_mut(width).zip(out.chunks_exact(width)) {
-            for ((d, &v), &b) in dst.iter_mut().zip(src).zip(&b) {
+            for ((d, &v), &b) in dst.iter_mut().zip(src).zip(bias) {
                 *d = (v + b).max(floor);
             }
         }
@@ -119,7 +117,7 @@ fn epilogue(s: &Stage, bias: &[f32], out: &[f32], width: usize, post: &mut [f32]
                 }
             }
         }
-        for (d, &b) in dst.iter_mut().zip(&b) {
+        for (d, &b) in dst.iter_mut().zip(bias) {
             *d = (*d + b).max(floor);
         }
     }
@@ -143,16 +141,12 @@ fn to_padded(next: &Geometry, post: &[f32], width: usize) -> Vec<f32> {
     xp
 }
 
-/// The blocks' outputs as `channels` planes of `pixels`.
+/// The blocks' outputs as `channels` planes of `pixels`: each block transposed into its
+/// channels' planes, the last block's padding planes (last of all) cut off.
 fn to_planes(channels: usize, pixels: usize, post: &[f32], width: usize) -> Vec<f32> {
-    let mut y = vec![0.0; channels * pixels];
-    for (b, block) in post.chunks_exact(pixels * width).enumerate() {
-        for (p, src) in block.chunks_exact(width).enumerate() {
-            for (j, &v) in src.iter().enumerate().take(channels - b * width) {
-                y[(b * width + j) * pixels + p] = v;
-            }
-        }
-    }
+    let mut y = vec![0.0; post.len()];
+    transpose_each(post, post.len() / (pixels * width), pixels, width, &mut y);
+    y.truncate(channels * pixels);
     y
 }
 

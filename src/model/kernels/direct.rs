@@ -159,15 +159,15 @@ pub(super) fn image_sums<S: Send>(
         });
         return;
     }
-    let mut sinks = vec![];
-    let work: Vec<_> = blocks
-        .flat_map(|(b, (out, sink))| {
-            sinks.push(sink);
+    let (mut sinks, mut work) = (Vec::with_capacity(w.blocks), vec![]);
+    for (b, (out, sink)) in blocks {
+        sinks.push(sink);
+        work.extend(
             per_chunk(out, &runs, width)
                 .into_iter()
-                .map(move |(run, out)| ((b, run), out))
-        })
-        .collect();
+                .map(|(run, out)| ((b, run), out)),
+        );
+    }
     for_each(work, cost, |((b, (p0, count)), out)| {
         run(&job(b, p0, count), out)
     });

@@ -62,7 +62,7 @@ fn forward_in(
 /// Acting asks for one row per drone: gemm packs the whole weight block before it multiplies,
 /// and for a row or two that packing is most of the work. Each weight row is read once for
 /// all the rows.
-const FEW_ROWS: usize = 4;
+pub const FEW_ROWS: usize = 4;
 
 /// dst [m][cols] = x [m][k] · w [k][cols], `w`'s rows `stride` apart: for each k, every row's
 /// outputs take x[r][k] times weight row k, in order along k with fused multiply-adds (on

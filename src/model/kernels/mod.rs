@@ -29,7 +29,7 @@ pub use heap::keep_large_blocks;
 /// The fc layer's kernels on slices, for a step that runs outside burn's graph.
 pub use linear::{
     backward_weight as linear_backward_weight, backward_x as linear_backward_x,
-    forward as linear_forward,
+    forward as linear_forward, FEW_ROWS,
 };
 pub use threads::{
     for_each as par_for_each, in_parallel, inline as kernels_inline, set_threads, threads,
@@ -68,9 +68,20 @@ pub struct HostValues(burn::backend::flex::FlexTensor);
 
 #[cfg(feature = "flex")]
 impl HostValues {
+    /// The values under autodiff too (a parameter's, which a step outside the graph reads).
     pub fn of<const D: usize>(t: &Tensor<D>) -> Option<Self> {
+        Self::of_dispatch(t.clone().inner().into_dispatch())
+    }
+
+    /// The values of a tensor without autodiff only: for a kernel that keeps no graph, so
+    /// that a tensor gradients must flow through never takes it.
+    pub fn of_plain<const D: usize>(t: &Tensor<D>) -> Option<Self> {
+        Self::of_dispatch(t.clone().into_dispatch())
+    }
+
+    fn of_dispatch(t: burn::backend::DispatchTensor) -> Option<Self> {
         use burn::backend::{BackendTensor, DispatchTensorKind};
-        match t.clone().inner().into_dispatch().kind {
+        match t.kind {
             DispatchTensorKind::Flex(BackendTensor::Float(f)) if f.as_slice::<f32>().is_some() => {
                 Some(HostValues(f))
             }
@@ -124,13 +135,10 @@ pub fn conv_chain(
     #[cfg(feature = "flex")]
     {
         let [n, c, h, w] = x.dims();
-        // `HostValues` looks through autodiff, which the chain must not: it keeps no graph.
-        use burn::backend::DispatchTensorKind;
-        let plain = matches!(x.clone().into_dispatch().kind, DispatchTensorKind::Flex(_));
-        if n > direct::FEW_IMAGES || convs.len() != pools.len() || !plain {
+        if n > direct::FEW_IMAGES || convs.len() != pools.len() {
             return None;
         }
-        let values = HostValues::of(x)?;
+        let values = HostValues::of_plain(x)?;
         let [k, s] = pool_params(pool)?;
         // Each layer's weights (laid out once, then kept by `laid_out`) and bias.
         let mut layers = vec![];
@@ -164,9 +172,6 @@ pub fn conv_chain(
                 pool: *pool,
             })
             .collect();
-        if !chain::fits(&stages) {
-            return None;
-        }
         let mut y = Vec::with_capacity(n * dims[1..].iter().product::<usize>());
         for (i, image) in values.values().chunks_exact(c * h * w).enumerate() {
             // The observer marks the layers once, as the layer-by-layer path does: the
