@@ -7,6 +7,7 @@ forward, on one core, rounds alternated (this machine is noisy): a figure, not a
 Both run pinned to the first THREADS cores (default 1) with that many threads: navrl's
 `examples/act_cost` (which also saves the seeded weights it timed) and onnxruntime (intra-op
 threads THREADS, inter-op 1) on the graph `navrl export --onnx` wrote from those weights.
+Each side's cores busy (CPU time over wall time while it times its frames) print beside them.
 `--by-node` also prints onnxruntime's own profile of the graph, node by node (medians of 30
 runs), beside which `examples/act_ops` is navrl's. Each round takes a side's median of `--reps`
 runs of 20 frames (raise it for the 64-px preset, whose frames take a fifth of a millisecond,
@@ -17,6 +18,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import statistics
 import subprocess
 import tempfile
@@ -35,7 +37,8 @@ def navrl_ms(act, preset, threads, reps=5, save=None):
     cmd += ["--save", save] if save else []
     env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
     out = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env).stdout
-    return float(re.search(r"([0-9.]+) ms", out).group(1))
+    busy = re.search(r"([0-9.]+) cores busy", out)
+    return float(re.search(r"([0-9.]+) ms", out).group(1)), float(busy.group(1)) if busy else None
 
 
 def ort_ms(path, frame, threads, reps=5, n=20):
@@ -46,12 +49,20 @@ def ort_ms(path, frame, threads, reps=5, n=20):
     for _ in range(3):
         sess.run(["q_values"], {"frames": frame})
     times = []
+    cpu0, wall0 = cpu_seconds(), time.perf_counter()
     for _ in range(reps):
         t = time.perf_counter()
         for _ in range(n):
             sess.run(["q_values"], {"frames": frame})
         times.append((time.perf_counter() - t) * 1e3 / n)
-    return statistics.median(times)
+    busy = (cpu_seconds() - cpu0) / (time.perf_counter() - wall0)
+    return statistics.median(times), busy
+
+
+def cpu_seconds():
+    """User and system CPU seconds of this process, every thread (onnxruntime's pool too)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
 
 
 def by_node(path, frame, threads, n=30):
@@ -110,10 +121,11 @@ def main():
         for _ in range(a.rounds):
             ours.append(navrl_ms(a.act, a.preset, a.threads, a.reps))
             theirs.append(ort_ms(graph, frame, a.threads, a.reps))
-        o, t = statistics.median(ours), statistics.median(theirs)
-        print(f"| preset | threads | navrl acting forward (ms) | onnxruntime {ort.__version__} (ms) | navrl / ort |")
-        print("|---|---:|---:|---:|---:|")
-        print(f"| {a.preset} | {a.threads} | {o:.2f} | {t:.2f} | {o / t:.2f} |")
+        o, t = statistics.median(m for m, _ in ours), statistics.median(m for m, _ in theirs)
+        busy = lambda runs: "-" if runs[0][1] is None else f"{statistics.median(b for _, b in runs):.2f}"
+        print(f"| preset | threads | navrl acting forward (ms) | onnxruntime {ort.__version__} (ms) | navrl / ort | cores busy, navrl / ort |")
+        print("|---|---:|---:|---:|---:|---|")
+        print(f"| {a.preset} | {a.threads} | {o:.2f} | {t:.2f} | {o / t:.2f} | {busy(ours)} / {busy(theirs)} |")
         if a.by_node:
             by_node(graph, frame, a.threads)
 

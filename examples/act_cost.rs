@@ -1,5 +1,7 @@
 //! navrl's acting forward at batch 1 (`model::q_values` on one frame, as the on-board loop and
-//! every flight ask for it): milliseconds per frame, the median of `rounds` rounds.
+//! every flight ask for it): milliseconds per frame, the median of `rounds` rounds, and the
+//! cores those rounds kept busy (the process's CPU time over the wall time, from
+//! `/proc/self/stat` where there is one).
 //! `cargo run --release --example act_cost -- PRESET [ROUNDS] [--threads N] [--save CHECKPOINT]`
 //! (the kernels on N threads, default 1; with `--save`, the seeded weights it timed, for
 //! `benches/onnx_peer.py` to export).
@@ -41,6 +43,7 @@ fn main() -> Result<()> {
         q_values(&net, &[&frame], w, h, &device)?;
     }
     let per_round = 20;
+    let (cpu0, wall0) = (cpu_seconds(), Instant::now());
     let mut ms: Vec<f64> = (0..rounds)
         .map(|_| {
             let t = Instant::now();
@@ -50,10 +53,28 @@ fn main() -> Result<()> {
             Ok(t.elapsed().as_secs_f64() * 1e3 / per_round as f64)
         })
         .collect::<Result<_>>()?;
+    let busy = match (cpu0, cpu_seconds()) {
+        (Some(a), Some(b)) => format!(
+            ", {:.2} cores busy",
+            (b - a) / wall0.elapsed().as_secs_f64()
+        ),
+        _ => String::new(),
+    };
     ms.sort_by(f64::total_cmp);
     println!(
-        "{preset} batch-1 forward on {threads} thread(s): {:.2} ms (median of {rounds} rounds of {per_round})",
+        "{preset} batch-1 forward on {threads} thread(s): {:.2} ms (median of {rounds} rounds of {per_round}){busy}",
         ms[rounds / 2]
     );
     Ok(())
+}
+
+/// User and system CPU seconds of the whole process (every thread) so far, from Linux's
+/// `/proc/self/stat` (fields 14 and 15, in clock ticks of 1/100 s); None elsewhere.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The command name (field 2) may hold spaces; the fields after it are plain.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
