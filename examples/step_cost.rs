@@ -15,7 +15,10 @@ fn main() -> anyhow::Result<()> {
     let spec = cfg.net_spec()?;
     let dev = device_of(&cfg.model)?;
     let fb = 3 * spec.input[0] * spec.input[1];
-    for tt in [TrainType::E2e, TrainType::Last(2)] {
+    // `STEP_COST_ONLY=last2` times that train type alone.
+    let only = std::env::var("STEP_COST_ONLY").unwrap_or_default();
+    let types = [TrainType::E2e, TrainType::Last(2)];
+    for tt in types.into_iter().filter(|t| t.to_string().contains(&only)) {
         let learner0 = Learner::new(
             AlexNetDuel::init(&spec, 1, &dev),
             spec.clone(),
@@ -56,7 +59,7 @@ fn main() -> anyhow::Result<()> {
         time("targets (2 fwd x32)", 10, &mut || {
             learner.targets(&b).unwrap();
         });
-        time("train_step (32)", 10, &mut || {
+        time("train_step (32)", 40, &mut || {
             learner.train_step(&b).unwrap();
         });
     }

@@ -58,6 +58,19 @@ impl Head {
         })
     }
 
+    /// Whether both heads read the same weights where they lie (the acting network's head
+    /// and the trained one's between steps): one pass over the rows of both then serves.
+    pub fn shares_weights(&self, other: &Head) -> bool {
+        let same = |a: &[Layer], b: &[Layer]| {
+            a.len() == b.len()
+                && a.iter().zip(b).all(|(x, y)| {
+                    std::ptr::eq(x.w.values(), y.w.values())
+                        && std::ptr::eq(x.b.values(), y.b.values())
+                })
+        };
+        same(&self.adv, &other.adv) && same(&self.val, &other.val)
+    }
+
     /// Q-values `[m][actions]` of `m` feature rows (the advantage stream's half of each row
     /// first, as [`AlexNetDuel::head`] reads them), and each stream's activations.
     pub fn forward(&self, features: &[f32], m: usize) -> (Vec<f32>, [Activations; 2]) {

@@ -389,6 +389,22 @@ mod tests {
         }
     }
 
+    /// Between steps the acting network reads the trained head's weights where they lie, so
+    /// a cached step values s and s′ in one pass over them; the target network's are its own.
+    #[test]
+    fn between_steps_the_acting_head_is_the_trained_one() {
+        use crate::model::head_slices::Head;
+        let cfg = crate::config::Config::load("tiny", &[]).unwrap();
+        let mut l = learner(&cfg, 7, TrainType::Last(2));
+        let batch = l.synthetic_batch(20, 8).unwrap();
+        l.train_step(&batch).unwrap();
+        let cut = l.ctx.cut.expect("last2 caches the trunk");
+        let (inference, target) = (l.ctx.inference.clone(), l.ctx.target.clone());
+        let online = Head::of(&l.slot.ready().unwrap().online, cut).unwrap();
+        assert!(online.shares_weights(&Head::of(&inference, cut).unwrap()));
+        assert!(!online.shares_weights(&Head::of(&target, cut).unwrap()));
+    }
+
     /// A cached head's step without burn's graph is the step burn's graph takes: the same
     /// loss, |TD| and new weights up to float rounding, for every lastK, with the TD clip and
     /// either reduction, over steps where the online and target networks part.
