@@ -59,7 +59,7 @@ fn main() -> anyhow::Result<()> {
         time("targets (2 fwd x32)", 10, &mut || {
             learner.targets(&b).unwrap();
         });
-        time("train_step (32)", 40, &mut || {
+        time("train_step (32)", 10, &mut || {
             learner.train_step(&b).unwrap();
         });
     }
