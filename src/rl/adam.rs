@@ -43,48 +43,48 @@ struct Moments {
 }
 
 impl Moments {
-    /// The update of one chunk, the weights `p` read and their new values written to `out`,
-    /// in the widest vectors the CPU has: the loop is bound by its square root and division,
+    /// The update of one chunk, the weights `p` read and their new values written over the
+    /// gradient `g` (each element read before it is written), in the widest vectors the CPU has: the loop is bound by its square root and division,
     /// which AVX-512 does 16 lanes at a time against SSE's 4. The same operations in the same
     /// order (no fused multiply-add), so the same floats.
-    fn update(&self, out: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
+    fn update(&self, g: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         {
             let level = crate::simd::level();
             if level >= Level::Avx512 {
                 // SAFETY: `simd::level` is never above what the CPU has: here AVX-512F.
-                return unsafe { self.update_avx512(out, p, m1, m2, g) };
+                return unsafe { self.update_avx512(g, p, m1, m2) };
             }
             if level >= Level::Avx2 {
                 // SAFETY: `simd::level` is never above what the CPU has: here AVX2.
-                return unsafe { self.update_avx2(out, p, m1, m2, g) };
+                return unsafe { self.update_avx2(g, p, m1, m2) };
             }
         }
-        self.update_with(out, p, m1, m2, g)
+        self.update_with(g, p, m1, m2)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    fn update_avx512(&self, out: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
-        self.update_with(out, p, m1, m2, g)
+    fn update_avx512(&self, g: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32]) {
+        self.update_with(g, p, m1, m2)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn update_avx2(&self, out: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
-        self.update_with(out, p, m1, m2, g)
+    fn update_avx2(&self, g: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32]) {
+        self.update_with(g, p, m1, m2)
     }
 
     #[inline(always)]
-    fn update_with(&self, out: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32], g: &[f32]) {
-        let n = out.len();
-        let (p, m1, m2, g) = (&p[..n], &mut m1[..n], &mut m2[..n], &g[..n]);
+    fn update_with(&self, g: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32]) {
+        let n = g.len();
+        let (p, m1, m2) = (&p[..n], &mut m1[..n], &mut m2[..n]);
         let (b1, b2) = (self.b1, self.b2);
         for i in 0..n {
             let gi = flush(g[i], TINY_GRAD);
             m1[i] = flush(m1[i], TINY_MOMENT) * b1 + gi * (1.0 - b1);
             m2[i] = flush(m2[i], TINY_MOMENT) * b2 + gi * gi * (1.0 - b2);
-            out[i] = p[i] - (m1[i] * self.factor) / (m2[i].sqrt() + self.eps) * self.lr;
+            g[i] = p[i] - (m1[i] * self.factor) / (m2[i].sqrt() + self.eps) * self.lr;
         }
     }
 }
@@ -130,7 +130,9 @@ impl Optimizer for FusedAdam {
             return self.fallback.step(lr, tensor, grad, state);
         }
         // The weights read where they lie: the acting network shares their buffer, so taking
-        // them as a Vec copied it first (2 MB for fc9, as long as the update itself).
+        // them as a Vec copied it first (2 MB for fc9, as long as the update itself). The new
+        // ones go where the gradient was, which the step owns and reads once: a buffer of
+        // their own was one more pass over the memory (zeroing it) and one more to write.
         let Some(p) = HostValues::of(&tensor) else {
             return self.fallback.step(lr, tensor, grad, state);
         };
@@ -144,10 +146,9 @@ impl Optimizer for FusedAdam {
             ),
             None => (1, Some(vec![0.0; n]), Some(vec![0.0; n])),
         };
-        let (Some(g), Some(mut m1), Some(mut m2)) = (to_vec(grad).ok(), m1, m2) else {
+        let (Some(mut g), Some(mut m1), Some(mut m2)) = (to_vec(grad).ok(), m1, m2) else {
             unreachable!("f32 tensors on the CPU backend read back as f32")
         };
-        let mut out = vec![0.0; n];
         let (b1, b2) = (self.beta_1, self.beta_2);
         let bc2 = (1.0 - b2.powi(time as i32)).sqrt();
         let factor = bc2 / (1.0 - b1.powi(time as i32));
@@ -160,20 +161,17 @@ impl Optimizer for FusedAdam {
             eps,
             lr,
         };
-        let work: Vec<_> = out
+        let work: Vec<_> = g
             .chunks_mut(CHUNK)
             .zip(p.values().chunks(CHUNK))
             .zip(m1.chunks_mut(CHUNK))
             .zip(m2.chunks_mut(CHUNK))
-            .zip(g.chunks(CHUNK))
             .collect();
-        par_for_each(work, 8 * n, |((((out, p), m1), m2), g)| {
-            c.update(out, p, m1, m2, g)
-        });
+        par_for_each(work, 8 * n, |(((g, p), m1), m2)| c.update(g, p, m1, m2));
         let tensor =
             |v: Vec<f32>| Tensor::<D>::from_data(TensorData::new(v, shape.clone()), &device);
         let state = AdamState::new(AdaptiveMomentumState::new(time, tensor(m1), tensor(m2)));
-        (tensor(out), Some(state))
+        (tensor(g), Some(state))
     }
 
     fn to_device<const D: usize>(mut state: Self::State<D>, device: &Device) -> Self::State<D> {
@@ -239,10 +237,9 @@ mod tests {
         let run = |cap| {
             let (p, mut m1, mut m2) = (wave(0.1), wave(0.2), wave(0.3));
             m2.iter_mut().for_each(|v| *v = v.abs());
-            let g: Vec<f32> = wave(0.7).iter().map(|v| v * 1e-2).collect();
-            let mut out = vec![0.0; n];
-            crate::simd::capped(cap, || moments.update(&mut out, &p, &mut m1, &mut m2, &g));
-            (out, m1, m2)
+            let mut g: Vec<f32> = wave(0.7).iter().map(|v| v * 1e-2).collect();
+            crate::simd::capped(cap, || moments.update(&mut g, &p, &mut m1, &mut m2));
+            (g, m1, m2)
         };
         let scalar = run(crate::simd::Level::Scalar);
         for cap in crate::simd::Level::ALL {
