@@ -44,9 +44,10 @@ struct Moments {
 
 impl Moments {
     /// The update of one chunk, the weights `p` read and their new values written over the
-    /// gradient `g` (each element read before it is written), in the widest vectors the CPU has: the loop is bound by its square root and division,
-    /// which AVX-512 does 16 lanes at a time against SSE's 4. The same operations in the same
-    /// order (no fused multiply-add), so the same floats.
+    /// gradient `g` (each element read before it is written), in the widest vectors the CPU
+    /// has: the loop is bound by its square root and division, which AVX-512 does 16 lanes at
+    /// a time against SSE's 4. The same operations in the same order (no fused multiply-add),
+    /// so the same floats.
     fn update(&self, g: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         {
