@@ -72,12 +72,13 @@ impl Head {
     }
 
     /// Q-values `[m][actions]` of `m` feature rows (the advantage stream's half of each row
-    /// first, as [`AlexNetDuel::head`] reads them), and each stream's activations.
-    pub fn forward(&self, features: &[f32], m: usize) -> (Vec<f32>, [Activations; 2]) {
-        let w = features.len() / m / 2;
+    /// first, as [`AlexNetDuel::head`] reads them), and each stream's activations: the rows
+    /// of `blocks` one block after the other, each stream's half gathered straight from them.
+    pub fn forward(&self, blocks: &[&[f32]], m: usize) -> (Vec<f32>, [Activations; 2]) {
+        let w = blocks.iter().map(|b| b.len()).sum::<usize>() / m / 2;
         let half = |off: usize| -> Vec<f32> {
             let mut x = Vec::with_capacity(m * w);
-            for row in features.chunks_exact(2 * w) {
+            for row in blocks.iter().flat_map(|b| b.chunks_exact(2 * w)) {
                 x.extend_from_slice(&row[off..off + w]);
             }
             x
@@ -111,11 +112,10 @@ impl Head {
             acts
         };
         // A few rows (acting's, which the fc kernel reads straight): each stream whole on its
-        // own core, one fork for the head
-        // instead of one per layer, where each layer's join on two cores cost as much as
-        // the small layers' work (fc8 and fc9 ran no faster on two threads than on one).
-        // Every output's sum runs the same way on one thread as over several, so the
-        // floats are the same.
+        // own core, one fork for the head instead of one per layer, where each layer's join
+        // on two cores cost as much as the small layers' work (fc8 and fc9 ran no faster on
+        // two threads than on one). Every output's sum runs the same way on one thread as
+        // over several, so the floats are the same.
         let [adv, val]: [Activations; 2] = if m <= FEW_ROWS {
             let both = in_parallel(vec![(&self.adv, adv_in), (&self.val, val_in)], |(l, x)| {
                 run(l, x)

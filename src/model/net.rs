@@ -166,21 +166,25 @@ impl AlexNetDuel {
         self.trunk_observed(x, cut, &mut || {})
     }
 
+    /// The convolutions (each with its ReLU) and pools one op at a time, `after` called once
+    /// each: burn's graph, and the path the chain is held to.
+    fn convs_by_layer(&self, x: Tensor<4>, after: &mut dyn FnMut()) -> Tensor<4> {
+        let mut x = x;
+        for (conv, &pool) in self.convs.iter().zip(&self.pools) {
+            x = conv2d_relu(conv, x);
+            after();
+            if pool {
+                x = max_pool2d(&self.pool, x);
+                after();
+            }
+        }
+        x
+    }
+
     fn trunk_observed(&self, x: Tensor<4>, cut: usize, after: &mut dyn FnMut()) -> Tensor<2> {
         let x = match conv_chain(&self.convs, &self.pools, &self.pool, &x, after) {
             Some(y) => y,
-            None => {
-                let mut x = x;
-                for (conv, &pool) in self.convs.iter().zip(&self.pools) {
-                    x = conv2d_relu(conv, x);
-                    after();
-                    if pool {
-                        x = max_pool2d(&self.pool, x);
-                        after();
-                    }
-                }
-                x
-            }
+            None => self.convs_by_layer(x, after),
         };
         let flat: Tensor<2> = x.flatten(1, 3);
         if cut == 0 {
@@ -293,13 +297,7 @@ mod tests {
         let x = || frames_to_tensor(&refs, w, h, &dev);
         let chained = conv_chain(&net.convs, &net.pools, &net.pool, &x(), &mut || {})
             .expect("three images on Flex take the chain");
-        let mut y = x();
-        for (conv, &pool) in net.convs.iter().zip(&net.pools) {
-            y = conv2d_relu(conv, y);
-            if pool {
-                y = max_pool2d(&net.pool, y);
-            }
-        }
+        let y = net.convs_by_layer(x(), &mut || {});
         assert_eq!(chained.dims(), y.dims());
         let (a, b): (Vec<f32>, Vec<f32>) = (
             chained.into_data().try_to_vec().unwrap(),

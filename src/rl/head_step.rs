@@ -62,23 +62,20 @@ impl StepContext {
         let n = batch.len();
         let a_n = self.spec.actions;
         // Double DQN: the online network picks s′'s action, the target network values it.
-        let (q_next_t, _) = target.forward(&batch.next_features, n);
+        let (q_next_t, _) = target.forward(&[&batch.next_features], n);
         let (q, [adv, val], q_next) = if online.shares_weights(inference) {
             // The acting network is the trained one between steps: s and s′ in one pass,
             // which reads each weight once for both (the head's weights are out of the cache
             // by the time a step starts, after a frame's 150 MB of fc6).
-            let mut rows = Vec::with_capacity(2 * batch.features.len());
-            rows.extend_from_slice(&batch.features);
-            rows.extend_from_slice(&batch.next_features);
-            let (mut q, mut acts) = online.forward(&rows, 2 * n);
+            let (mut q, mut acts) = online.forward(&[&batch.features, &batch.next_features], 2 * n);
             let q_next = q.split_off(n * a_n);
             for layer in acts.iter_mut().flatten() {
                 layer.truncate(layer.len() / 2);
             }
             (q, acts, q_next)
         } else {
-            let (q_next, _) = inference.forward(&batch.next_features, n);
-            let (q, acts) = online.forward(&batch.features, n);
+            let (q_next, _) = inference.forward(&[&batch.next_features], n);
+            let (q, acts) = online.forward(&[&batch.features], n);
             (q, acts, q_next)
         };
         let d = self.cfg.huber_delta;

@@ -150,7 +150,7 @@ fn to_planes(channels: usize, pixels: usize, post: &[f32], width: usize) -> Vec<
     y
 }
 
-/// The layer-by-layer path's floats, for the tests and for a caller whose stages do not fit.
+/// The layer-by-layer path's floats, which the tests hold the chain to.
 #[cfg(test)]
 fn by_layers(stages: &[Stage], x: &[f32]) -> Vec<f32> {
     let mut x = x.to_vec();
