@@ -5,7 +5,7 @@
 
 use burn::nn::Linear;
 
-use super::kernels::{in_parallel, linear_forward, HostValues, FEW_ROWS};
+use super::kernels::{back_with_huge_pages, in_parallel, linear_forward, HostValues, FEW_ROWS};
 use super::{AlexNetDuel, FC_LEVELS};
 
 /// One fc layer's weight `[k][n]` and bias `[n]`, where they lie.
@@ -20,8 +20,10 @@ impl Layer {
     fn of(l: &Linear) -> Option<Layer> {
         let weight = l.weight.val();
         let [k, n] = weight.dims();
+        let w = HostValues::of(&weight)?;
+        back_with_huge_pages(w.values());
         Some(Layer {
-            w: HostValues::of(&weight)?,
+            w,
             b: HostValues::of(&l.bias.as_ref()?.val())?,
             k,
             n,

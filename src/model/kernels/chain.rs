@@ -6,12 +6,13 @@
 //! planes as channels), pooled plane by plane in scalar code on one core, and turned back
 //! into channels last for the next layer: a seventh of a 227-px frame's time.
 //!
-//! The floats are those of the layer-by-layer path (`direct::forward`, then `pool`), bit for
+//! The floats are those of the layer-by-layer path (`acting::forward`, then `pool`), bit for
 //! bit (tested): the window's maximum is taken before the bias and the ReLU, which is exact,
 //! as rounding `a + b` is monotone in `a`.
 
+use super::acting::{image_sums, Weights};
 use super::conv::Geometry;
-use super::direct::{image_sums, pad_channels_last, Packed};
+use super::direct::pad_channels_last;
 use super::layout::transpose_each;
 use super::pool::PoolGeometry;
 use super::threads::with_scratch;
@@ -21,7 +22,7 @@ use super::threads::with_scratch;
 #[derive(Clone, Copy)]
 pub struct Stage<'a> {
     pub g: Geometry,
-    pub w: &'a Packed,
+    pub w: &'a Weights,
     pub bias: &'a [f32],
     pub relu: bool,
     pub pool: Option<PoolGeometry>,
@@ -155,7 +156,7 @@ fn to_planes(channels: usize, pixels: usize, post: &[f32], width: usize) -> Vec<
 fn by_layers(stages: &[Stage], x: &[f32]) -> Vec<f32> {
     let mut x = x.to_vec();
     for s in stages {
-        x = super::direct::forward(&s.g, &x, s.w, s.bias, s.relu, 1);
+        x = super::acting::forward(&s.g, &x, s.w, s.bias, s.relu, 1);
         if let Some(p) = &s.pool {
             x = super::pool::forward(p, &x, false).0;
         }
@@ -165,8 +166,8 @@ fn by_layers(stages: &[Stage], x: &[f32]) -> Vec<f32> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::acting::pack;
     use super::super::conv::tests::data;
-    use super::super::direct::pack;
     use super::*;
 
     /// A small network's kinds of stage: a strided first layer on three channels, padded

@@ -16,7 +16,7 @@
 //! differ from the batch path's gemm, which sums k in blocks, within float rounding (tested).
 
 use super::conv::{weight_channels_last, Geometry};
-use super::threads::{for_each, per_chunk, with_scratch};
+use super::threads::{for_each, per_chunk};
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Level;
 
@@ -44,6 +44,11 @@ impl Packed {
     pub(super) fn blocks(&self) -> usize {
         self.blocks
     }
+
+    /// The weights' floats where they lie.
+    pub(super) fn floats(&self) -> &[f32] {
+        self.lanes.as_flattened()
+    }
 }
 
 /// Pixels of the widest tile: runs of pixels are cut at its multiples.
@@ -60,10 +65,6 @@ fn vectors_for(c_out: usize) -> usize {
         .find(|&c| v.is_multiple_of(c))
         .unwrap_or(1)
 }
-
-/// Images at most that take this path: acting's batches (a drone or a few). Larger batches
-/// (training, a probe's share of drones) keep the batch path's gemm.
-pub const FEW_IMAGES: usize = 4;
 
 /// The weight ([c_out][c_in][kh][kw]) in the kernel's blocks, k in im2row's order (kernel
 /// row, kernel column, channel), block by block on the cores.
@@ -95,39 +96,42 @@ pub fn pack(g: &Geometry, weight: &[f32]) -> Packed {
     }
 }
 
-/// y = conv(x, weight) + bias, [batch, c_out, oh, ow], through a ReLU when `relu`, each
-/// image's work cut into at least `parts` shares over the threads (whole blocks of output
-/// channels, and runs of pixels when the blocks are fewer).
-pub fn forward(
-    g: &Geometry,
-    x: &[f32],
-    w: &Packed,
-    bias: &[f32],
-    relu: bool,
-    parts: usize,
-) -> Vec<f32> {
-    let n = g.n();
-    let (hp, wp) = (g.h + 2 * g.pad[0], g.w + 2 * g.pad[1]);
-    let width = w.width();
-    let mut y = vec![0.0; g.out_len()];
-    with_scratch([hp * wp * g.c_in, n * width * w.blocks], |[xp, out]| {
-        for (i, y) in y.chunks_exact_mut(g.c_out * n).enumerate() {
-            pad_channels_last(g, &x[i * g.c_in * g.h * g.w..][..g.c_in * g.h * g.w], xp);
-            // Each block lays its own channels' planes of y out.
-            let planes = y.chunks_mut(width * n).collect();
-            image_sums(g, xp, w, parts, out, planes, |b, out, y| {
-                bias_relu(n, out, width, &bias[b * width..], relu, y)
-            });
+/// `products` 1 x 1 convolutions' weights (`weights`, [products][c_out][c_in]) as one set
+/// of blocks, each block of output channels of every product side by side: block `b` of
+/// product `i` is block `b * products + i`. A Winograd layer's block runs product after
+/// product, so the weights each one reads next follow the ones it reads now, and the
+/// kernel's fetch ahead (`blocks`) covers them.
+pub(super) fn pack_products(g: &Geometry, weights: &[f32], products: usize) -> Packed {
+    assert!(
+        g.kh == 1 && g.kw == 1,
+        "direct: products are 1 x 1 convolutions"
+    );
+    let each: Vec<Packed> = weights
+        .chunks_exact(weights.len() / products)
+        .map(|w| pack(g, w))
+        .collect();
+    let (k, vectors, blocks) = (g.k(), each[0].vectors, each[0].blocks);
+    let per_block = k * vectors;
+    let mut lanes = Vec::with_capacity(per_block * blocks * products);
+    for b in 0..blocks {
+        for p in &each {
+            lanes.extend_from_slice(&p.lanes[b * per_block..][..per_block]);
         }
-    });
-    y
+    }
+    Packed {
+        vectors,
+        blocks: blocks * products,
+        k,
+        c_out: g.c_out,
+        lanes,
+    }
 }
 
 /// One padded image's sums (no bias) into `out`, `[blocks][pixels][width]`, each block's
 /// then handed with its `sink` to `finish`: on the thread that summed it where whole blocks
 /// go to the threads (each reads only its blocks' weights), else once every run of pixels
 /// is done (where the blocks are fewer than `parts`).
-pub(super) fn image_sums<S: Send>(
+pub fn image_sums<S: Send>(
     g: &Geometry,
     xp: &[f32],
     w: &Packed,
@@ -175,6 +179,31 @@ pub(super) fn image_sums<S: Send>(
     for_each(done, n * width * w.blocks, |(b, (out, sink))| {
         finish(b, out, sink)
     });
+}
+
+/// Pixels `p0 .. p0 + count` of block `b` of a 1 x 1 convolution `g` over `xp`
+/// ([pixels][c_in]) into `out` ([count][width]): a Winograd product.
+pub(super) fn product(
+    g: &Geometry,
+    xp: &[f32],
+    w: &Packed,
+    b: usize,
+    p0: usize,
+    count: usize,
+    out: &mut [f32],
+) {
+    debug_assert!(g.kh == 1 && g.kw == 1);
+    run(
+        &Job {
+            g,
+            xp,
+            w,
+            b,
+            p0,
+            count,
+        },
+        out,
+    );
 }
 
 /// One image's input, [c_in][h][w], as [h + 2 pad][w + 2 pad][c_in] with zeros around.
@@ -256,9 +285,10 @@ fn run_with(job: &Job, out: &mut [f32]) {
     }
 }
 
-/// A tile's sums: `P` receptive fields at `bases` times one block's weights.
+/// A tile's sums: `P` receptive fields at `bases` times one block's weights, with a
+/// cache line from `ahead` on fetched each step (where it is not null).
 type Tile<const V: usize, const P: usize> =
-    fn(&[f32], [usize; P], Span, &[Lane], &mut [[Lane; V]; P]);
+    fn(&[f32], [usize; P], Span, &[Lane], *const Lane, &mut [[Lane; V]; P]);
 
 /// The job into `out` ([count][width]): span by span of k (its weights stay in the L1
 /// cache across the pixels), tile by tile (`full`); the last pixels, fewer than a tile, one
@@ -294,12 +324,28 @@ fn blocks<const V: usize, const P: usize>(
             let ws = &wb[first * V..][..span.steps() * V];
             let at = |p: usize| base(p0 + p) + first / run * row + first % run;
             let whole = count - count % P;
+            // The span's first V tiles fetch the weights that follow it in memory (the next
+            // span, or the next block a Winograd layer runs), a line a step, so they are in
+            // the cache when its pass begins: the hardware's prefetcher starts each one
+            // afresh, and a layer whose weights come from memory waited on every first tile.
+            let next = ws.as_ptr_range().end;
             for t in (0..whole).step_by(P) {
                 let mut acc = [[[0.0; LANES]; V]; P];
                 for (i, a) in acc.iter_mut().enumerate() {
                     load(a, &out[(t + i) * width..][..width]);
                 }
-                full(xp, std::array::from_fn(|i| at(t + i)), span, ws, &mut acc);
+                let ahead = match t / P < V {
+                    true => next.wrapping_add(t / P * span.steps()),
+                    false => std::ptr::null(),
+                };
+                full(
+                    xp,
+                    std::array::from_fn(|i| at(t + i)),
+                    span,
+                    ws,
+                    ahead,
+                    &mut acc,
+                );
                 for (i, a) in acc.iter().enumerate() {
                     store(&mut out[(t + i) * width..][..width], a);
                 }
@@ -308,7 +354,7 @@ fn blocks<const V: usize, const P: usize>(
                 let dst = &mut out[t * width..][..width];
                 let mut acc = [[[0.0; LANES]; V]; 1];
                 load(&mut acc[0], dst);
-                one(xp, [at(t)], span, ws, &mut acc);
+                one(xp, [at(t)], span, ws, std::ptr::null(), &mut acc);
                 store(dst, &acc[0]);
             }
         }
@@ -378,6 +424,7 @@ fn tile<const V: usize, const P: usize>(
     bases: [usize; P],
     span: Span,
     ws: &[Lane],
+    _ahead: *const Lane,
     acc: &mut [[Lane; V]; P],
 ) {
     let len = span.len;
@@ -408,20 +455,6 @@ fn store<const V: usize>(dst: &mut [f32], acc: &[Lane; V]) {
     }
 }
 
-/// One block's `out` ([n][width], channels last) plus the bias, through the ReLU when
-/// `relu`, into its channels' planes of the image's NCHW `y` ([channels][n], the last
-/// block's channels fewer than `width`). Pixel by pixel: `out` is read in order, one line of
-/// each plane written at a time.
-fn bias_relu(n: usize, out: &[f32], width: usize, bias: &[f32], relu: bool, y: &mut [f32]) {
-    let floor = if relu { 0.0 } else { f32::NEG_INFINITY };
-    let channels = y.len() / n;
-    for (p, px) in out.chunks_exact(width).take(n).enumerate() {
-        for (o, (&v, &b)) in px.iter().zip(bias).take(channels).enumerate() {
-            y[o * n + p] = (v + b).max(floor);
-        }
-    }
-}
-
 /// The tiles in AVX-512 registers, written with its intrinsics: the portable code left
 /// some shapes unvectorised (conv2 ran at scalar speed). `_mm512_fmadd_ps` rounds once, as
 /// `f32::mul_add` does, so the floats are those of the portable tiles.
@@ -429,6 +462,7 @@ fn bias_relu(n: usize, out: &[f32], width: usize, bias: &[f32], relu: bool, y: &
 mod avx512 {
     use std::arch::x86_64::{
         _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps,
+        _mm_prefetch, _MM_HINT_T0,
     };
 
     use super::{blocks, Job, Lane, Span};
@@ -452,12 +486,13 @@ mod avx512 {
         bases: [usize; P],
         span: Span,
         ws: &[Lane],
+        ahead: *const Lane,
         acc: &mut [[Lane; V]; P],
     ) {
         // SAFETY: only reached through `run`, whose caller promised AVX-512F.
         #[allow(unsafe_code)]
         unsafe {
-            sums::<V, P>(xp, bases, span, ws, acc)
+            sums::<V, P>(xp, bases, span, ws, ahead, acc)
         }
     }
 
@@ -467,6 +502,7 @@ mod avx512 {
         bases: [usize; P],
         span: Span,
         ws: &[Lane],
+        ahead: *const Lane,
         acc: &mut [[Lane; V]; P],
     ) {
         let Span { rows, len, row } = span;
@@ -497,8 +533,14 @@ mod avx512 {
         }
         let mut wv = [_mm512_setzero_ps(); V];
         let mut w = ws.as_ptr().cast::<f32>();
+        let mut ahead = ahead;
         for rr in 0..rows {
             for r in rr * row..rr * row + len {
+                if !ahead.is_null() {
+                    // A hint: it reads nothing and cannot fault, wherever it points.
+                    _mm_prefetch::<_MM_HINT_T0>(ahead.cast::<i8>());
+                    ahead = ahead.wrapping_add(1);
+                }
                 for (v, d) in wv.iter_mut().enumerate() {
                     // SAFETY: rows * len * V lanes of 16 floats are read in all, at most
                     // ws.len() (asserted).
@@ -535,55 +577,7 @@ mod avx512 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::conv::tests::data;
     use super::*;
-    use crate::simd::{capped, Level};
-
-    /// The batch path's convolution within float rounding, for the network's kinds of layer
-    /// and every width of block; the same floats at every SIMD level and however the pixels
-    /// are cut over threads.
-    #[test]
-    fn direct_sums_give_the_batch_paths_convolution_at_every_level_and_cut() {
-        for (x, wshape, s, p) in [
-            ([1, 3, 35, 35], [16, 3, 11, 11], [4, 4], [0, 0]),
-            ([2, 16, 9, 9], [40, 16, 5, 5], [1, 1], [2, 2]),
-            ([1, 8, 6, 7], [96, 8, 3, 3], [1, 1], [1, 1]),
-            ([1, 2, 6, 6], [3, 2, 5, 3], [2, 1], [2, 0]),
-            ([3, 5, 7, 5], [64, 5, 3, 3], [2, 2], [1, 1]),
-            ([1, 6, 13, 13], [48, 6, 3, 3], [1, 1], [1, 1]),
-            ([1, 4, 9, 9], [32, 4, 3, 3], [1, 1], [1, 1]),
-            ([1, 3, 31, 31], [20, 3, 11, 11], [4, 4], [0, 0]),
-        ] {
-            let g = Geometry::new(x, wshape, s, p).unwrap();
-            let (xs, ws, bs) = (
-                data(x.iter().product(), 0.1),
-                data(wshape.iter().product(), 0.7),
-                data(wshape[0], 1.3),
-            );
-            let packed = pack(&g, &ws);
-            for relu in [false, true] {
-                let batch = super::super::conv::forward(&g, &xs, &ws, &bs, relu);
-                let ours = forward(&g, &xs, &packed, &bs, relu, 1);
-                let scale = batch.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
-                for (a, b) in ours.iter().zip(&batch) {
-                    assert!(
-                        (a - b).abs() <= 1e-5 * scale,
-                        "{g:?}: {a} vs the batch's {b}"
-                    );
-                }
-                for parts in [2, 3, 7] {
-                    assert!(
-                        forward(&g, &xs, &packed, &bs, relu, parts) == ours,
-                        "{g:?}: {parts} runs of pixels give other floats"
-                    );
-                }
-                for level in Level::ALL {
-                    let capped = capped(level, || forward(&g, &xs, &packed, &bs, relu, 2));
-                    assert!(capped == ours, "{g:?}: {level:?} gives other floats");
-                }
-            }
-        }
-    }
 
     #[test]
     fn blocks_are_as_wide_as_the_channels_allow() {

@@ -17,8 +17,8 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{backend_extension, Autodiff, Backend, DType, Flex, TensorMetadata};
 use burn::tensor::TensorData;
 
+use super::acting;
 use super::conv::{self, Geometry};
-use super::direct;
 use super::laid_out;
 use super::linear;
 use super::pool::{self, PoolGeometry};
@@ -130,12 +130,12 @@ impl FastConv for Flex {
             return flex_relu(y, params.relu);
         };
         let (xs, bs) = (f32s(&x), f32s(&bias));
-        let y = if g.batch <= direct::FEW_IMAGES {
+        let y = if g.batch <= acting::FEW_IMAGES {
             let packed = match weight.as_slice::<f32>() {
                 Some(w) => laid_out::weight(&weight, w, &g),
-                None => Arc::new(direct::pack(&g, &f32s(&weight))),
+                None => Arc::new(acting::pack(&g, &f32s(&weight))),
             };
-            direct::forward(&g, &xs, &packed, &bs, params.relu, threads())
+            acting::forward(&g, &xs, &packed, &bs, params.relu, threads())
         } else {
             conv::forward(&g, &xs, &f32s(&weight), &bs, params.relu)
         };

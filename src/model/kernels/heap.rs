@@ -3,6 +3,8 @@
 //! `mmap` each time (its threshold stops at 32 MB), so every step faulted in and zeroed them
 //! page by page and gave them back with `munmap`, whose TLB shootdown interrupts every other
 //! core running the process. Kept in the heap, a freed block serves the next step's request.
+//! The weights acting streams every frame are also moved onto 2 MB pages
+//! ([`back_with_huge_pages`]).
 
 /// Makes glibc serve large blocks from the heap and keep freed memory for reuse: the process
 /// holds on to its peak (what the next step needs again). Once, before the work starts; a
@@ -23,6 +25,92 @@ pub fn keep_large_blocks() {
     }
 }
 
+/// Buffers below this stay as they are: a huge page is 2 MB, and only the layers that
+/// stream from memory every frame (fc6 and fc7's 8-75 MB, the convolutions' weights)
+/// gain.
+const HUGE_MIN_BYTES: usize = 4 << 20;
+
+/// Buffers asked about at most once before and those already backed, by (address, length).
+static SEEN: std::sync::Mutex<Vec<((usize, usize), bool)>> = std::sync::Mutex::new(Vec::new());
+
+/// Keys kept: a network's large buffers a few times over.
+const SEEN_CAPACITY: usize = 64;
+
+/// Asks the kernel to back `values` with 2 MB pages (Linux's `MADV_COLLAPSE`, from 6.1 on),
+/// the second time the same buffer is asked about: acting streams its frozen fc weights and
+/// laid-out convolutions from memory every frame, and on 4 KB pages the walks of a page table
+/// every 64 cache lines cost about 7 % of a 227-px frame (measured with glibc's
+/// `glibc.malloc.hugetlb=1`, which backs the whole heap). The weights a training step has just
+/// replaced are asked about once and left alone. A hint only: the values do not change, and
+/// where the kernel refuses (an older one, no memory in 2 MB runs, THP switched off) the
+/// buffer stays as it is. The memory stays in the heap once freed (`keep_large_blocks`), so a
+/// later buffer at the same place keeps the pages.
+pub fn back_with_huge_pages(values: &[f32]) {
+    #[cfg(target_os = "linux")]
+    {
+        let _ = collapse_on_second_sight(values);
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = values;
+}
+
+/// Whether this sighting of the buffer `key` ((address, bytes)) is the one to back: the
+/// second. The first is only noted; later ones find it done.
+fn second_sight(key: (usize, usize)) -> bool {
+    // A poisoned lock only means a panic elsewhere while it was held: the keys are whole.
+    let mut seen = SEEN.lock().unwrap_or_else(|e| e.into_inner());
+    match seen.iter_mut().find(|(k, _)| *k == key) {
+        Some((_, true)) => false,
+        Some((_, backed)) => {
+            *backed = true;
+            true
+        }
+        None => {
+            if seen.len() >= SEEN_CAPACITY {
+                seen.remove(0);
+            }
+            seen.push((key, false));
+            false
+        }
+    }
+}
+
+/// The 2 MB-aligned range [start, end) the kernel was asked to back, if this call asked
+/// and it agreed.
+#[cfg(target_os = "linux")]
+fn collapse_on_second_sight(values: &[f32]) -> Option<(usize, usize)> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    static REFUSED: AtomicBool = AtomicBool::new(false);
+    const HUGE: usize = 2 << 20;
+    // Linux's number for MADV_COLLAPSE (uapi asm-generic/mman-common.h); the libc crate does
+    // not name it on every target.
+    const MADV_COLLAPSE: libc::c_int = 25;
+    let bytes = std::mem::size_of_val(values);
+    let key = (values.as_ptr() as usize, bytes);
+    if bytes < HUGE_MIN_BYTES || REFUSED.load(Ordering::Relaxed) || !second_sight(key) {
+        return None;
+    }
+    let start = key.0.next_multiple_of(HUGE);
+    let end = (key.0 + bytes) / HUGE * HUGE;
+    if end <= start {
+        return None;
+    }
+    // SAFETY: the range lies inside `values`, memory this process owns and keeps mapped;
+    // MADV_COLLAPSE moves its contents into huge pages without changing them.
+    #[allow(unsafe_code)]
+    let rc = unsafe { libc::madvise(start as *mut libc::c_void, end - start, MADV_COLLAPSE) };
+    if rc == 0 {
+        return Some((start, end));
+    }
+    let err = std::io::Error::last_os_error();
+    // EINVAL: a kernel without MADV_COLLAPSE, or THP switched off; not worth asking again.
+    if err.raw_os_error() == Some(libc::EINVAL) {
+        REFUSED.store(true, Ordering::Relaxed);
+    }
+    tracing::debug!("no huge pages for a {bytes}-byte buffer: {err}");
+    None
+}
+
 #[cfg(all(test, target_os = "linux", target_env = "gnu"))]
 mod tests {
     use super::*;
@@ -35,6 +123,48 @@ mod tests {
         unsafe {
             libc::mallinfo2().hblkhd
         }
+    }
+
+    /// The first sighting of a buffer is only noted, the second backs it with huge pages
+    /// (where the kernel agrees: then its mapping shows them), later ones leave it; the
+    /// values never change.
+    #[test]
+    fn a_buffer_met_twice_is_backed_with_huge_pages_and_keeps_its_values() {
+        let values: Vec<f32> = (0..(12 << 20) / 4).map(|i| i as f32 * 0.5).collect();
+        assert_eq!(
+            collapse_on_second_sight(&values),
+            None,
+            "the first sighting"
+        );
+        let backed = collapse_on_second_sight(&values);
+        assert_eq!(collapse_on_second_sight(&values), None, "done already");
+        assert!(values.iter().enumerate().all(|(i, &v)| v == i as f32 * 0.5));
+        let Some((start, end)) = backed else {
+            // A kernel before 6.1, THP off, or no 2 MB runs free: the hint was refused.
+            return;
+        };
+        assert!(end - start >= 8 << 20);
+        let smaps = std::fs::read_to_string("/proc/self/smaps").unwrap();
+        let mut huge_kb = None;
+        let mut inside = false;
+        for line in smaps.lines() {
+            if let Some((range, _)) = line.split_once(' ').filter(|(r, _)| r.contains('-')) {
+                let (a, b) = range.split_once('-').unwrap();
+                let (a, b) = (usize::from_str_radix(a, 16), usize::from_str_radix(b, 16));
+                inside = matches!((a, b), (Ok(a), Ok(b)) if a <= start && start < b);
+            } else if let Some(kb) = line.strip_prefix("AnonHugePages:").filter(|_| inside) {
+                huge_kb = kb
+                    .trim()
+                    .trim_end_matches(" kB")
+                    .trim()
+                    .parse::<usize>()
+                    .ok();
+            }
+        }
+        assert!(
+            huge_kb.is_some_and(|kb| kb >= (end - start) >> 10),
+            "the kernel agreed, yet the mapping shows {huge_kb:?} kB of huge pages"
+        );
     }
 
     /// A paper-scale activation (40 MB), freed and asked for again, as a training step does

@@ -1,4 +1,4 @@
-//! Convolution weights in the acting kernel's blocks (`direct::pack`), kept for the weight
+//! Convolution weights laid out for acting (`acting::pack`), kept for the weight
 //! tensors acting meets again: an
 //! acting forward pass runs on the same weights frame after frame, and laying them out anew
 //! was a seventh of a 64-px pass and a fifteenth of a 227-px one.
@@ -12,8 +12,8 @@ use std::sync::{Arc, Mutex};
 
 use burn::backend::flex::FlexTensor;
 
+use super::acting::{self, Weights};
 use super::conv::Geometry;
-use super::direct::{self, Packed};
 
 /// Entries kept, the most recently used last: one network's five convolutions, with room for
 /// the weights a training step replaced them with.
@@ -23,14 +23,14 @@ struct Entry {
     /// Keeps the buffer's values and address fixed (see the module's docs).
     _tensor: FlexTensor,
     key: (usize, usize, [usize; 4]),
-    wt: Arc<Packed>,
+    wt: Arc<Weights>,
 }
 
 static CACHE: Mutex<Vec<Entry>> = Mutex::new(Vec::new());
 
 /// `weight`, contiguous f32 of the shape `g` says, in the acting kernel's blocks: laid out once, then
 /// taken from the cache while the tensor lives.
-pub fn weight(weight: &FlexTensor, values: &[f32], g: &Geometry) -> Arc<Packed> {
+pub fn weight(weight: &FlexTensor, values: &[f32], g: &Geometry) -> Arc<Weights> {
     let key = (
         values.as_ptr() as usize,
         values.len(),
@@ -42,10 +42,13 @@ pub fn weight(weight: &FlexTensor, values: &[f32], g: &Geometry) -> Arc<Packed> 
         let e = cache.remove(i);
         let wt = e.wt.clone();
         cache.push(e);
+        drop(cache);
+        // Met again: weights acting reads frame after frame (`heap` says why).
+        super::heap::back_with_huge_pages(wt.floats());
         return wt;
     }
     drop(cache);
-    let wt = Arc::new(direct::pack(g, values));
+    let wt = Arc::new(acting::pack(g, values));
     let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
     // Another thread may have laid the same weight out meanwhile.
     if cache.iter().any(|e| e.key == key) {
@@ -110,7 +113,7 @@ mod tests {
         let weight = flex(w.clone(), ws);
         // What the same kernel gives on weights laid out afresh (its floats are the batch
         // path's within rounding: `direct`'s test).
-        let fresh = |w: &[f32]| direct::forward(&g, &x, &direct::pack(&g, w), &b, true, 1);
+        let fresh = |w: &[f32]| acting::forward(&g, &x, &acting::pack(&g, w), &b, true, 1);
         let want = fresh(&w);
         assert!(run(&weight) == want && run(&weight) == want);
         assert!(held() >= 1);

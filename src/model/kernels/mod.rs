@@ -2,6 +2,7 @@
 //! backend: im2row + gemm, a pool that keeps its argmax, blocked gemms, spread over the
 //! cores, behind a burn backend extension with their own backward passes. Other backends (libtorch, CUDA) keep burn's ops.
 
+mod acting;
 mod board;
 #[cfg(feature = "flex")]
 mod chain;
@@ -17,6 +18,7 @@ mod layout;
 mod linear;
 mod pool;
 mod threads;
+mod winograd;
 
 use burn::nn::conv::Conv2d;
 use burn::nn::pool::MaxPool2d;
@@ -25,7 +27,7 @@ use burn::prelude::*;
 use burn::tensor::activation::relu;
 
 pub use board::Board;
-pub use heap::keep_large_blocks;
+pub use heap::{back_with_huge_pages, keep_large_blocks};
 /// The fc layer's kernels on slices, for a step that runs outside burn's graph.
 pub use linear::{
     backward_weight as linear_backward_weight, backward_x as linear_backward_x,
@@ -135,7 +137,7 @@ pub fn conv_chain(
     #[cfg(feature = "flex")]
     {
         let [n, c, h, w] = x.dims();
-        if n > direct::FEW_IMAGES || convs.len() != pools.len() {
+        if n > acting::FEW_IMAGES || convs.len() != pools.len() {
             return None;
         }
         let values = HostValues::of_plain(x)?;
