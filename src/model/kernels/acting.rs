@@ -168,8 +168,8 @@ mod tests {
                 let ours = forward(&g, &xs, &packed, &bs, relu, 1);
                 let scale = batch.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
                 // Winograd's transforms add a rounding of their own: at most 1.8e-6 of the
-                // largest output for 3 x 3 and 1.4e-5 for 5 x 5 here (its points reach 2, and
-                // B's entries 5), against about 1e-6 summed directly.
+                // largest output for F(2x2, 3x3) and 1.9e-5 for F(3x3, 5x5) here (its points
+                // reach 2), against about 1e-6 summed directly.
                 let tolerance = if winograd { 4e-5 } else { 1e-5 };
                 for (a, b) in ours.iter().zip(&batch) {
                     assert!(

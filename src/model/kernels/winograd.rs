@@ -2,15 +2,17 @@
 //! m x m tile of outputs is `A^T [(G g G^T) . (B^T d B)] A` of its (m + r - 1)-wide input
 //! window d, so the multiply-adds become alpha^2 products (alpha = m + r - 1) of the tiles'
 //! transformed inputs by the transformed weights, each a 1 x 1 convolution over the tiles that
-//! the direct kernel's blocks run (`direct::product`); `acting` picks the layers. F(2x2, 3x3) takes 16 products for
-//! 36 multiply-adds of a tile, F(2x2, 5x5) 36 for 100: at batch 1 the paper's conv2-5 were
-//! two thirds of the frame's convolutions, all at the core's FMA limit already.
+//! the direct kernel's blocks run (`direct::product`); `acting` picks the layers. F(2x2, 3x3)
+//! takes 16 products for a tile's 36 multiply-adds, F(3x3, 5x5) 49 for 225: at batch 1 the
+//! paper's conv2-5 were two thirds of the frame's convolutions, all near the core's FMA limit
+//! already.
 //!
 //! The transforms are exact in real arithmetic; in floats they add a rounding of their own,
 //! within the batch path's tolerance (tested). They run in plain mul-then-add loops (never
 //! fused), in a fixed order, and each product is one chain along c_in, so the floats still
 //! depend on neither the SIMD level nor the cut over threads (tested). The matrices come from
-//! Toom-Cook's construction on the points 0, 1, -1, 2, -2 and infinity, in f64.
+//! Toom-Cook's construction on the points 0, 1, -1, 2, -2, 1/2 (as many as alpha - 1) and
+//! infinity, in f64.
 
 use std::cell::RefCell;
 
@@ -51,8 +53,10 @@ macro_rules! widest {
     };
 }
 
-/// (kernel side r, output tile side m) this module takes.
-const SIZES: [(usize, usize); 2] = [(3, 2), (5, 2)];
+/// (kernel side r, output tile side m) this module takes. conv2 went from 4.9 ms on F(2x2,
+/// 5x5) to 3.4 on F(3x3, 5x5) (13 x 13 tiles' worth of products fewer); F(3x3, 3x3) would
+/// save 0.35 ms more on conv3-5 for five times the rounding and half again the weights.
+const SIZES: [(usize, usize); 2] = [(3, 2), (5, 3)];
 
 /// Channels below which the transforms cost more than the products save (the cpu preset's
 /// 16-48-channel layers stay direct).
@@ -62,11 +66,16 @@ const MIN_CHANNELS: usize = 64;
 /// pixels).
 const MIN_TILES: usize = 12;
 
-/// Bytes of one work item's products in flight ([alpha^2][tiles][width]): enough tiles to
-/// fill the direct kernel's rows, few enough that they and a block's weights stay in L2
-/// (1.25 MB here) for the output transform: conv2 in chunks of 6 rows (774 KB beside its
-/// block's 884 KB of weights) ran slower than in chunks of 3.
-const CHUNK_BYTES: usize = 384 << 10;
+/// Bytes of one work item's products in flight ([alpha^2][tiles][width]) at most: enough
+/// tiles to fill the direct kernel's rows, few enough to stay near L2 (1.25 MB here) for the
+/// output transform. Each chunk reads its block's weights again (1.2 MB a block in conv2), so
+/// conv2's 9 x 9 tiles go in one (1 MB): in chunks of 2-3 rows it ran 5-10 % slower, of one
+/// row 1.5x.
+const CHUNK_BYTES: usize = 1 << 20;
+
+/// The cut the kernel runs under: in the unit tests, small enough that their layers run in
+/// several chunks too.
+const CUT_BYTES: usize = if cfg!(test) { 48 << 10 } else { CHUNK_BYTES };
 
 /// A convolution's weights for the Winograd path: the transforms' nonzero coefficients and
 /// the alpha^2 products' weights.
@@ -239,15 +248,13 @@ fn with_buffer<R>(
     out
 }
 
-/// Rows of tiles a work item takes: its products' rows at most [`CHUNK_BYTES`] (one row
-/// at least, as the output transform reads them back from L2), cut so the direct kernel
-/// is left the fewest pixels past each chunk's last whole tile of six (each of those runs
-/// alone, at about half the speed), and into as few chunks as that allows (each chunk reads
-/// the block's weights again). Measured on conv2's 14 x 14 tiles: chunks of 3 rows (42
-/// tiles, none left over) 4.3 ms; of 5, 5.0; of 1, 5.8; the whole image, over L2, 5.0.
-fn chunk_rows(tiles_x: usize, tiles_y: usize, row_bytes: usize) -> usize {
+/// Rows of tiles a work item takes: its products' rows at most `budget` bytes (one row at
+/// least), cut so the direct kernel is left the fewest pixels past each chunk's last whole
+/// tile of six (each of those runs alone, at about half the speed), and into as few chunks
+/// as that allows (each chunk reads the block's weights again).
+fn chunk_rows(tiles_x: usize, tiles_y: usize, row_bytes: usize, budget: usize) -> usize {
     const TILE: usize = 6;
-    let most = (CHUNK_BYTES / row_bytes).clamp(1, tiles_y);
+    let most = (budget / row_bytes).clamp(1, tiles_y);
     // The time of the rows cut into chunks of r, in tiles' pixels: a pixel past a chunk's
     // last whole tile counts twice.
     let cost = |r: usize| -> usize {
@@ -280,7 +287,8 @@ pub(super) fn image_sums<S: Send>(
     let (width, blocks) = (w.products.width(), w.products.blocks() / (alpha * alpha));
     let pg = product_geometry(g.c_in, g.c_out, tiles, alpha);
     let macs = tiles * alpha * alpha * g.c_in * width * blocks;
-    let rows_per_chunk = chunk_rows(tiles_x, tiles_y, alpha * alpha * tiles_x * width * 4);
+    let row_bytes = alpha * alpha * tiles_x * width * 4;
+    let rows_per_chunk = chunk_rows(tiles_x, tiles_y, row_bytes, CUT_BYTES);
     let chunks: Vec<(usize, usize)> = (0..tiles_y)
         .step_by(rows_per_chunk)
         .map(|ty| (ty, rows_per_chunk.min(tiles_y - ty)))
@@ -521,16 +529,16 @@ fn outputs_with(
 mod tests {
     use super::*;
 
-    /// The paper's layers: conv2's 14 rows of 14 tiles in chunks of three rows (42 tiles,
-    /// whole tiles of six only), conv3-5's 7 x 7 tiles in one; the direct test's six rows of
-    /// 14 in two.
+    /// The paper's layers: conv2's 9 x 9 tiles of F(3x3, 5x5) in one chunk, as conv3-5's
+    /// 7 x 7 of F(2x2, 3x3); 14 x 14 tiles on a smaller budget in chunks of three rows (42
+    /// tiles, whole tiles of six only).
     #[test]
     fn chunks_leave_the_fewest_pixels_past_a_whole_tile() {
         let row_bytes = |alpha: usize, tiles_x: usize| alpha * alpha * tiles_x * 64 * 4;
-        assert_eq!(chunk_rows(14, 14, row_bytes(6, 14)), 3);
-        assert_eq!(chunk_rows(7, 7, row_bytes(4, 7)), 7);
-        assert_eq!(chunk_rows(14, 6, row_bytes(6, 14)), 3);
-        assert_eq!(chunk_rows(3, 2, CHUNK_BYTES * 2), 1, "one row at least");
+        assert_eq!(chunk_rows(9, 9, row_bytes(7, 9), CHUNK_BYTES), 9);
+        assert_eq!(chunk_rows(7, 7, row_bytes(4, 7), CHUNK_BYTES), 7);
+        assert_eq!(chunk_rows(14, 14, row_bytes(6, 14), 384 << 10), 3);
+        assert_eq!(chunk_rows(3, 2, 1 << 20, 1 << 19), 1, "one row at least");
     }
 
     /// A^T [(G g) . (B^T d)] is the correlation of d with g, for every size this path takes.
