@@ -62,7 +62,7 @@ fn main() -> Result<()> {
     };
     ms.sort_by(f64::total_cmp);
     println!(
-        "{preset} batch-1 forward on {threads} thread(s): {:.2} ms (median of {rounds} rounds of {per_round}){busy}",
+        "{preset} batch-1 forward on {threads} thread(s): {:.3} ms (median of {rounds} rounds of {per_round}){busy}",
         ms[rounds / 2]
     );
     Ok(())

@@ -51,6 +51,11 @@ impl Packed {
     }
 }
 
+/// Laid-out weights from which on the kernel fetches each span's successor ahead: below it
+/// they stay in L2 from one frame to the next, and the fetches only cost (the 64-px preset's
+/// convolutions ran about 5 % slower with them).
+const FETCH_AHEAD_BYTES: usize = 1 << 20;
+
 /// Pixels of the widest tile: runs of pixels are cut at its multiples.
 const TILE_PIXELS: usize = 24;
 
@@ -328,13 +333,15 @@ fn blocks<const V: usize, const P: usize>(
             // span, or the next block a Winograd layer runs), a line a step, so they are in
             // the cache when its pass begins: the hardware's prefetcher starts each one
             // afresh, and a layer whose weights come from memory waited on every first tile.
+            // Weights that stay in the cache between frames (the 64-px preset's) skip it.
             let next = ws.as_ptr_range().end;
+            let fetch = std::mem::size_of_val(w.lanes.as_slice()) >= FETCH_AHEAD_BYTES;
             for t in (0..whole).step_by(P) {
                 let mut acc = [[[0.0; LANES]; V]; P];
                 for (i, a) in acc.iter_mut().enumerate() {
                     load(a, &out[(t + i) * width..][..width]);
                 }
-                let ahead = match t / P < V {
+                let ahead = match fetch && t / P < V {
                     true => next.wrapping_add(t / P * span.steps()),
                     false => std::ptr::null(),
                 };
