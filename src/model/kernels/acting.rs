@@ -46,12 +46,24 @@ impl Weights {
     }
 }
 
-/// The weight ([c_out][c_in][kh][kw]) laid out for the kernel `g`'s layer takes.
+/// The weight ([c_out][c_in][kh][kw]) laid out for the kernel that sums `g`'s layer best.
 pub fn pack(g: &Geometry, weight: &[f32]) -> Weights {
     match winograd::tile_for(g) {
         Some(m) => Weights::Winograd(winograd::pack(g, m, weight)),
         None => Weights::Direct(direct::pack(g, weight)),
     }
+}
+
+/// The weight laid out for a frame or two: the direct kernel's blocks. Winograd's layout
+/// transforms every pair of channels in f64, about 65 ms for the paper's conv2-5 on one core,
+/// more than it saves a frame: e2e's acting meets each step's new weights once.
+pub fn pack_once(g: &Geometry, weight: &[f32]) -> Weights {
+    Weights::Direct(direct::pack(g, weight))
+}
+
+/// Whether weights laid out by [`pack_once`] are worth laying out again by [`pack`].
+pub fn worth_repacking(g: &Geometry, w: &Weights) -> bool {
+    matches!(w, Weights::Direct(_)) && winograd::tile_for(g).is_some()
 }
 
 /// One padded channels-last image's sums (no bias) into `out`, `[blocks][pixels][width]`,

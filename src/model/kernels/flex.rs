@@ -133,7 +133,7 @@ impl FastConv for Flex {
         let y = if g.batch <= acting::FEW_IMAGES {
             let packed = match weight.as_slice::<f32>() {
                 Some(w) => laid_out::weight(&weight, w, &g),
-                None => Arc::new(acting::pack(&g, &f32s(&weight))),
+                None => Arc::new(acting::pack_once(&g, &f32s(&weight))),
             };
             acting::forward(&g, &xs, &packed, &bs, params.relu, threads())
         } else {

@@ -3,6 +3,12 @@
 //! acting forward pass runs on the same weights frame after frame, and laying them out anew
 //! was a seventh of a 64-px pass and a fifteenth of a 227-px one.
 //!
+//! A weight's first frame runs the direct kernel (`acting::pack_once`); met again, its layer
+//! is laid out anew for the kernel that sums it best (`acting::pack`: Winograd's for the
+//! paper's conv2-5), whose layout costs more than a frame saves. An e2e step's new weights are
+//! met once; frozen ones every frame. The two kernels' floats differ within rounding, and the
+//! order is a function of the calls, so a seed still fixes a run.
+//!
 //! An entry keeps a handle on its weight tensor. Flex's storage is copy-on-write behind an
 //! `Arc`, so while the handle lives the buffer can be neither changed in place nor freed and
 //! its address given to another tensor: the address and length name the values exactly. A
@@ -40,15 +46,23 @@ pub fn weight(weight: &FlexTensor, values: &[f32], g: &Geometry) -> Arc<Weights>
     let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
     if let Some(i) = cache.iter().position(|e| e.key == key) {
         let e = cache.remove(i);
-        let wt = e.wt.clone();
+        let mut wt = e.wt.clone();
         cache.push(e);
         drop(cache);
-        // Met again: weights acting reads frame after frame (`heap` says why).
+        // Met again: weights acting reads frame after frame, worth the best layout and
+        // huge pages (`heap` says why).
+        if acting::worth_repacking(g, &wt) {
+            wt = Arc::new(acting::pack(g, values));
+            let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(e) = cache.iter_mut().find(|e| e.key == key) {
+                e.wt = wt.clone();
+            }
+        }
         super::heap::back_with_huge_pages(wt.floats());
         return wt;
     }
     drop(cache);
-    let wt = Arc::new(acting::pack(g, values));
+    let wt = Arc::new(acting::pack_once(g, values));
     let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
     // Another thread may have laid the same weight out meanwhile.
     if cache.iter().any(|e| e.key == key) {
@@ -87,6 +101,21 @@ mod tests {
 
     fn values(t: FlexTensor) -> Vec<f32> {
         t.into_data().try_into_vec::<f32>().unwrap()
+    }
+
+    /// A weight met once is laid out for the direct kernel, met again for Winograd's where
+    /// its layer takes it, and kept so from then on.
+    #[test]
+    fn a_weight_met_again_is_laid_out_for_its_best_kernel() {
+        let ws = [64, 64, 3, 3];
+        let g = Geometry::new([1, 64, 9, 9], ws, [1, 1], [1, 1]).unwrap();
+        let w = flex(data(64 * 64 * 9, 0.4), ws);
+        let first = weight(&w, w.as_slice::<f32>().unwrap(), &g);
+        assert!(matches!(*first, Weights::Direct(_)), "the first frame");
+        let second = weight(&w, w.as_slice::<f32>().unwrap(), &g);
+        assert!(matches!(*second, Weights::Winograd(_)), "met again");
+        let again = weight(&w, w.as_slice::<f32>().unwrap(), &g);
+        assert!(Arc::ptr_eq(&second, &again), "laid out once more");
     }
 
     /// A frame through a layer on its cached weights gives the floats of weights laid out
