@@ -499,12 +499,17 @@ mod avx512 {
         // SAFETY: only reached through `run`, whose caller promised AVX-512F.
         #[allow(unsafe_code)]
         unsafe {
-            sums::<V, P>(xp, bases, span, ws, ahead, acc)
+            // Two loops, so a tile without a fetch ahead runs the loop it ran before there
+            // was one, with no test in it.
+            match ahead.is_null() {
+                true => sums::<V, P, false>(xp, bases, span, ws, ahead, acc),
+                false => sums::<V, P, true>(xp, bases, span, ws, ahead, acc),
+            }
         }
     }
 
     #[target_feature(enable = "avx512f,fma")]
-    fn sums<const V: usize, const P: usize>(
+    fn sums<const V: usize, const P: usize, const FETCH: bool>(
         xp: &[f32],
         bases: [usize; P],
         span: Span,
@@ -543,7 +548,7 @@ mod avx512 {
         let mut ahead = ahead;
         for rr in 0..rows {
             for r in rr * row..rr * row + len {
-                if !ahead.is_null() {
+                if FETCH {
                     // A hint: it reads nothing and cannot fault, wherever it points.
                     _mm_prefetch::<_MM_HINT_T0>(ahead.cast::<i8>());
                     ahead = ahead.wrapping_add(1);
