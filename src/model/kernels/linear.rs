@@ -83,10 +83,80 @@ fn few_rows(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: u
     few_rows_with(dst, x, w, m, k, stride)
 }
 
+/// [`few_rows_with`] in AVX-512 intrinsics, the same operations in the same order: the
+/// portable loop's codegen moved with unrelated changes elsewhere in the crate (one build
+/// spilled to a 504-byte stack frame and ran the 64-px preset's fc layers 15 % slower).
+/// Four vectors of columns at a time, each through the pass's eight weight rows.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,fma")]
 fn few_rows_avx512(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: usize) {
-    few_rows_with(dst, x, w, m, k, stride)
+    use std::arch::x86_64::{
+        _mm512_fmadd_ps, _mm512_loadu_ps, _mm512_set1_ps, _mm512_setzero_ps, _mm512_storeu_ps,
+    };
+    const L: usize = 16;
+    let cols = dst.len() / m;
+    assert!(
+        dst.len() == m * cols && x.len() >= m * k && (k == 0 || w.len() >= (k - 1) * stride + cols),
+        "linear: few rows of other shapes"
+    );
+    dst.fill(0.0);
+    let whole = k - k % ROWS_PER_PASS;
+    let (wide, narrow) = (cols - cols % (4 * L), cols - cols % L);
+    let wp = w.as_ptr();
+    for kk in (0..whole).step_by(ROWS_PER_PASS) {
+        for (r, acc) in dst.chunks_exact_mut(cols).enumerate() {
+            let xr = &x[r * k + kk..][..ROWS_PER_PASS];
+            let xv: [_; ROWS_PER_PASS] = std::array::from_fn(|i| _mm512_set1_ps(xr[i]));
+            let ap = acc.as_mut_ptr();
+            for j in (0..wide).step_by(4 * L) {
+                // SAFETY: j + 4L <= cols = acc.len(), and weight row kk + i's columns
+                // j .. j + 4L lie below (k - 1) * stride + cols <= w.len() (asserted).
+                #[allow(unsafe_code)]
+                unsafe {
+                    let mut v = [_mm512_setzero_ps(); 4];
+                    for (q, v) in v.iter_mut().enumerate() {
+                        *v = _mm512_loadu_ps(ap.add(j + q * L));
+                    }
+                    for (i, &xi) in xv.iter().enumerate() {
+                        let row = wp.add((kk + i) * stride + j);
+                        for (q, v) in v.iter_mut().enumerate() {
+                            *v = _mm512_fmadd_ps(xi, _mm512_loadu_ps(row.add(q * L)), *v);
+                        }
+                    }
+                    for (q, v) in v.iter().enumerate() {
+                        _mm512_storeu_ps(ap.add(j + q * L), *v);
+                    }
+                }
+            }
+            for j in (wide..narrow).step_by(L) {
+                // SAFETY: as above, for one vector of columns.
+                #[allow(unsafe_code)]
+                unsafe {
+                    let mut v = _mm512_loadu_ps(ap.add(j));
+                    for (i, &xi) in xv.iter().enumerate() {
+                        v = _mm512_fmadd_ps(xi, _mm512_loadu_ps(wp.add((kk + i) * stride + j)), v);
+                    }
+                    _mm512_storeu_ps(ap.add(j), v);
+                }
+            }
+            for (j, a) in acc.iter_mut().enumerate().skip(narrow) {
+                let mut v = *a;
+                for (i, &xi) in xr.iter().enumerate() {
+                    v = xi.mul_add(w[(kk + i) * stride + j], v);
+                }
+                *a = v;
+            }
+        }
+    }
+    for kk in whole..k {
+        let wr = &w[kk * stride..kk * stride + cols];
+        for (r, acc) in dst.chunks_exact_mut(cols).enumerate() {
+            let xv = x[r * k + kk];
+            for (a, &wv) in acc.iter_mut().zip(wr) {
+                *a = xv.mul_add(wv, *a);
+            }
+        }
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
