@@ -148,15 +148,7 @@ fn few_rows_avx512(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, st
             }
         }
     }
-    for kk in whole..k {
-        let wr = &w[kk * stride..kk * stride + cols];
-        for (r, acc) in dst.chunks_exact_mut(cols).enumerate() {
-            let xv = x[r * k + kk];
-            for (a, &wv) in acc.iter_mut().zip(wr) {
-                *a = xv.mul_add(wv, *a);
-            }
-        }
-    }
+    rows_past_the_passes(dst, x, w, m, k, stride, whole);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -190,8 +182,24 @@ fn few_rows_with(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stri
             }
         }
     }
+    rows_past_the_passes(dst, x, w, m, k, stride, whole);
+}
+
+/// Weight rows `whole..k` (fewer than a pass) one at a time, after the passes: both
+/// versions of the few-rows loop end so.
+#[inline(always)]
+fn rows_past_the_passes(
+    dst: &mut [f32],
+    x: &[f32],
+    w: &[f32],
+    m: usize,
+    k: usize,
+    stride: usize,
+    whole: usize,
+) {
+    let cols = dst.len() / m;
     for kk in whole..k {
-        let wr = row(kk);
+        let wr = &w[kk * stride..kk * stride + cols];
         for (r, acc) in dst.chunks_exact_mut(cols).enumerate() {
             let xv = x[r * k + kk];
             for (a, &wv) in acc.iter_mut().zip(wr) {

@@ -147,16 +147,19 @@ pub fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -
 }
 
 thread_local! {
-    static SCRATCH: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+    /// Sets of buffers, one taken per call in flight on the thread: a kernel that runs
+    /// inside another's scratch (a Winograd layer inside the chain) takes a set of its own.
+    static SCRATCH: RefCell<Vec<Vec<Vec<f32>>>> = const { RefCell::new(Vec::new()) };
 }
 
-/// Runs `f` with `N` scratch buffers of the given lengths, kept per thread between calls.
-/// Their contents are stale: every user overwrites what it reads.
+/// Runs `f` with `N` scratch buffers of the given lengths, kept per thread between calls
+/// (nested calls each get their own). Their contents are stale: every user overwrites what
+/// it reads.
 pub fn with_scratch<const N: usize, R>(
     lens: [usize; N],
     f: impl FnOnce([&mut [f32]; N]) -> R,
 ) -> R {
-    let mut bufs = SCRATCH.with(|s| std::mem::take(&mut *s.borrow_mut()));
+    let mut bufs = SCRATCH.with(|s| s.borrow_mut().pop()).unwrap_or_default();
     bufs.resize_with(bufs.len().max(N), Vec::new);
     for (b, &len) in bufs.iter_mut().zip(&lens) {
         if b.len() < len {
@@ -169,7 +172,7 @@ pub fn with_scratch<const N: usize, R>(
             std::array::from_fn(|i| &mut it.next().expect("N buffers")[..lens[i]]);
         f(views)
     };
-    SCRATCH.with(|s| *s.borrow_mut() = bufs);
+    SCRATCH.with(|s| s.borrow_mut().push(bufs));
     out
 }
 

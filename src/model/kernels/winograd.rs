@@ -14,11 +14,9 @@
 //! Toom-Cook's construction on the points 0, 1, -1, 2, -2, 1/2 (as many as alpha - 1) and
 //! infinity, in f64.
 
-use std::cell::RefCell;
-
 use super::conv::Geometry;
 use super::direct::{self, Packed};
-use super::threads::for_each;
+use super::threads::{for_each, with_scratch};
 
 /// `$name(args)`: `$inner` compiled for the widest vectors the CPU has (the crate is built
 /// for any x86-64, so plain loops would otherwise stay at SSE2's four lanes).
@@ -227,27 +225,6 @@ pub(super) fn pack(g: &Geometry, m: usize, weight: &[f32]) -> Winograd {
     }
 }
 
-thread_local! {
-    /// Each thread's buffers (the transformed inputs on the caller, the products in flight
-    /// on every thread), kept between frames; every user overwrites what it reads.
-    static INPUTS: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
-    static PRODUCTS: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
-}
-
-fn with_buffer<R>(
-    key: &'static std::thread::LocalKey<RefCell<Vec<f32>>>,
-    len: usize,
-    f: impl FnOnce(&mut [f32]) -> R,
-) -> R {
-    let mut buf = key.with(|b| std::mem::take(&mut *b.borrow_mut()));
-    if buf.len() < len {
-        buf.resize(len, 0.0);
-    }
-    let out = f(&mut buf[..len]);
-    key.with(|b| *b.borrow_mut() = buf);
-    out
-}
-
 /// Rows of tiles a work item takes: its products' rows at most `budget` bytes (one row at
 /// least), cut so the direct kernel is left the fewest pixels past each chunk's last whole
 /// tile of six (each of those runs alone, at about half the speed), and into as few chunks
@@ -284,7 +261,7 @@ pub(super) fn image_sums<S: Send>(
     let (m, alpha) = (w.m, w.alpha);
     let (tiles_y, tiles_x) = (g.oh.div_ceil(m), g.ow.div_ceil(m));
     let tiles = tiles_y * tiles_x;
-    let (width, blocks) = (w.products.width(), w.products.blocks() / (alpha * alpha));
+    let (width, blocks) = (w.products.width(), w.blocks());
     let pg = product_geometry(g.c_in, g.c_out, tiles, alpha);
     let macs = tiles * alpha * alpha * g.c_in * width * blocks;
     let row_bytes = alpha * alpha * tiles_x * width * 4;
@@ -293,53 +270,40 @@ pub(super) fn image_sums<S: Send>(
         .step_by(rows_per_chunk)
         .map(|ty| (ty, rows_per_chunk.min(tiles_y - ty)))
         .collect();
-    with_buffer(&INPUTS, alpha * alpha * tiles * g.c_in, |v| {
+    with_scratch([alpha * alpha * tiles * g.c_in], |[v]| {
         transform_inputs(g, xp, w, tiles_x, v);
         let v = &*v;
         let pixels = g.n() * width;
         let one_chunk = chunks.len() == 1;
-        let mut work = vec![];
-        let mut held = Vec::with_capacity(blocks);
+        // (block, chunk, its pixels of the block's sums, the block's sink where the chunk
+        // is the whole block: then it is finished on the thread that summed it).
+        let (mut items, mut held) = (vec![], Vec::with_capacity(blocks));
         for (b, (out, sink)) in out.chunks_exact_mut(pixels).zip(sinks).enumerate() {
-            let mut rest = &mut *out;
-            let mut pieces = vec![];
+            let mut sink = Some(sink);
+            if !one_chunk {
+                held.extend(sink.take());
+            }
+            let mut rest = out;
             for &(ty, rows) in &chunks {
                 let take = ((ty + rows) * m).min(g.oh) * g.ow * width - (ty * m * g.ow * width);
-                let (piece, tail) = std::mem::take(&mut rest).split_at_mut(take);
+                let (piece, tail) = rest.split_at_mut(take);
                 rest = tail;
-                pieces.push(((ty, rows), piece));
-            }
-            match one_chunk {
-                true => work.push((b, pieces, Some(sink))),
-                false => {
-                    held.push(sink);
-                    work.push((b, pieces, None));
-                }
+                items.push((b, (ty, rows), piece, sink.take()));
             }
         }
-        let items: Vec<_> = work
-            .into_iter()
-            .flat_map(|(b, pieces, sink)| {
-                let mut sink = sink;
-                pieces
-                    .into_iter()
-                    .map(move |(rows, piece)| (b, rows, piece, sink.take()))
-            })
-            .collect();
         for_each(items, macs, |(b, (ty, rows), piece, sink)| {
             let count = rows * tiles_x;
-            with_buffer(&PRODUCTS, alpha * alpha * count * width, |mm| {
+            let scratch = (m + 1) * alpha * width;
+            with_scratch([alpha * alpha * count * width, scratch], |[mm, rows]| {
                 for (xi, mm) in mm.chunks_exact_mut(count * width).enumerate() {
                     let vx = &v[xi * g.c_in..];
                     let vb = b * alpha * alpha + xi;
                     direct::product(&pg, vx, &w.products, vb, ty * tiles_x, count, mm);
                 }
-                transform_outputs(g, w, ty, count, mm, piece);
+                transform_outputs(g, w, ty, count, mm, rows, piece);
             });
             if let Some(sink) = sink {
-                // One chunk per block: the block's sums are whole.
-                let out = &*piece;
-                finish(b, out, sink);
+                finish(b, piece, sink);
             }
         });
         if !one_chunk {
@@ -366,8 +330,9 @@ fn transform_inputs(g: &Geometry, xp: &[f32], w: &Winograd, tiles_x: usize, v: &
         .enumerate()
         .collect();
     for_each(rows, work_size, |(ty, row)| {
-        let mut d = vec![0.0; 2 * alpha * alpha * (c + SKEW)];
-        input_row(g, xp, w, ty, row, &mut d)
+        with_scratch([2 * alpha * alpha * (c + SKEW)], |[d]| {
+            input_row(g, xp, w, ty, row, d)
+        })
     });
 }
 
@@ -482,6 +447,7 @@ widest!(
     ty: usize,
     count: usize,
     mm: &[f32],
+    scratch: &mut [f32],
     piece: &mut [f32]
 ));
 
@@ -492,12 +458,13 @@ fn outputs_with(
     ty: usize,
     count: usize,
     mm: &[f32],
+    scratch: &mut [f32],
     piece: &mut [f32],
 ) {
     let (m, alpha, width) = (w.m, w.alpha, w.products.width());
     let tiles_x = g.ow.div_ceil(m);
-    let mut rows = vec![0.0; m * alpha * width];
-    let mut px = vec![0.0; width];
+    let (rows, px) = scratch.split_at_mut(m * alpha * width);
+    let px = &mut px[..width];
     for t in 0..count {
         let (tyy, tx) = (ty + t / tiles_x, t % tiles_x);
         // rows[i][xx] = sum over yy of A^T[i][yy] M[yy][xx].
@@ -517,9 +484,9 @@ fn outputs_with(
                 if ox >= g.ow {
                     break;
                 }
-                combine(&mut px, terms, &rows, |xx| (i * alpha + xx) * width);
+                combine(px, terms, rows, |xx| (i * alpha + xx) * width);
                 let dst = ((oy - ty * m) * g.ow + ox) * width;
-                piece[dst..][..width].copy_from_slice(&px);
+                piece[dst..][..width].copy_from_slice(px);
             }
         }
     }
