@@ -54,16 +54,28 @@ impl fmt::Display for Peak {
 }
 
 /// f32 FLOP per cycle of a core at `level`: two FMA pipes of the vector width, except where
-/// a vendor's AVX-512 runs on two 256-bit halves (AMD's Zen 4 and 5: AVX2's rate).
+/// a vendor's AVX-512 runs on two 256-bit halves (AMD's Zen 4: AVX2's rate; `halves`).
 /// `NAVRL_PEAK_FLOP_PER_CYCLE` states it instead.
-pub fn flop_per_cycle(level: Level, amd: bool) -> f64 {
+pub fn flop_per_cycle(level: Level, halves: bool) -> f64 {
     let lanes = match level {
         Level::Scalar => 1.0,
         Level::Avx2 => 8.0,
-        Level::Avx512 if amd => 8.0,
+        Level::Avx512 if halves => 8.0,
         Level::Avx512 => 16.0,
     };
     lanes * 2.0 * 2.0
+}
+
+/// Whether the CPU of `cpuinfo` runs AVX-512 on two 256-bit halves: AMD before Zen 5 (family
+/// 26), whose desktop and server cores have 512-bit pipes (a Zen 5 EPYC here measured 190
+/// GFLOP/s a core, above the halves' 83 at its 2.6 GHz). Zen 5's mobile parts are halved
+/// again; `NAVRL_PEAK_FLOP_PER_CYCLE` states theirs.
+fn avx512_in_halves(cpuinfo: &str) -> bool {
+    let family = cpuinfo
+        .lines()
+        .find(|l| l.starts_with("cpu family"))
+        .and_then(|l| l.split(':').nth(1)?.trim().parse::<u32>().ok());
+    cpuinfo.contains("AuthenticAMD") && family.is_none_or(|f| f < 26)
 }
 
 fn env_f64(name: &str) -> Option<f64> {
@@ -88,7 +100,7 @@ fn cpuinfo_ghz(text: &str) -> Option<f64> {
 /// widest vector level the CPU has; and one core measured for 200 ms.
 pub fn detect(cores: usize) -> Peak {
     let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-    let amd = cpuinfo.contains("AuthenticAMD");
+    let halves = avx512_in_halves(&cpuinfo);
     let (ghz, clock_read) = match env_f64("NAVRL_PEAK_GHZ") {
         Some(g) => (g, false),
         None => cpuinfo_ghz(&cpuinfo).map_or((2.0, false), |g| (g, true)),
@@ -97,7 +109,7 @@ pub fn detect(cores: usize) -> Peak {
         cores,
         ghz,
         flop_per_cycle: env_f64("NAVRL_PEAK_FLOP_PER_CYCLE")
-            .unwrap_or_else(|| flop_per_cycle(simd::detected(), amd)),
+            .unwrap_or_else(|| flop_per_cycle(simd::detected(), halves)),
         clock_read,
         measured: measured_core_gflops(200),
     }
@@ -196,6 +208,12 @@ mod tests {
         );
         assert_eq!(flop_per_cycle(Level::Avx512, false), 64.0);
         assert_eq!(flop_per_cycle(Level::Avx2, false), 32.0);
+        let amd = |family: u32| format!("vendor_id\t: AuthenticAMD\ncpu family\t: {family}\n");
+        assert!(avx512_in_halves(&amd(25)), "Zen 4");
+        assert!(!avx512_in_halves(&amd(26)), "Zen 5");
+        assert!(!avx512_in_halves(
+            "vendor_id\t: GenuineIntel\ncpu family\t: 6\n"
+        ));
         assert!((achieved_gflops(1_000_000_000, 0.5) - 4.0).abs() < 1e-9);
     }
 

@@ -7,8 +7,15 @@
 //! ([`back_with_huge_pages`]).
 
 /// Makes glibc serve large blocks from the heap and keep freed memory for reuse: the process
-/// holds on to its peak (what the next step needs again). Once, before the work starts; a
-/// no-op on other C libraries.
+/// holds on to its peak (what the next step needs again). Once, before the work starts and
+/// before any other thread allocates; a no-op on other C libraries.
+///
+/// Every thread allocates from the one main heap. A thread of its own arena (the kernels'
+/// pool, where an e2e step's second share runs) draws from 64 MB sub-heaps, and a sub-heap
+/// left empty is unmapped whatever the trim threshold: each step's 20-40 MB activations and
+/// gradients there were faulted in again, and that share's backward took 1.3-1.9x the
+/// other's. Small blocks come from each thread's own cache, so the shared heap's lock is
+/// rarely taken.
 pub fn keep_large_blocks() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
@@ -18,6 +25,7 @@ pub fn keep_large_blocks() {
         let ok = unsafe {
             libc::mallopt(libc::M_MMAP_MAX, 0) == 1
                 && libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX) == 1
+                && libc::mallopt(libc::M_ARENA_MAX, 1) == 1
         };
         if !ok {
             tracing::debug!("glibc refused the allocator settings; large blocks stay mmap'd");
@@ -164,6 +172,62 @@ mod tests {
         assert!(
             huge_kb.is_some_and(|kb| kb >= (end - start) >> 10),
             "the kernel agreed, yet the mapping shows {huge_kb:?} kB of huge pages"
+        );
+    }
+
+    /// Minor page faults of the calling thread so far.
+    fn thread_faults() -> i64 {
+        // SAFETY: getrusage writes only the struct it is given.
+        #[allow(unsafe_code)]
+        unsafe {
+            let mut usage: libc::rusage = std::mem::zeroed();
+            assert_eq!(libc::getrusage(libc::RUSAGE_THREAD, &mut usage), 0);
+            usage.ru_minflt
+        }
+    }
+
+    /// Set in the fresh process of the test below, where the settings come first.
+    const CHILD: &str = "NAVRL_HEAP_TEST_CHILD";
+
+    /// Blocks of an e2e step's sizes (20-40 MB), freed and asked for again on a thread
+    /// spawned after the settings, as the kernels' pool is: the memory is not faulted in
+    /// again. In a process of its own, since which arena a thread gets depends on the
+    /// threads that allocated before the settings (here, other tests').
+    #[test]
+    fn large_blocks_on_a_pool_thread_are_not_faulted_in_again() {
+        if std::env::var_os(CHILD).is_none() {
+            let name = "model::kernels::heap::tests::large_blocks_on_a_pool_thread_are_not_faulted_in_again";
+            let out = std::process::Command::new(std::env::current_exe().unwrap())
+                .args([name, "--exact", "--nocapture", "--test-threads=1"])
+                .env(CHILD, "1")
+                .output()
+                .unwrap();
+            let text = String::from_utf8_lossy(&out.stdout).into_owned()
+                + &String::from_utf8_lossy(&out.stderr);
+            assert!(out.status.success(), "the child process failed:\n{text}");
+            assert!(text.contains("1 passed"), "the child ran no test:\n{text}");
+            return;
+        }
+        keep_large_blocks();
+        let faults = std::thread::spawn(|| {
+            let mut per_round = vec![];
+            for _ in 0..4 {
+                let before = thread_faults();
+                // Two at once, as a share's activation and its gradient.
+                let a = vec![1u8; 40 << 20];
+                let b = vec![2u8; 24 << 20];
+                assert_eq!(a[a.len() - 1] + b[b.len() - 1], 3);
+                per_round.push(thread_faults() - before);
+            }
+            per_round
+        })
+        .join()
+        .unwrap();
+        // 64 MB on 4 KB pages is 16,384 faults; a block served again from kept memory
+        // faults none (calloc's zeroing writes pages already there).
+        assert!(
+            faults[1..].iter().all(|&f| f < 1_000),
+            "minor faults per round: {faults:?}"
         );
     }
 

@@ -209,16 +209,30 @@ fn rows_past_the_passes(
     }
 }
 
-/// `dx [m][k] = dy [m][n] · wᵀ`.
+/// `dx [m][k] = dy [m][n] · wᵀ`, each block of `w`'s rows read where it lies: the block's
+/// part of dx is made transposed ([cols][m]), which gemm reads as a column-major product with
+/// the batch's few rows in its microkernel's rows and `w`'s rows, contiguous, in its
+/// columns, so nothing of `w` is packed. Laid out as dx [m][cols], the same product made gemm
+/// copy all of `w` (75 MB a stream in fc6) into its panels first, nine-tenths of the op.
 pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
-    by_column_blocks(m, k, block(k), m * k * n, |r0, dst| {
-        let cols = dst.len() / m;
+    let bk = block(k);
+    let mut dxt = vec![0.0; k * m];
+    let parts: Vec<_> = dxt.chunks_mut(bk * m).enumerate().collect();
+    for_each(parts, m * k * n, |(i, dst)| {
+        let rows = dst.len() / m;
         matmul(
             dst,
-            Mat::rows(dy, m, n),
-            Mat::rows(&w[r0 * n..], cols, n).t(),
+            Mat::rows(&w[i * bk * n..], rows, n),
+            Mat::rows(dy, m, n).t(),
         );
-    })
+    });
+    let mut dx = vec![0.0; m * k];
+    for (i, col) in dxt.chunks_exact(m).enumerate() {
+        for (r, &v) in col.iter().enumerate() {
+            dx[r * k + i] = v;
+        }
+    }
+    dx
 }
 
 /// An [m][n] product computed by blocks of `bn` columns, `block_fn(j0, dst)` writing columns
