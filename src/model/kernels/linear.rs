@@ -210,9 +210,9 @@ fn rows_past_the_passes(
 }
 
 /// `dx [m][k] = dy [m][n] · wᵀ`, each block of `w`'s rows read where it lies: the block's
-/// part of dx is made transposed ([cols][m]), which gemm reads as a column-major product with
+/// part of dx is made transposed (`[cols][m]`), which gemm reads as a column-major product with
 /// the batch's few rows in its microkernel's rows and `w`'s rows, contiguous, in its
-/// columns, so nothing of `w` is packed. Laid out as dx [m][cols], the same product made gemm
+/// columns, so nothing of `w` is packed. Laid out as `dx [m][cols]`, the same product made gemm
 /// copy all of `w` (75 MB a stream in fc6) into its panels first, nine-tenths of the op.
 pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
     let bk = block(k);
