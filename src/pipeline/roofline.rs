@@ -71,10 +71,7 @@ pub fn flop_per_cycle(level: Level, halves: bool) -> f64 {
 /// GFLOP/s a core, above the halves' 83 at its 2.6 GHz). Zen 5's mobile parts are halved
 /// again; `NAVRL_PEAK_FLOP_PER_CYCLE` states theirs.
 fn avx512_in_halves(cpuinfo: &str) -> bool {
-    let family = cpuinfo
-        .lines()
-        .find(|l| l.starts_with("cpu family"))
-        .and_then(|l| l.split(':').nth(1)?.trim().parse::<u32>().ok());
+    let family = cpuinfo_values::<u32>(cpuinfo, "cpu family").next();
     cpuinfo.contains("AuthenticAMD") && family.is_none_or(|f| f < 26)
 }
 
@@ -86,11 +83,19 @@ fn env_f64(name: &str) -> Option<f64> {
         .filter(|v| *v > 0.0)
 }
 
+/// The values of every `key` line of `/proc/cpuinfo`'s text (one per core), parsed.
+fn cpuinfo_values<'a, T: std::str::FromStr>(
+    text: &'a str,
+    key: &'a str,
+) -> impl Iterator<Item = T> + 'a {
+    text.lines()
+        .filter(move |l| l.starts_with(key))
+        .filter_map(|l| l.split(':').nth(1)?.trim().parse::<T>().ok())
+}
+
 /// The highest "cpu MHz" of `/proc/cpuinfo`, in GHz.
 fn cpuinfo_ghz(text: &str) -> Option<f64> {
-    text.lines()
-        .filter(|l| l.starts_with("cpu MHz"))
-        .filter_map(|l| l.split(':').nth(1)?.trim().parse::<f64>().ok())
+    cpuinfo_values::<f64>(text, "cpu MHz")
         .reduce(f64::max)
         .map(|mhz| mhz / 1e3)
 }

@@ -196,9 +196,11 @@ mod tests {
     #[test]
     fn large_blocks_on_a_pool_thread_are_not_faulted_in_again() {
         if std::env::var_os(CHILD).is_none() {
-            let name = "model::kernels::heap::tests::large_blocks_on_a_pool_thread_are_not_faulted_in_again";
+            // The harness names a test by its path below the crate.
+            let module = module_path!().split_once("::").map_or("", |m| m.1);
+            let name = format!("{module}::large_blocks_on_a_pool_thread_are_not_faulted_in_again");
             let out = std::process::Command::new(std::env::current_exe().unwrap())
-                .args([name, "--exact", "--nocapture", "--test-threads=1"])
+                .args([name.as_str(), "--exact", "--nocapture", "--test-threads=1"])
                 .env(CHILD, "1")
                 .output()
                 .unwrap();

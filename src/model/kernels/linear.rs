@@ -4,6 +4,7 @@
 //! block, so results do not depend on the thread count.
 
 use super::gemm::{matmul, Mat};
+use super::layout::transpose;
 use super::threads::{for_each, threads};
 #[cfg(target_arch = "x86_64")]
 use crate::simd::Level;
@@ -227,11 +228,7 @@ pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f3
         );
     });
     let mut dx = vec![0.0; m * k];
-    for (i, col) in dxt.chunks_exact(m).enumerate() {
-        for (r, &v) in col.iter().enumerate() {
-            dx[r * k + i] = v;
-        }
-    }
+    transpose(&dxt, k, m, &mut dx);
     dx
 }
 
