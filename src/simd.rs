@@ -90,6 +90,40 @@ pub fn capped<R>(cap: Level, f: impl FnOnce() -> R) -> R {
     out
 }
 
+/// `$name(args)`: `$inner` compiled for the widest vectors the CPU has (the crate is built
+/// for any x86-64, so plain loops would otherwise stay at SSE2's four lanes).
+macro_rules! widest {
+    ($(#[$doc:meta])* $vis:vis $name:ident => $inner:ident($($arg:ident: $ty:ty),*)) => {
+        $(#[$doc])*
+        $vis fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f")]
+                fn avx512($($arg: $ty),*) {
+                    $inner($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                fn avx2($($arg: $ty),*) {
+                    $inner($($arg),*)
+                }
+                let level = crate::simd::level();
+                if level >= crate::simd::Level::Avx512 {
+                    // SAFETY: `simd::level` is never above what the CPU has.
+                    #[allow(unsafe_code)]
+                    return unsafe { avx512($($arg),*) };
+                }
+                if level >= crate::simd::Level::Avx2 {
+                    // SAFETY: as above, AVX2.
+                    #[allow(unsafe_code)]
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $inner($($arg),*)
+        }
+    };
+}
+pub(crate) use widest;
+
 #[cfg(test)]
 mod tests {
     use super::*;

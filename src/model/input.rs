@@ -4,13 +4,25 @@
 
 use burn::prelude::*;
 
-/// Writes one standardised image in CHW order into `out` (length 3 * H * W).
-pub fn standardize_into(frame: &[u8], out: &mut [f32]) {
+use crate::simd::widest;
+
+widest!(
+    /// Writes one standardised image in CHW order into `out` (length 3 * H * W).
+    pub standardize_into => standardize_with(frame: &[u8], out: &mut [f32])
+);
+
+#[inline(always)]
+fn standardize_with(frame: &[u8], out: &mut [f32]) {
     let n = frame.len();
     let hw = n / 3;
-    // Integer sums are exact (and vectorise); a frame of 2^32 bytes would be 16 GB.
-    let (sum, sq) = frame.iter().fold((0u64, 0u64), |(s, q), &b| {
-        (s + b as u64, q + (b as u64) * (b as u64))
+    // Integer sums are exact. In u32 over runs short enough not to overflow (4096 x 255^2 <
+    // 2^32), which vectorise where u64 products did not: a 64-px frame's sums took as long
+    // as its first convolution's packing.
+    let (sum, sq) = frame.chunks(4096).fold((0u64, 0u64), |(s, q), run| {
+        let (rs, rq) = run.iter().fold((0u32, 0u32), |(s, q), &b| {
+            (s + b as u32, q + b as u32 * b as u32)
+        });
+        (s + rs as u64, q + rq as u64)
     });
     let mean = sum as f64 / (255.0 * n as f64);
     let std = (sq as f64 / (255.0 * 255.0 * n as f64) - mean * mean)

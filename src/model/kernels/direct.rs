@@ -215,10 +215,21 @@ pub(super) fn product(
 pub(super) fn pad_channels_last(g: &Geometry, x: &[f32], xp: &mut [f32]) {
     let (c, [ph, pw]) = (g.c_in, g.pad);
     let wp = g.w + 2 * pw;
+    let plane = g.h * g.w;
     xp.fill(0.0);
-    for (ci, plane) in x.chunks_exact(g.h * g.w).enumerate() {
-        for (yy, line) in plane.chunks_exact(g.w).enumerate() {
-            let row = &mut xp[((yy + ph) * wp + pw) * c..][..g.w * c];
+    for yy in 0..g.h {
+        let row = &mut xp[((yy + ph) * wp + pw) * c..][..g.w * c];
+        let at = yy * g.w;
+        if c == 3 {
+            // A frame's three channels pixel by pixel: a strided write per value, channel by
+            // channel, took a nanosecond a value, a tenth of a 64-px frame's forward.
+            let [r, gr, b] = [0, 1, 2].map(|ci| &x[ci * plane + at..][..g.w]);
+            for (((px, &r), &gv), &bv) in row.chunks_exact_mut(3).zip(r).zip(gr).zip(b) {
+                px.copy_from_slice(&[r, gv, bv]);
+            }
+            continue;
+        }
+        for (ci, line) in x.chunks_exact(plane).map(|p| &p[at..][..g.w]).enumerate() {
             for (dst, &v) in row.iter_mut().skip(ci).step_by(c).zip(line) {
                 *dst = v;
             }

@@ -19,6 +19,7 @@ mod linear;
 mod pool;
 mod threads;
 mod winograd;
+mod workers;
 
 use burn::nn::conv::Conv2d;
 use burn::nn::pool::MaxPool2d;

@@ -5,14 +5,11 @@
 
 use std::cell::{Cell, RefCell};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
-use rayon::prelude::*;
+use super::workers::{fork, workers_awake};
+use crate::parallel::cores;
 
-use crate::parallel::{cores, spin_until};
-
-/// The pool and the thread count it was built for (0 = every core).
-static POOL: Mutex<Option<(usize, Arc<rayon::ThreadPool>)>> = Mutex::new(None);
 static THREADS: AtomicUsize = AtomicUsize::new(0);
 
 /// Caps the threads of the kernels (`0` = every core). Results do not depend on it: the work
@@ -27,24 +24,6 @@ pub fn threads() -> usize {
         0 => cores(),
         n => n,
     }
-}
-
-fn pool(n: usize) -> Option<Arc<rayon::ThreadPool>> {
-    let mut slot = POOL.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((built, p)) = slot.as_ref() {
-        if *built == n {
-            return Some(p.clone());
-        }
-    }
-    let p = rayon::ThreadPoolBuilder::new()
-        .num_threads(n)
-        .thread_name(|i| format!("navrl-kernel-{i}"))
-        .build()
-        .map_err(|e| tracing::warn!("no kernel threads ({e}); running on one core"))
-        .ok()?;
-    let p = Arc::new(p);
-    *slot = Some((n, p.clone()));
-    Some(p)
 }
 
 thread_local! {
@@ -62,87 +41,72 @@ pub fn inline<R>(f: impl FnOnce() -> R) -> R {
 }
 
 /// Work (multiply-adds, or element operations) below which a fork-join costs more than it
-/// saves: waking a sleeping thread here takes tens of microseconds.
+/// saves when the workers are asleep: waking one takes tens of microseconds.
 const PARALLEL_WORK: usize = 1 << 21;
 
+/// The same while a worker is awake (spinning for the next job), when a fork costs about a
+/// microsecond.
+const PARALLEL_WORK_AWAKE: usize = 1 << 17;
+
 /// Runs `f` on every item, over up to [`threads`] threads when the items' total `work` is
-/// worth it. A caller outside the kernels' pool takes items itself beside `t - 1` of the
-/// pool's threads (each the next untaken item) and spins for the last ones, so no more
-/// threads run than there are cores: a caller asleep in rayon's wait while the pool's own
-/// threads worked left three threads on two cores, and each serial op between two parallel
-/// ones ran beside the pool's threads still spinning for work.
+/// worth it: the caller and `t - 1` of the kernels' workers each take the next untaken item,
+/// and the caller spins for the last ones, so no more threads run than there are cores.
 pub fn for_each<I: Send>(items: Vec<I>, work: usize, f: impl Fn(I) + Sync + Send) {
-    let t = if INLINE.get() || work < PARALLEL_WORK {
+    let worth = if workers_awake() {
+        PARALLEL_WORK_AWAKE
+    } else {
+        PARALLEL_WORK
+    };
+    let t = if INLINE.get() || work < worth {
         1
     } else {
         threads().min(items.len())
     };
-    let Some(p) = (t > 1).then(|| pool(threads())).flatten() else {
+    if t < 2 {
         return items.into_iter().for_each(f);
-    };
-    if p.current_thread_index().is_some() {
-        return p.install(|| items.into_par_iter().with_max_len(1).for_each(f));
     }
-    let left = AtomicUsize::new(items.len());
-    let queue = Mutex::new(items.into_iter());
-    let take = || loop {
-        let Some(item) = queue.lock().unwrap_or_else(|e| e.into_inner()).next() else {
-            return;
-        };
-        f(item);
-        left.fetch_sub(1, Ordering::Release);
-    };
-    p.in_place_scope(|s| {
-        for _ in 1..t {
-            s.spawn(|_| take());
+    let items: Vec<Mutex<Option<I>>> = items.into_iter().map(|i| Mutex::new(Some(i))).collect();
+    fork(items.len(), t - 1, &|i| {
+        if let Some(item) = take(&items[i]) {
+            f(item)
         }
-        take();
-        // Before the scope's own wait, which sleeps.
-        spin_until(|| left.load(Ordering::Acquire) == 0);
     });
+}
+
+fn take<T>(slot: &Mutex<Option<T>>) -> Option<T> {
+    slot.lock().unwrap_or_else(|e| e.into_inner()).take()
 }
 
 /// `f` of every item, in item order: one item per thread with the kernels inline when the
 /// threads are no more than the items, else the kernels spread each item over the cores.
-/// The caller runs the first item and the kernels' pool the others, whose threads live as
+/// The caller runs the first item and the kernels' workers the others, whose threads live as
 /// long as the process (and so keep their scratch and allocator caches between calls); the
 /// caller then spins for the others before it sleeps. Inside [`inline`], one item after the
 /// other on the calling thread. A panic in an item is raised here once all have ended.
 pub fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -> Vec<R> {
     let threads = threads();
-    let pool = (threads >= 2 && items.len() >= 2 && !INLINE.get())
-        .then(|| pool(threads))
-        .flatten();
-    let Some(pool) = pool else {
+    if threads < 2 || items.len() < 2 || INLINE.get() {
         return items.into_iter().map(f).collect();
-    };
+    }
     let one_each = threads <= items.len();
-    let run = |item: I| {
-        if one_each {
+    let n = items.len();
+    let items: Vec<Mutex<Option<I>>> = items.into_iter().map(|i| Mutex::new(Some(i))).collect();
+    let out: Vec<Mutex<Option<R>>> = (0..n).map(|_| Mutex::new(None)).collect();
+    fork(n, (threads - 1).min(n - 1), &|i| {
+        let Some(item) = take(&items[i]) else { return };
+        let r = if one_each {
             inline(|| f(item))
         } else {
             f(item)
-        }
-    };
-    let mut out: Vec<Option<R>> = std::iter::repeat_with(|| None).take(items.len()).collect();
-    let left = AtomicUsize::new(items.len() - 1);
-    pool.in_place_scope(|s| {
-        let mut items = items.into_iter();
-        let mine = items.next();
-        let (first, rest) = out.split_first_mut().expect("two items or more");
-        for (item, slot) in items.zip(rest) {
-            let (run, left) = (&run, &left);
-            s.spawn(move |_| {
-                *slot = Some(run(item));
-                left.fetch_sub(1, Ordering::Release);
-            });
-        }
-        *first = mine.map(&run);
-        // Before the scope's own wait, which sleeps.
-        spin_until(|| left.load(Ordering::Acquire) == 0);
+        };
+        *out[i].lock().unwrap_or_else(|e| e.into_inner()) = Some(r);
     });
     out.into_iter()
-        .map(|r| r.expect("every item ran: a panic would have been raised by the scope"))
+        .map(|r| {
+            r.into_inner()
+                .unwrap_or_else(|e| e.into_inner())
+                .expect("every item ran: a panic would have been raised by the fork")
+        })
         .collect()
 }
 

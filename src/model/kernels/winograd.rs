@@ -17,39 +17,7 @@
 use super::conv::Geometry;
 use super::direct::{self, Packed};
 use super::threads::{for_each, with_scratch};
-
-/// `$name(args)`: `$inner` compiled for the widest vectors the CPU has (the crate is built
-/// for any x86-64, so plain loops would otherwise stay at SSE2's four lanes).
-macro_rules! widest {
-    ($(#[$doc:meta])* $name:ident => $inner:ident($($arg:ident: $ty:ty),*)) => {
-        $(#[$doc])*
-        fn $name($($arg: $ty),*) {
-            #[cfg(target_arch = "x86_64")]
-            {
-                #[target_feature(enable = "avx512f")]
-                fn avx512($($arg: $ty),*) {
-                    $inner($($arg),*)
-                }
-                #[target_feature(enable = "avx2")]
-                fn avx2($($arg: $ty),*) {
-                    $inner($($arg),*)
-                }
-                let level = crate::simd::level();
-                if level >= crate::simd::Level::Avx512 {
-                    // SAFETY: `simd::level` is never above what the CPU has.
-                    #[allow(unsafe_code)]
-                    return unsafe { avx512($($arg),*) };
-                }
-                if level >= crate::simd::Level::Avx2 {
-                    // SAFETY: as above, AVX2.
-                    #[allow(unsafe_code)]
-                    return unsafe { avx2($($arg),*) };
-                }
-            }
-            $inner($($arg),*)
-        }
-    };
-}
+use crate::simd::widest;
 
 /// (kernel side r, output tile side m) this module takes. conv2 went from 4.9 ms on F(2x2,
 /// 5x5) to 3.4 on F(3x3, 5x5) (13 x 13 tiles' worth of products fewer); F(3x3, 3x3) would
