@@ -15,7 +15,7 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
 
-use crate::parallel::spin_until;
+use crate::parallel::{cores, spin_until};
 
 /// An item's function with its borrow's lifetime taken off: [`fork`] returns only once every
 /// item that ran it has ended, and a worker calls it only for an item it took, before that.
@@ -144,8 +144,11 @@ const STAY_AWAKE: Duration = Duration::from_millis(1);
 
 /// Past the first spin: polls for a job posted after `seen` until [`STAY_AWAKE`], yielding
 /// the core between polls to any other thread that wants it (the simulator's); whether one
-/// came.
+/// came. Not on one core, where the poll would only keep the poster from running.
 fn stay_awake(seen: usize) -> bool {
+    if cores() < 2 {
+        return false;
+    }
     let start = Instant::now();
     while start.elapsed() < STAY_AWAKE {
         if SHARED.posted.load(Ordering::Acquire) != seen {
