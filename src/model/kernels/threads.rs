@@ -65,16 +65,19 @@ pub fn for_each<I: Send>(items: Vec<I>, work: usize, f: impl Fn(I) + Sync + Send
     if t < 2 {
         return items.into_iter().for_each(f);
     }
-    let items: Vec<Mutex<Option<I>>> = items.into_iter().map(|i| Mutex::new(Some(i))).collect();
-    fork(items.len(), t - 1, &|i| {
-        if let Some(item) = take(&items[i]) {
-            f(item)
-        }
-    });
+    fork_items(items, t - 1, |_, item| f(item));
 }
 
-fn take<T>(slot: &Mutex<Option<T>>) -> Option<T> {
-    slot.lock().unwrap_or_else(|e| e.into_inner()).take()
+/// `f(i, item)` of every item, over the caller and up to `helpers` of the kernels' workers
+/// (`workers::fork`, which hands each index to one thread), the caller taking item 0.
+fn fork_items<I: Send>(items: Vec<I>, helpers: usize, f: impl Fn(usize, I) + Sync) {
+    let slots: Vec<Mutex<Option<I>>> = items.into_iter().map(|i| Mutex::new(Some(i))).collect();
+    fork(slots.len(), helpers, &|i| {
+        let item = slots[i].lock().unwrap_or_else(|e| e.into_inner()).take();
+        if let Some(item) = item {
+            f(i, item)
+        }
+    });
 }
 
 /// `f` of every item, in item order: one item per thread with the kernels inline when the
@@ -89,11 +92,8 @@ pub fn in_parallel<I: Send, R: Send>(items: Vec<I>, f: impl Fn(I) -> R + Sync) -
         return items.into_iter().map(f).collect();
     }
     let one_each = threads <= items.len();
-    let n = items.len();
-    let items: Vec<Mutex<Option<I>>> = items.into_iter().map(|i| Mutex::new(Some(i))).collect();
-    let out: Vec<Mutex<Option<R>>> = (0..n).map(|_| Mutex::new(None)).collect();
-    fork(n, (threads - 1).min(n - 1), &|i| {
-        let Some(item) = take(&items[i]) else { return };
+    let out: Vec<Mutex<Option<R>>> = items.iter().map(|_| Mutex::new(None)).collect();
+    fork_items(items, threads - 1, |i, item| {
         let r = if one_each {
             inline(|| f(item))
         } else {

@@ -1,6 +1,7 @@
 //! The kernels' own threads and their fork-join: a job's items are taken one at a time by
 //! the thread that posted it and by up to a given number of workers, and a worker with
-//! nothing to do spins for the next job ([`spin_limit`]) before it sleeps.
+//! nothing to do spins for the next job (`parallel::spin_limit`), then polls for it while
+//! yielding its core ([`STAY_AWAKE`] in all), before it sleeps.
 //!
 //! rayon's workers fall asleep some tens of microseconds after their last job, so the next
 //! fork-join paid a wake-up (an interrupt to the core, tens to hundreds of microseconds on a
