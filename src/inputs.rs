@@ -4,6 +4,9 @@
 //! (that is a parser doing its job); it must not panic, hang or allocate without bound. Each
 //! has seeds: valid inputs the mutations start from.
 
+// `CountingAlloc` implements `GlobalAlloc`, an unsafe trait, to count the fuzz targets' bytes.
+#![allow(unsafe_code)]
+
 use std::path::Path;
 
 use anyhow::{ensure, Context, Result};

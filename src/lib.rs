@@ -7,6 +7,8 @@
 //! commands). ARCHITECTURE.md draws the edges, and `tests/architecture.rs` holds the code to
 //! them.
 
+#![deny(unsafe_code)]
+
 pub mod config;
 pub mod durable;
 pub mod env;
@@ -22,7 +24,6 @@ pub mod pipeline;
 pub mod render;
 pub mod rl;
 pub mod sim;
-pub mod simd;
 pub mod store;
 pub mod tello;
 pub mod tfevents;

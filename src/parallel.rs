@@ -1,114 +1,18 @@
-//! The cores this process may run on, a wait that spins before it sleeps, and a pass over
-//! items shared by the threads of a rayon pool.
-//!
-//! Waking a sleeping thread costs an interrupt to its core: tens of microseconds on bare
-//! metal, up to a few hundred on a virtual machine, as long as a view takes to draw. A thread
-//! that waits for another's result soon spins for it first, for [`spin_limit`]: a bound taken
-//! from this machine's own wake-up, measured once.
+//! A pass over items shared by the threads of a rayon pool (the simulator's drones and
+//! views), under the forking thread's vector cap. The cores and the spin waits are the
+//! kernels crate's ([`navrl_kernels::parallel`]), re-exported here.
 
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex, OnceLock};
+// `spread` hands each thread its own items through a raw pointer, so a pass allocates nothing.
+#![allow(unsafe_code)]
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-
-/// The cores this process may run on.
-pub fn cores() -> usize {
-    // Asked once: the standard library reads the affinity mask and the cgroup's quota files
-    // each time, and acting asks on every step.
-    static CORES: OnceLock<usize> = OnceLock::new();
-    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-}
-
-/// Spin bounds below this are not worth a measurement's noise; above it a spinning thread
-/// takes more from the machine than a wake-up costs anywhere we know of.
-const SPIN_FLOOR: Duration = Duration::from_micros(20);
-const SPIN_CEILING: Duration = Duration::from_millis(1);
-
-/// How long a thread waiting for another spins before it sleeps: `NAVRL_SPIN_US` if set,
-/// else twice the median wake-up of a sleeping thread on this machine (measured once, about
-/// 20 ms at first use), within 20 us - 1 ms. Zero on one core, where the spinning thread
-/// would only keep the one it waits for from running.
-pub fn spin_limit() -> Duration {
-    static LIMIT: OnceLock<Duration> = OnceLock::new();
-    *LIMIT.get_or_init(|| {
-        if cores() < 2 {
-            return Duration::ZERO;
-        }
-        let set = std::env::var("NAVRL_SPIN_US").ok();
-        if let Some(us) = set.as_deref().and_then(|v| v.trim().parse::<u64>().ok()) {
-            return Duration::from_micros(us);
-        }
-        if let Some(v) = set {
-            tracing::warn!("NAVRL_SPIN_US={v:?} is not a number of microseconds: measuring");
-        }
-        let limit = measured_wake_up().map_or(SPIN_CEILING / 5, |w| {
-            (2 * w).clamp(SPIN_FLOOR, SPIN_CEILING)
-        });
-        tracing::debug!("waits spin up to {limit:?} before they sleep");
-        limit
-    })
-}
-
-/// The median time from `unpark` to the parked thread running, over a few hand-offs that
-/// each let the other thread fall asleep first; `None` if no thread could be started.
-fn measured_wake_up() -> Option<Duration> {
-    const ROUNDS: usize = 15;
-    let sent: Arc<Mutex<Option<Instant>>> = Arc::new(Mutex::new(None));
-    let woke = Arc::new(AtomicBool::new(false));
-    let (tx, rx) = std::sync::mpsc::channel();
-    let sleeper = {
-        let (sent, woke) = (sent.clone(), woke.clone());
-        std::thread::Builder::new()
-            .name("navrl-wake-probe".into())
-            .spawn(move || {
-                for _ in 0..ROUNDS {
-                    // `park` may return early: only a round's flag ends the wait.
-                    while !woke.swap(false, Ordering::Acquire) {
-                        std::thread::park();
-                    }
-                    let t = sent.lock().unwrap_or_else(|e| e.into_inner()).take();
-                    if tx.send(t.map(|t| t.elapsed())).is_err() {
-                        return;
-                    }
-                }
-            })
-            .ok()?
-    };
-    let mut waits = Vec::with_capacity(ROUNDS);
-    for _ in 0..ROUNDS {
-        // Long enough for the sleeper's core to go idle, as a waiting thread's does.
-        std::thread::sleep(Duration::from_millis(1));
-        *sent.lock().unwrap_or_else(|e| e.into_inner()) = Some(Instant::now());
-        woke.store(true, Ordering::Release);
-        sleeper.thread().unpark();
-        waits.push(rx.recv().ok().flatten()?);
-    }
-    sleeper.join().ok()?;
-    waits.sort();
-    Some(waits[ROUNDS / 2])
-}
-
-/// Spins up to [`spin_limit`] for `ready` to hold; whether it held. A caller that gets
-/// `false` sleeps until it does.
-pub fn spin_until(ready: impl FnMut() -> bool) -> bool {
-    spin_for(spin_limit(), ready)
-}
-
-/// [`spin_until`] with a limit of its own.
-fn spin_for(limit: Duration, mut ready: impl FnMut() -> bool) -> bool {
-    if cores() < 2 {
-        return ready();
-    }
-    let start = Instant::now();
-    while start.elapsed() <= limit {
-        if ready() {
-            return true;
-        }
-        std::hint::spin_loop();
-    }
-    ready()
-}
+use navrl_kernels::parallel::spin_for;
+pub use navrl_kernels::parallel::{cores, spin_limit, spin_until};
+use navrl_kernels::simd;
 
 /// Runs `f` on every item, each once, and gives the first error one returned.
 ///
@@ -133,6 +37,7 @@ pub fn spread<T: Send>(
         return items.iter_mut().enumerate().try_for_each(|(i, x)| f(i, x));
     }
     let shared = Shared {
+        cap: simd::thread_cap(),
         items: items.as_mut_ptr(),
         n,
         next: AtomicUsize::new(0),
@@ -149,6 +54,8 @@ pub fn spread<T: Send>(
 }
 
 struct Shared<T> {
+    /// The caller's vector cap, under which every item runs (`simd::capped`).
+    cap: simd::Level,
     items: *mut T,
     n: usize,
     next: AtomicUsize,
@@ -195,7 +102,7 @@ impl<T: Send> Shared<T> {
             // slice's borrow) returns from only once both sides of each have ended, on a
             // panic too.
             let item = unsafe { &mut *self.items.add(i) };
-            if let Err(e) = f(i, item) {
+            if let Err(e) = simd::capped(self.cap, || f(i, item)) {
                 self.failed
                     .lock()
                     .unwrap_or_else(|e| e.into_inner())
@@ -238,27 +145,36 @@ mod tests {
     }
 
     #[test]
-    fn items_of_uneven_cost_spread_over_the_threads() {
+    fn items_of_uneven_cost_spread_over_the_threads_under_the_callers_cap() {
         // Two threads, items that sleep; the first waits (boundedly) until another item has
         // started, so however late a loaded machine runs the helper, both threads take some.
         let started = AtomicUsize::new(0);
-        let mut items: Vec<Option<std::thread::ThreadId>> = vec![None; 8];
+        // Each item also notes its vector level: under a cap on the forking thread, the
+        // helper's items must run capped too.
+        let mut items: Vec<Option<(std::thread::ThreadId, simd::Level)>> = vec![None; 8];
+        let cap = simd::Level::Scalar;
         pool(2)
             .install(|| {
-                spread(&mut items, true, |i, who| {
-                    started.fetch_add(1, Ordering::SeqCst);
-                    let t0 = Instant::now();
-                    while i == 0 && started.load(Ordering::SeqCst) < 2 {
-                        assert!(t0.elapsed() < Duration::from_secs(30), "no helper came");
-                        std::thread::sleep(Duration::from_millis(1));
-                    }
-                    std::thread::sleep(Duration::from_millis(if i % 3 == 0 { 30 } else { 10 }));
-                    *who = Some(std::thread::current().id());
-                    Ok(())
+                simd::capped(cap, || {
+                    spread(&mut items, true, |i, who| {
+                        started.fetch_add(1, Ordering::SeqCst);
+                        let t0 = Instant::now();
+                        while i == 0 && started.load(Ordering::SeqCst) < 2 {
+                            assert!(t0.elapsed() < Duration::from_secs(30), "no helper came");
+                            std::thread::sleep(Duration::from_millis(1));
+                        }
+                        std::thread::sleep(Duration::from_millis(if i % 3 == 0 { 30 } else { 10 }));
+                        *who = Some((std::thread::current().id(), simd::level()));
+                        Ok(())
+                    })
                 })
             })
             .expect("no item failed");
-        let mut threads: Vec<_> = items.iter().flatten().collect();
+        assert!(
+            items.iter().flatten().all(|&(_, l)| l == cap),
+            "an item ran above the forking thread's cap: {items:?}"
+        );
+        let mut threads: Vec<_> = items.iter().flatten().map(|&(t, _)| t).collect();
         threads.sort_by_key(|t| format!("{t:?}"));
         threads.dedup();
         assert_eq!(items.iter().flatten().count(), 8);
@@ -334,18 +250,6 @@ mod tests {
         run(&mut global);
         assert_eq!(global.iter().flatten().count(), 6);
         assert!(!global.contains(&Some(outside)), "the caller took an item");
-    }
-
-    #[test]
-    fn the_spin_bound_comes_from_a_measured_wake_up() {
-        let w = measured_wake_up().expect("a thread to measure with");
-        assert!(w > Duration::ZERO && w < Duration::from_secs(1), "{w:?}");
-        let limit = spin_limit();
-        if cores() < 2 {
-            assert_eq!(limit, Duration::ZERO);
-        } else if std::env::var_os("NAVRL_SPIN_US").is_none() {
-            assert!((SPIN_FLOOR..=SPIN_CEILING).contains(&limit), "{limit:?}");
-        }
     }
 
     #[test]

@@ -2,6 +2,8 @@
 //! simulator (`Sim`, many drones stepped and rendered together) and navrl's policies
 //! (`Policy`); the Gymnasium classes over them are Python, in `navrl/`.
 
+#![deny(unsafe_code)]
+
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 

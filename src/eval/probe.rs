@@ -115,12 +115,14 @@ impl Probe {
             .take()
             .context("the probe's drones are flying")?;
         let (cfg, model, seed, max_m) = (cfg.clone(), model.clone(), self.seed, self.max_m);
+        let cap = navrl_kernels::simd::thread_cap();
         let thread = std::thread::Builder::new()
             .name("navrl-probe".into())
             .spawn(move || {
                 let t = Instant::now();
-                let score =
-                    kernels_inline(|| fly(&mut f.env, &cfg, &f.starts, &model, seed, max_m));
+                let score = navrl_kernels::simd::capped(cap, || {
+                    kernels_inline(|| fly(&mut f.env, &cfg, &f.starts, &model, seed, max_m))
+                });
                 (f, model, score, t.elapsed().as_secs_f64())
             })
             .context("starting the probe's thread")?;

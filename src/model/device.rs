@@ -1,7 +1,7 @@
 //! Backends are cargo features; the config names one and this picks its device.
 
-use anyhow::{bail, Result};
-use burn::prelude::Device;
+use anyhow::{anyhow, bail, Result};
+use burn::prelude::{Device, Tensor};
 
 use super::config::{Backend, ModelConfig};
 
@@ -26,6 +26,14 @@ pub fn device_for(backend: Backend) -> Result<Device> {
 
 /// The device of a `[model]` section, with the CPU kernels' thread count applied.
 pub fn device_of(model: &ModelConfig) -> Result<Device> {
-    super::kernels::set_threads(model.threads);
+    navrl_kernels::set_threads(model.threads);
     device_for(model.backend)
+}
+
+/// A tensor's f32 values in row-major order, moved out of its data rather than copied where
+/// the bytes allow.
+pub fn tensor_values<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .map_err(|e| anyhow!("reading a tensor: {e:?}"))
 }

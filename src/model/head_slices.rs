@@ -5,8 +5,8 @@
 
 use burn::nn::Linear;
 
-use super::kernels::{back_with_huge_pages, in_parallel, linear_forward, HostValues, FEW_ROWS};
 use super::{AlexNetDuel, FC_LEVELS};
+use navrl_kernels::{back_with_huge_pages, in_parallel, linear_forward, HostValues, FEW_ROWS};
 
 /// One fc layer's weight `[k][n]` and bias `[n]`, where they lie.
 pub struct Layer {
@@ -115,8 +115,8 @@ impl Head {
         };
         // A few rows (acting's, which the fc kernel reads straight): each stream whole on its
         // own core, one fork for the head instead of one per layer, where each layer's join
-        // on two cores cost as much as the small layers' work (fc8 and fc9 ran no faster on
-        // two threads than on one). Every output's sum runs the same way on one thread as
+        // cost as much as a small layer's work saved (fc8 and fc9 ran no faster on two threads
+        // than on one). Every output's sum runs the same way on one thread as
         // over several, so the floats are the same.
         let [adv, val]: [Activations; 2] = if m <= FEW_ROWS {
             let both = in_parallel(vec![(&self.adv, adv_in), (&self.val, val_in)], |(l, x)| {

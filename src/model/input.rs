@@ -4,7 +4,7 @@
 
 use burn::prelude::*;
 
-use crate::simd::widest;
+use navrl_kernels::widest;
 
 widest!(
     /// Writes one standardised image in CHW order into `out` (length 3 * H * W).

@@ -8,7 +8,6 @@ mod device;
 #[cfg(feature = "flex")]
 pub mod head_slices;
 mod input;
-mod kernels;
 mod net;
 pub mod onnx;
 mod q_values;
@@ -22,11 +21,11 @@ pub use checkpoint::{
     CheckpointHeader,
 };
 pub use config::{Backend, ModelConfig};
-pub use device::{device_for, device_of};
+pub use device::{device_for, device_of, tensor_values};
 pub use input::{frames_to_tensor, standardize_into};
 #[cfg(feature = "flex")]
-pub use kernels::HostValues;
-pub use kernels::{
+pub use navrl_kernels::HostValues;
+pub use navrl_kernels::{
     conv2d_relu, in_parallel, keep_large_blocks, kernels_inline, linear, linear_backward_weight,
     linear_backward_x, linear_forward, max_pool2d, on_flex, par_for_each,
     set_threads as set_kernel_threads, threads as kernel_threads, Board,

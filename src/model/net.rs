@@ -13,10 +13,10 @@ use burn::tensor::activation::relu;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::kernels::{conv2d_relu, conv_chain, linear, max_pool2d};
 use super::spec::NetSpec;
 use super::train_type::TrainType;
 use super::train_type::FC_LEVELS;
+use navrl_kernels::{conv2d_relu, conv_chain, linear, max_pool2d};
 
 #[derive(Module, Debug)]
 pub struct AlexNetDuel {
@@ -245,7 +245,8 @@ impl AlexNetDuel {
 
     /// These weights (without autodiff) brought up to `online`'s after a step of `tt`: the
     /// layers it trains only, as the frozen ones cannot have moved. Remaking the whole
-    /// network was a tenth of a cached lastK step, spent while both threads waited.
+    /// network, frozen layers included, was work every cached lastK step paid for while both
+    /// threads waited.
     pub fn refresh_from(&mut self, online: &AlexNetDuel, tt: TrainType) {
         let Some(cut) = tt.frozen_fc_levels() else {
             *self = online.valid();
@@ -285,7 +286,7 @@ mod tests {
     /// floats bit for bit; under autodiff they do not (gradients need the graph).
     #[test]
     fn acting_takes_the_conv_chain_with_the_layer_by_layer_floats() {
-        use crate::model::kernels::conv_chain;
+        use navrl_kernels::conv_chain;
         let dev = device_for(Backend::Flex).unwrap();
         let spec = Config::load("tiny", &[]).unwrap().net_spec().unwrap();
         let net = AlexNetDuel::init(&spec, 4, &dev);

@@ -10,8 +10,8 @@ use anyhow::{anyhow, Result};
 use burn::prelude::*;
 
 use super::input::frames_to_tensor;
-use super::kernels::{in_parallel, on_flex, threads};
 use super::net::AlexNetDuel;
+use navrl_kernels::{in_parallel, on_flex, threads};
 
 /// Fewest frames a share is worth: below it a thread's start costs more than the share. Above
 /// the kernels' few-images limit (4) too, so a share takes the whole batch's path and the

@@ -3,9 +3,12 @@
 //! multiply-adds (which sees a boost clock the stated one does not); a measured pass is put
 //! beside the larger of the two.
 
+// The FMA loops that measure the peak are called behind `simd::level`'s check.
+#![allow(unsafe_code)]
+
 use std::fmt;
 
-use crate::simd::{self, Level};
+use navrl_kernels::simd::{self, Level};
 
 /// A peak rate and where its factors came from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,9 +70,9 @@ pub fn flop_per_cycle(level: Level, halves: bool) -> f64 {
 }
 
 /// Whether the CPU of `cpuinfo` runs AVX-512 on two 256-bit halves: AMD before Zen 5 (family
-/// 26), whose desktop and server cores have 512-bit pipes (a Zen 5 EPYC here measured 190
-/// GFLOP/s a core, above the halves' 83 at its 2.6 GHz). Zen 5's mobile parts are halved
-/// again; `NAVRL_PEAK_FLOP_PER_CYCLE` states theirs.
+/// 26), whose desktop and server cores have 512-bit pipes (a Zen 5 EPYC measured over twice
+/// the rate that halves would allow at its clock). Zen 5's mobile parts are halved again;
+/// `NAVRL_PEAK_FLOP_PER_CYCLE` states theirs.
 fn avx512_in_halves(cpuinfo: &str) -> bool {
     let family = cpuinfo_values::<u32>(cpuinfo, "cpu family").next();
     cpuinfo.contains("AuthenticAMD") && family.is_none_or(|f| f < 26)

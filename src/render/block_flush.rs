@@ -3,6 +3,9 @@
 //! and per image, more than the L1 cache holds, so columns are shaded into a block (column
 //! after column: `colour[k * h + py]`) and transposed into the rows here.
 
+// AVX2 loads, stores and prefetches of the column blocks: intrinsics are unsafe.
+#![allow(unsafe_code)]
+
 use super::Frame;
 
 /// Columns a block holds.

@@ -7,6 +7,9 @@
 //! row keeps the nearest entry (the ray caster's own slab test with the same floats, so the
 //! distances are the same bits). Shading reads textures pre-lit once per scene and face normal.
 
+// The AVX2 column walk is called behind `simd::level`'s check of what the CPU has.
+#![allow(unsafe_code)]
+
 use std::sync::Arc;
 
 use anyhow::{bail, Result};
@@ -145,7 +148,7 @@ impl View<'_> {
     /// way, so the same pictures.
     fn draw(&self, pose: &DronePose, frame: &mut Frame, s: &mut ColumnScratch) {
         #[cfg(target_arch = "x86_64")]
-        if crate::simd::level() >= crate::simd::Level::Avx2 {
+        if navrl_kernels::simd::level() >= navrl_kernels::simd::Level::Avx2 {
             // SAFETY: `simd::level` is never above what the CPU has: here AVX2.
             unsafe { self.draw_avx2(pose, frame, s) };
             return;

@@ -5,10 +5,17 @@
 //! CPUs and worlds of boxes), [`MeshColumns`] (the same walk, each triangle cut by a column's
 //! plane, for CPUs and worlds with meshes; [`CpuRenderer`] picks between the two per world) and
 //! [`RayCaster`] (one ray per pixel through every box and triangle), the test oracle.
+//! [`Choice`] picks one for `camera.renderer = "auto"`.
 //!
 //! One camera for all (`camera.rs`, `shader.wgsl`): level on the drone's heading, horizontal
 //! and vertical field of view set apart, nearest texels by world-space UV, Lambert plus
-//! ambient light, back faces culled (box faces wind counter-clockwise from outside). Depth is
+//! ambient light, back faces culled (box faces wind counter-clockwise from outside). Mesh
+//! triangles are seen from both sides and lit on the camera's (wgpu draws each once per
+//! winding); a part's material colour multiplies its texels, a part with its own image
+//! (`Tri::image`) is drawn at its texture coordinates, and a part with vertex normals
+//! (`Tri::smooth`) is lit by them, interpolated by `triangles::shading_normal`'s rule in every
+//! renderer. wgpu holds the pool's textures in one texture array and every scene's own images
+//! in a second. Depth is
 //! planar, along the view axis: wgpu copies the z-buffer out and un-projects it on Vulkan, and
 //! writes it as f32 bits into an integer target on GL, which cannot copy depth out. The column
 //! renderer's pictures are the ray caster's bit for bit; wgpu's differ at triangle edges.

@@ -1,27 +1,36 @@
 //! Adam as one pass over each parameter: the moments, the bias correction and the update in a
 //! single loop spread over the cores, where burn's Adam makes about ten whole-tensor passes on
-//! one (a quarter of a paper-scale e2e step). Same formula, same order of operations, and the
-//! same state type (`AdamState`), so checkpoints and records do not change.
+//! one, a large share of a paper-scale e2e step. Burn's formula, its operations in its order
+//! (no fused multiply-add) and its state type (`AdamState`), so checkpoints and records do not
+//! change. One step is added: gradients and moments too small to matter are flushed to zero
+//! first (`TINY_GRAD`, `TINY_MOMENT`), so the floats are burn's wherever none is that small,
+//! and within the bounds given there where one is.
+
+// The AVX2 and AVX-512 updates are called behind `simd::level`'s check of what the CPU has.
+#![allow(unsafe_code)]
 
 use burn::optim::{
     Adam, AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, ModuleOptimizer, Optimizer,
 };
 use burn::prelude::*;
 
-use super::step::to_vec;
-use crate::model::{on_flex, par_for_each, HostValues};
+use crate::model::{on_flex, par_for_each, tensor_values, HostValues};
 #[cfg(target_arch = "x86_64")]
-use crate::simd::Level;
+use navrl_kernels::simd::Level;
 
 /// Elements a thread takes at a time; a function of nothing but this constant, so results
 /// never depend on the thread count (they would not anyway: every element is independent).
 const CHUNK: usize = 1 << 16;
 
 /// Below these the moments and gradients count as zero, so that no operation meets or makes a
-/// subnormal float: x86 takes a microcode assist of about a hundred cycles for each, and the
-/// first moment of a unit whose gradient stopped decays through that range for about 150
-/// steps (b1 = 0.9), with an assist per element per step. What it drops moves a
-/// weight by less than 1e-22 * lr (the update divides by at least eps).
+/// subnormal float: x86 takes a slow microcode assist for each, and the first moment of a unit
+/// whose gradient stopped decays through that range for about 150 steps (b1 = 0.9), with an
+/// assist per element per step. The update is at most `lr * m1 / ((1 - b1^t) * eps)` (eps =
+/// 1e-8), so a first moment dropped below `TINY_MOMENT` moves a weight by less than
+/// `1e-22 * lr / (1 - b1^t)`, and a gradient dropped below `TINY_GRAD`, whose share of the
+/// first moment is below `1e-15 * (1 - b1)`, by less than `1e-7 * lr`. A second moment (or a
+/// gradient's square) dropped likewise takes less than 1e-15 off the divisor, whose eps term
+/// is `eps * sqrt(1 - b2^t)`.
 const TINY_MOMENT: f32 = 1e-30;
 const TINY_GRAD: f32 = 1e-15;
 
@@ -46,12 +55,12 @@ impl Moments {
     /// The update of one chunk, the weights `p` read and their new values written over the
     /// gradient `g` (each element read before it is written), in the widest vectors the CPU
     /// has: the loop is bound by its square root and division, which AVX-512 does 16 lanes at
-    /// a time against SSE's 4. The same operations in the same order (no fused multiply-add),
-    /// so the same floats.
+    /// a time against SSE's 4. Every width runs this one loop, flushes included, with no fused
+    /// multiply-add, so every width gives the same floats.
     fn update(&self, g: &mut [f32], p: &[f32], m1: &mut [f32], m2: &mut [f32]) {
         #[cfg(target_arch = "x86_64")]
         {
-            let level = crate::simd::level();
+            let level = navrl_kernels::simd::level();
             if level >= Level::Avx512 {
                 // SAFETY: `simd::level` is never above what the CPU has: here AVX-512F.
                 return unsafe { self.update_avx512(g, p, m1, m2) };
@@ -131,7 +140,7 @@ impl Optimizer for FusedAdam {
             return self.fallback.step(lr, tensor, grad, state);
         }
         // The weights read where they lie: the acting network shares their buffer, so taking
-        // them as a Vec copied it first (2 MB for fc9, as long as the update itself). The new
+        // them as a Vec copied it first (2 MB for fc9, a pass as long as the update). The new
         // ones go where the gradient was, which the step owns and reads once: a buffer of
         // their own was one more pass over the memory (zeroing it) and one more to write.
         let Some(p) = HostValues::of(&tensor) else {
@@ -142,12 +151,12 @@ impl Optimizer for FusedAdam {
         let (time, m1, m2) = match state {
             Some(s) => (
                 s.momentum.time + 1,
-                to_vec(s.momentum.moment_1).ok(),
-                to_vec(s.momentum.moment_2).ok(),
+                tensor_values(s.momentum.moment_1).ok(),
+                tensor_values(s.momentum.moment_2).ok(),
             ),
             None => (1, Some(vec![0.0; n]), Some(vec![0.0; n])),
         };
-        let (Some(mut g), Some(mut m1), Some(mut m2)) = (to_vec(grad).ok(), m1, m2) else {
+        let (Some(mut g), Some(mut m1), Some(mut m2)) = (tensor_values(grad).ok(), m1, m2) else {
             unreachable!("f32 tensors on the CPU backend read back as f32")
         };
         let (b1, b2) = (self.beta_1, self.beta_2);
@@ -239,11 +248,11 @@ mod tests {
             let (p, mut m1, mut m2) = (wave(0.1), wave(0.2), wave(0.3));
             m2.iter_mut().for_each(|v| *v = v.abs());
             let mut g: Vec<f32> = wave(0.7).iter().map(|v| v * 1e-2).collect();
-            crate::simd::capped(cap, || moments.update(&mut g, &p, &mut m1, &mut m2));
+            navrl_kernels::simd::capped(cap, || moments.update(&mut g, &p, &mut m1, &mut m2));
             (g, m1, m2)
         };
-        let scalar = run(crate::simd::Level::Scalar);
-        for cap in crate::simd::Level::ALL {
+        let scalar = run(navrl_kernels::simd::Level::Scalar);
+        for cap in navrl_kernels::simd::Level::ALL {
             assert!(run(cap) == scalar, "{cap:?} differs from the scalar update");
         }
     }
@@ -269,8 +278,8 @@ mod tests {
             let (np, ns) = adam.step(1e-3, p, t(g), state);
             p = np;
             let s = ns.expect("a state");
-            let m1 = to_vec(s.momentum.moment_1.clone()).expect("f32");
-            let m2 = to_vec(s.momentum.moment_2.clone()).expect("f32");
+            let m1 = tensor_values(s.momentum.moment_1.clone()).expect("f32");
+            let m2 = tensor_values(s.momentum.moment_2.clone()).expect("f32");
             assert!(
                 m1.iter().chain(&m2).all(|v| !v.is_subnormal()),
                 "step {step}: {m1:?} {m2:?}"

@@ -20,8 +20,8 @@ use super::aux_depth::AuxDepth;
 use super::learner_thread::LearnerThread;
 use super::replay::Batch;
 pub use super::step::TrainStats;
-use super::step::{to_vec, ShareBoard, StepContext, Trainable};
-use crate::model::{frames_to_tensor, q_values, AlexNetDuel, NetSpec, TrainType};
+use super::step::{ShareBoard, StepContext, Trainable};
+use crate::model::{frames_to_tensor, q_values, tensor_values, AlexNetDuel, NetSpec, TrainType};
 use crate::rl::RlConfig;
 
 /// Where the trainable state is: here, or with a step on the learner's thread.
@@ -176,8 +176,8 @@ impl Learner {
                 let f = c.inference.trunk(x, cut);
                 let q = c.inference.head(f.clone(), cut);
                 Ok(Evaluation {
-                    q: to_vec(q)?,
-                    features: to_vec(f)?,
+                    q: tensor_values(q)?,
+                    features: tensor_values(f)?,
                 })
             }
             None => Ok(Evaluation {
@@ -291,12 +291,6 @@ impl Learner {
         self.ctx.target = self.ctx.inference.clone();
         Ok(())
     }
-}
-
-pub fn argmax(row: &[f32]) -> usize {
-    row.iter()
-        .enumerate()
-        .fold(0, |best, (i, &v)| if v > row[best] { i } else { best })
 }
 
 #[cfg(test)]

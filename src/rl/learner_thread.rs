@@ -5,8 +5,8 @@
 //! overlap won.
 //!
 //! Each side waits for the other by spinning a little before it sleeps
-//! ([`spin_until`]): a wake-up comes twice a step, and beside a cached lastK step's fraction
-//! of a millisecond it would keep both threads waiting a good part of a fine-tune.
+//! ([`spin_until`]): a wake-up comes twice a step, and beside a cached lastK step, which is
+//! short, it would keep both threads waiting a good part of a fine-tune.
 
 use std::sync::mpsc::{channel, Receiver, RecvError, Sender, TryRecvError};
 use std::sync::Arc;
@@ -32,16 +32,20 @@ impl LearnerThread {
     pub fn spawn() -> Result<Self> {
         let (jobs, inbox) = channel::<Job>();
         let (outbox, done) = channel();
+        // The steps run under the spawning thread's vector cap, as they would inline.
+        let cap = navrl_kernels::simd::thread_cap();
         let handle = std::thread::Builder::new()
             .name("navrl-learner".into())
             .spawn(move || {
-                // Ends when the learner drops its sender.
-                while let Ok((ctx, mut t, batch, board)) = recv_soon(&inbox) {
-                    let stats = ctx.train_on(&mut t, &batch, board.as_deref());
-                    if outbox.send((t, batch, stats)).is_err() {
-                        return;
+                navrl_kernels::simd::capped(cap, || {
+                    // Ends when the learner drops its sender.
+                    while let Ok((ctx, mut t, batch, board)) = recv_soon(&inbox) {
+                        let stats = ctx.train_on(&mut t, &batch, board.as_deref());
+                        if outbox.send((t, batch, stats)).is_err() {
+                            return;
+                        }
                     }
-                }
+                })
             })
             .map_err(|e| anyhow!("starting the training thread: {e}"))?;
         Ok(LearnerThread {

@@ -24,8 +24,8 @@ mod trainer;
 
 pub use adam::FusedAdam;
 pub use config::{EpsilonKind, Reduction, RlConfig};
-pub use ddqn::{argmax, Evaluation, Learner, TrainStats};
+pub use ddqn::{Evaluation, Learner, TrainStats};
 pub use replay::{Batch, FrameId, Replay, ReplayConfig, Transition};
-pub use schedule::{greedy_probability, per_beta};
+pub use schedule::{argmax, greedy_probability, per_beta};
 pub use sum_tree::SumTree;
 pub use trainer::{EpisodeRecord, StepReport, Trainer};

@@ -370,8 +370,8 @@ impl Replay {
         out.not_done.clear();
         // A replay that keeps cached features hands those out, not the frames they came
         // from: the learner of a frozen trunk never reads the frames, and copying 2 x 32
-        // frames out of a buffer too large for any cache was a sixth of a lastK step's
-        // acting thread.
+        // frames out of a buffer too large for any cache cost the acting thread cache misses
+        // on every lastK step for data nothing read.
         let frames = d == 0;
         let fb = if frames { fb } else { 0 };
         out.states.resize(n * fb, 0);

@@ -29,6 +29,14 @@ pub fn per_beta(t: u64, beta0: f32, steps: u64) -> f32 {
     beta0 + (1.0 - beta0) * (t as f32 / steps.max(1) as f32).min(1.0)
 }
 
+/// The greedy action: the first of a row's highest Q-values. Beside the schedules, which say
+/// how often it is taken.
+pub fn argmax(row: &[f32]) -> usize {
+    row.iter()
+        .enumerate()
+        .fold(0, |best, (i, &v)| if v > row[best] { i } else { best })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,7 +3,7 @@
 //! network, Adam's state, the auxiliary head), so it can run on a thread of its own while
 //! the drones fly on the weights before it.
 
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 
@@ -12,7 +12,7 @@ use burn::nn::Linear;
 
 use super::aux_depth::{AuxDepth, AuxLoss};
 use super::replay::Batch;
-use crate::model::{frames_to_tensor, in_parallel, AlexNetDuel, Board, NetSpec};
+use crate::model::{frames_to_tensor, in_parallel, tensor_values, AlexNetDuel, Board, NetSpec};
 use crate::rl::{argmax, Reduction, RlConfig};
 
 /// What one training step reports.
@@ -47,13 +47,6 @@ pub(super) struct StepContext {
     pub target: AlexNetDuel,
     pub ad: Device,
     pub dev: Device,
-}
-
-/// A tensor's f32 values, moved out of its data rather than copied where the bytes allow.
-pub(super) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .map_err(|e| anyhow!("reading a tensor: {e:?}"))
 }
 
 impl StepContext {
@@ -110,7 +103,7 @@ impl StepContext {
                 (self.inference.forward(x.clone()), self.target.forward(x))
             }
         };
-        let (q_online, q_target) = (to_vec(q_online)?, to_vec(q_target)?);
+        let (q_online, q_target) = (tensor_values(q_online)?, tensor_values(q_target)?);
         let a = self.spec.actions;
         Ok((0..n)
             .map(|i| {
@@ -250,7 +243,7 @@ impl StepContext {
         let idx = Tensor::<2, Int>::from_data(TensorData::new(actions, [n, 1]), &self.ad);
         let q_a: Tensor<1> = q.gather(1, idx).reshape([n]);
         let y_t = Tensor::<1>::from_data(TensorData::new(y.clone(), [n]), &self.ad);
-        let q_vals = to_vec(q_a.clone())?;
+        let q_vals = tensor_values(q_a.clone())?;
         let td_abs: Vec<f32> = q_vals.iter().zip(&y).map(|(q, y)| (q - y).abs()).collect();
         let mut td = q_a - y_t;
         if self.cfg.td_clip > 0.0 {
@@ -266,10 +259,10 @@ impl StepContext {
             Reduction::Sum => weighted,
             Reduction::Mean => weighted.div_scalar(total as f32),
         };
-        let loss_value = to_vec(loss.clone())?[0];
+        let loss_value = tensor_values(loss.clone())?[0];
         let (loss, aux_value) = match aux_loss {
             Some((l, weight)) => {
-                let v = to_vec(l.clone())?[0];
+                let v = tensor_values(l.clone())?[0];
                 (loss + l.mul_scalar(weight), Some(v))
             }
             None => (loss, None),

@@ -7,8 +7,9 @@ use anyhow::{bail, Context, Result};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use super::ddqn::{argmax, Learner, TrainStats};
+use super::ddqn::{Learner, TrainStats};
 use super::replay::{Batch, FrameId, Replay, ReplayConfig, Transition};
+use super::schedule::argmax;
 use super::schedule::{greedy_probability, per_beta};
 use crate::env::{Crash, Environment};
 use crate::rl::RlConfig;

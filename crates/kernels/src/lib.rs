@@ -1,6 +1,33 @@
+//! navrl's CPU kernels: the Q-network's convolutions, max-pools and fully connected layers
+//! on burn's Flex backend, the threads they fork over, the vector level they run at
+//! ([`simd`]) and the heap policy that keeps their large blocks mapped. navrl reaches them
+//! through the functions re-exported here; nothing in this crate knows of navrl.
+//!
 //! The network's convolutions, max-pools and fully connected layers on the default CPU
-//! backend: im2row + gemm, a pool that keeps its argmax, blocked gemms, spread over the
-//! cores, behind a burn backend extension with their own backward passes. Other backends (libtorch, CUDA) keep burn's ops.
+//! backend (Flex), behind a burn backend extension with their own backward passes (`flex`).
+//! Other backends (libtorch, CUDA) keep burn's ops.
+//!
+//! Two paths, by batch size:
+//! - A batch (training, a probe's share of drones) takes `conv` (im2row on channels-last
+//!   chunks of images, then gemm), `pool` (which keeps its argmax for the backward pass) and
+//!   `linear` (gemms cut into blocks of the large dimension).
+//! - Acting's few images (plain Flex, no autodiff) take `chain`: the convolutions one after
+//!   another on channels-last data, each through `acting`, which lays a layer's weights out
+//!   once per weight tensor (kept by `laid_out`) for one of two kernels: `direct`, an implicit
+//!   gemm, or, on the paper's conv2-5, `winograd`'s tiles run by `direct`'s. Bias, ReLU and
+//!   max-pool run in each block's epilogue, and the output is laid out as the next
+//!   convolution's padded input. The fc levels then take `linear`'s straight-read rows
+//!   ([`FEW_ROWS`]) through `model::head_slices`. `acting` alone serves a few images' single
+//!   convolution called through burn's ops.
+//!
+//! The ops fork over the kernels' own workers (`workers`, `threads`), not rayon's pool; a
+//! training step's shares sit on a [`Board`] that the learner's thread and the acting thread
+//! both take from. Memory: every thread allocates from glibc's main heap, which keeps what it
+//! frees ([`keep_large_blocks`], first in `main`), and the weights acting meets every frame
+//! move onto 2 MB pages ([`back_with_huge_pages`]). Every op sums in an order fixed by the
+//! shapes, so results do not depend on the thread count or the vector level.
+
+#![deny(unsafe_code)]
 
 mod acting;
 mod board;
@@ -16,7 +43,10 @@ mod heap;
 mod laid_out;
 mod layout;
 mod linear;
+mod local;
+pub mod parallel;
 mod pool;
+pub mod simd;
 mod threads;
 mod winograd;
 mod workers;
@@ -36,6 +66,7 @@ pub use linear::{
 };
 pub use threads::{
     for_each as par_for_each, in_parallel, inline as kernels_inline, set_threads, threads,
+    with_threads,
 };
 
 /// Whether `device` is Flex (with or without autodiff): where navrl's CPU kernels run.
@@ -123,11 +154,10 @@ pub fn conv2d_relu(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 /// The convolutions of a few images on plain Flex (no autodiff), each with its ReLU and,
 /// where `pools` says, `pool` after it, through one chain on channels-last data
 /// (`chain.rs`): the last one's output, the floats of [`conv2d_relu`] and [`max_pool2d`]
-/// layer by layer. `after` is called as [`AlexNetDuel::forward_observed`] calls it. None
-/// where the chain does not apply: more images (training's batches), autodiff, another
-/// backend, layers the kernels do not take.
-///
-/// [`AlexNetDuel::forward_observed`]: super::AlexNetDuel::forward_observed
+/// layer by layer. `after` is called after each layer, as navrl's
+/// `AlexNetDuel::forward_observed` calls its observer. None where the chain does not apply:
+/// more images (training's batches), autodiff, another backend, layers the kernels do not
+/// take.
 pub fn conv_chain(
     convs: &[Conv2d],
     pools: &[bool],

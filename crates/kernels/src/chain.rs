@@ -4,7 +4,8 @@
 //! vector, and its output is laid out as the next convolution's zero-padded channels-last
 //! input. Layer by layer, each output was turned into NCHW planes (a scatter over as many
 //! planes as channels), pooled plane by plane in scalar code on one core, and turned back
-//! into channels last for the next layer: a seventh of a 227-px frame's time.
+//! into channels last for the next layer: passes over every output that the epilogue saves,
+//! taking each block while it is still in the cache, on the thread that summed it.
 //!
 //! The floats are those of the layer-by-layer path (`acting::forward`, then `pool`), bit for
 //! bit (tested): the window's maximum is taken before the bias and the ReLU, which is exact,

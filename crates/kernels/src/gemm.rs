@@ -1,6 +1,9 @@
 //! The one place navrl calls the `gemm` crate (already built for burn-flex's matmul): a
 //! checked, safe view of its raw-pointer API.
 
+// gemm's entry point takes raw pointers and strides.
+#![allow(unsafe_code)]
+
 /// A read-only strided matrix: element (r, c) is `data[r * rs + c * cs]`.
 #[derive(Clone, Copy)]
 pub struct Mat<'a> {

@@ -3,11 +3,13 @@
 //! nothing to do spins for the next job (`parallel::spin_limit`), then polls for it while
 //! yielding its core ([`STAY_AWAKE`] in all), before it sleeps.
 //!
-//! rayon's workers fall asleep some tens of microseconds after their last job, so the next
-//! fork-join paid a wake-up (an interrupt to the core, tens to hundreds of microseconds on a
-//! virtual machine): a 64-px frame's ops are a few microseconds each, and on two threads the
-//! frame ran no faster than on one. A worker awake between the ops of a frame and between
-//! frames takes a job within a microsecond.
+//! rayon's workers fall asleep soon after their last job, so the next fork-join paid a
+//! wake-up (an interrupt to the core, dearer still on a virtual machine) that outlasts most of
+//! a 64-px frame's ops: on two threads the frame ran no faster than on one. A worker awake
+//! between the ops of a frame and between frames sees a new job as soon as it is posted.
+
+// A job's function is shared with the workers with its lifetime erased: `fork` outlives every call.
+#![allow(unsafe_code)]
 
 use std::any::Any;
 use std::panic::{catch_unwind, resume_unwind, AssertUnwindSafe};
@@ -17,6 +19,7 @@ use std::thread::Thread;
 use std::time::{Duration, Instant};
 
 use crate::parallel::{cores, spin_until};
+use crate::simd::{capped, thread_cap, Level};
 
 /// An item's function with its borrow's lifetime taken off: [`fork`] returns only once every
 /// item that ran it has ended, and a worker calls it only for an item it took, before that.
@@ -32,6 +35,8 @@ struct Job {
     /// Items not yet ended.
     left: AtomicUsize,
     poster: Thread,
+    /// The poster's vector cap, under which every item runs (`simd::capped`).
+    cap: Level,
     panic: Mutex<Option<Box<dyn Any + Send>>>,
 }
 
@@ -45,7 +50,7 @@ impl Job {
         // SAFETY: i was taken by this thread alone and is below `len`, so `fork` is still
         // waiting for it and the function is alive.
         let run = unsafe { &*self.run };
-        if let Err(p) = catch_unwind(AssertUnwindSafe(|| run(i))) {
+        if let Err(p) = catch_unwind(AssertUnwindSafe(|| capped(self.cap, || run(i)))) {
             lock(&self.panic).get_or_insert(p);
         }
         if self.left.fetch_sub(1, Ordering::AcqRel) == 1 {
@@ -192,6 +197,7 @@ pub fn fork(len: usize, helpers: usize, f: &(dyn Fn(usize) + Sync)) {
         seats: AtomicUsize::new(helpers),
         left: AtomicUsize::new(len),
         poster: std::thread::current(),
+        cap: thread_cap(),
         panic: Mutex::new(None),
     });
     let s = &SHARED;
@@ -237,6 +243,40 @@ mod tests {
                 "{len} items over {helpers} workers: {runs:?}"
             );
             assert_eq!(inner.load(Ordering::Relaxed), 3 * len);
+        }
+    }
+
+    #[test]
+    fn every_item_runs_under_the_posters_vector_cap() {
+        let full = crate::simd::level();
+        for cap in Level::ALL {
+            let poster = std::thread::current().id();
+            let on_worker = AtomicUsize::new(0);
+            let levels: Vec<Mutex<Option<Level>>> = (0..8).map(|_| Mutex::new(None)).collect();
+            capped(cap, || {
+                fork(8, 2, &|i| {
+                    *lock(&levels[i]) = Some(crate::simd::level());
+                    if std::thread::current().id() != poster {
+                        on_worker.fetch_add(1, Ordering::Relaxed);
+                    } else if i == 0 {
+                        // Item 0 is the poster's: it waits (bounded) until a worker has taken an
+                        // item, so the test cannot pass with every item on the poster.
+                        let start = Instant::now();
+                        while on_worker.load(Ordering::Relaxed) == 0
+                            && start.elapsed() < Duration::from_secs(30)
+                        {
+                            std::thread::sleep(Duration::from_millis(1));
+                        }
+                    }
+                })
+            });
+            assert!(
+                on_worker.load(Ordering::Relaxed) > 0,
+                "no item ran on a worker"
+            );
+            for (i, l) in levels.iter().enumerate() {
+                assert_eq!(*lock(l), Some(cap.min(full)), "item {i} under {cap:?}");
+            }
         }
     }
 

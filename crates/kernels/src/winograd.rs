@@ -4,8 +4,8 @@
 //! transformed inputs by the transformed weights, each a 1 x 1 convolution over the tiles that
 //! the direct kernel's blocks run (`direct::product`); `acting` picks the layers. F(2x2, 3x3)
 //! takes 16 products for a tile's 36 multiply-adds, F(3x3, 5x5) 49 for 225: at batch 1 the
-//! paper's conv2-5 were two thirds of the frame's convolutions, all near the core's FMA limit
-//! already.
+//! paper's conv2-5 were most of the frame's convolutions, all near the core's FMA limit
+//! already, so only fewer multiply-adds could make them faster.
 //!
 //! The transforms are exact in real arithmetic; in floats they add a rounding of their own,
 //! within the batch path's tolerance (tested). They run in plain mul-then-add loops (never
@@ -17,11 +17,11 @@
 use super::conv::Geometry;
 use super::direct::{self, Packed};
 use super::threads::{for_each, with_scratch};
-use crate::simd::widest;
+use crate::widest;
 
-/// (kernel side r, output tile side m) this module takes. conv2 went from 4.9 ms on F(2x2,
-/// 5x5) to 3.4 on F(3x3, 5x5) (13 x 13 tiles' worth of products fewer); F(3x3, 3x3) would
-/// save 0.35 ms more on conv3-5 for five times the rounding and half again the weights.
+/// (kernel side r, output tile side m) this module takes. F(3x3, 5x5) beat F(2x2, 5x5) on
+/// conv2 (13 x 13 tiles' worth of products fewer); F(3x3, 3x3) gained little on conv3-5 for
+/// five times the rounding and half again the weights, so 3 x 3 kernels keep F(2x2, 3x3).
 const SIZES: [(usize, usize); 2] = [(3, 2), (5, 3)];
 
 /// Channels below which the transforms cost more than the products save (the cpu preset's
@@ -33,10 +33,10 @@ const MIN_CHANNELS: usize = 64;
 const MIN_TILES: usize = 12;
 
 /// Bytes of one work item's products in flight ([alpha^2][tiles][width]) at most: enough
-/// tiles to fill the direct kernel's rows, few enough to stay near L2 (1.25 MB here) for the
-/// output transform. Each chunk reads its block's weights again (1.2 MB a block in conv2), so
-/// conv2's 9 x 9 tiles go in one (1 MB): in chunks of 2-3 rows it ran 5-10 % slower, of one
-/// row 1.5x.
+/// tiles to fill the direct kernel's rows, few enough to stay near a core's L2 for the output
+/// transform. Each chunk reads its block's weights again (1.2 MB a block in conv2), so conv2's
+/// 9 x 9 tiles go in one (1 MB): cut into chunks of a few rows, it ran slower the smaller the
+/// chunks.
 const CHUNK_BYTES: usize = 1 << 20;
 
 /// The cut the kernel runs under: in the unit tests, small enough that their layers run in
@@ -195,8 +195,9 @@ pub(super) fn pack(g: &Geometry, m: usize, weight: &[f32]) -> Winograd {
 
 /// Rows of tiles a work item takes: its products' rows at most `budget` bytes (one row at
 /// least), cut so the direct kernel is left the fewest pixels past each chunk's last whole
-/// tile of six (each of those runs alone, at about half the speed), and into as few chunks
-/// as that allows (each chunk reads the block's weights again).
+/// tile of six (each of those runs alone, slower than in a tile, which the cost below counts
+/// as twice a pixel's), and into as few chunks as that allows (each chunk reads the block's
+/// weights again).
 fn chunk_rows(tiles_x: usize, tiles_y: usize, row_bytes: usize, budget: usize) -> usize {
     const TILE: usize = 6;
     let most = (budget / row_bytes).clamp(1, tiles_y);
@@ -285,7 +286,8 @@ pub(super) fn image_sums<S: Send>(
 
 /// Floats between two channel vectors of the input transform's scratch: 256 and 384
 /// channels apart, its loads and stores sat a multiple of 4 KB apart, and each load waited
-/// on a store it only seemed to depend on (4K aliasing: 10x slower).
+/// on a store it only seemed to depend on (4K aliasing), many times slower than the skewed
+/// layout.
 const SKEW: usize = 16;
 
 /// Every tile's `B^T d B` into `v`, [tiles][alpha^2][c_in], so each tile's inputs are

@@ -1,9 +1,12 @@
 //! Which vector instructions navrl's own kernels use (the column renderer, the fc rows of
 //! acting, the fused Adam): the widest the CPU has, capped by `NAVRL_SIMD` for the process or
-//! by [`capped`] for one thread. Every path does the same float operations in the same order,
+//! by [`capped`] for one thread and the work it forks. Every path does the same float operations in the same order,
 //! so a cap changes speed, never a result; the cap exists so tests and users on an AVX-512
 //! machine can run (and compare) the AVX2 and scalar fallbacks. The `gemm` crate dispatches
 //! on its own and is not capped.
+
+// `widest!` calls its AVX2 and AVX-512 copies behind `level`'s check of what the CPU has.
+#![allow(unsafe_code)]
 
 use std::cell::Cell;
 use std::sync::OnceLock;
@@ -82,16 +85,22 @@ pub fn level() -> Level {
     process_level().min(THREAD_CAP.get())
 }
 
-/// Runs `f` with this thread's kernels capped at `cap` (other threads are untouched).
+/// This thread's cap, for work it hands to other threads: each runs its share under
+/// [`capped`] with it, so a cap holds for the whole of a forked kernel.
+pub fn thread_cap() -> Level {
+    THREAD_CAP.get()
+}
+
+/// Runs `f` with this thread's kernels capped at `cap` (other threads are untouched, except
+/// those that run work this thread forks). The cap ends with the call, on a panic too: a
+/// worker that caught an item's panic must not keep the item's cap.
 pub fn capped<R>(cap: Level, f: impl FnOnce() -> R) -> R {
-    let before = THREAD_CAP.replace(cap);
-    let out = f();
-    THREAD_CAP.set(before);
-    out
+    crate::local::with_local(&THREAD_CAP, cap, f)
 }
 
 /// `$name(args)`: `$inner` compiled for the widest vectors the CPU has (the crate is built
 /// for any x86-64, so plain loops would otherwise stay at SSE2's four lanes).
+#[macro_export]
 macro_rules! widest {
     ($(#[$doc:meta])* $vis:vis $name:ident => $inner:ident($($arg:ident: $ty:ty),*)) => {
         $(#[$doc])*
@@ -106,13 +115,13 @@ macro_rules! widest {
                 fn avx2($($arg: $ty),*) {
                     $inner($($arg),*)
                 }
-                let level = crate::simd::level();
-                if level >= crate::simd::Level::Avx512 {
+                let level = $crate::simd::level();
+                if level >= $crate::simd::Level::Avx512 {
                     // SAFETY: `simd::level` is never above what the CPU has.
                     #[allow(unsafe_code)]
                     return unsafe { avx512($($arg),*) };
                 }
-                if level >= crate::simd::Level::Avx2 {
+                if level >= $crate::simd::Level::Avx2 {
                     // SAFETY: as above, AVX2.
                     #[allow(unsafe_code)]
                     return unsafe { avx2($($arg),*) };
@@ -122,7 +131,6 @@ macro_rules! widest {
         }
     };
 }
-pub(crate) use widest;
 
 #[cfg(test)]
 mod tests {
@@ -141,7 +149,23 @@ mod tests {
             assert_eq!(inside, cap.min(full));
         }
         assert_eq!(level(), full, "the cap ends with the call");
+        let unwound = std::panic::catch_unwind(|| capped(Level::Scalar, || panic!("inside")));
+        assert!(unwound.is_err());
+        assert_eq!(level(), full, "the cap ends with a panic too");
         assert_eq!(Level::parse(" avx2 "), Some(Level::Avx2));
         assert_eq!(Level::parse("sse"), None);
+    }
+
+    #[test]
+    fn navrl_simd_caps_the_process() {
+        // The test command reruns the kernel tests under NAVRL_SIMD=scalar and avx2: this
+        // fails there if the variable stopped reaching the kernels.
+        match std::env::var("NAVRL_SIMD") {
+            Ok(v) => {
+                let cap = Level::parse(&v).expect("NAVRL_SIMD names a level");
+                assert_eq!(level(), cap.min(detected()), "NAVRL_SIMD={v}");
+            }
+            Err(_) => assert_eq!(level(), detected()),
+        }
     }
 }

@@ -337,7 +337,7 @@ pub(super) mod tests {
     }
 
     /// Smooth test values, different per `seed`.
-    pub(in crate::model::kernels) fn data(n: usize, seed: f32) -> Vec<f32> {
+    pub(crate) fn data(n: usize, seed: f32) -> Vec<f32> {
         (0..n).map(|i| (i as f32 * 0.37 + seed).sin()).collect()
     }
 

@@ -15,6 +15,9 @@
 //! threads: the floats depend on neither the SIMD level nor the thread count (tested). They
 //! differ from the batch path's gemm, which sums k in blocks, within float rounding (tested).
 
+// The AVX2 and AVX-512 tiles (intrinsics, prefetches) run behind `simd::level`'s check.
+#![allow(unsafe_code)]
+
 use super::conv::{weight_channels_last, Geometry};
 use super::threads::{for_each, per_chunk};
 #[cfg(target_arch = "x86_64")]
@@ -53,7 +56,7 @@ impl Packed {
 
 /// Laid-out weights from which on the kernel fetches each span's successor ahead: below it
 /// they stay in L2 from one frame to the next, and the fetches only cost (the 64-px preset's
-/// convolutions ran about 5 % slower with them).
+/// convolutions ran slower with them).
 const FETCH_AHEAD_BYTES: usize = 1 << 20;
 
 /// Pixels of the widest tile: runs of pixels are cut at its multiples.
@@ -222,7 +225,7 @@ pub(super) fn pad_channels_last(g: &Geometry, x: &[f32], xp: &mut [f32]) {
         let at = yy * g.w;
         if c == 3 {
             // A frame's three channels pixel by pixel: a strided write per value, channel by
-            // channel, took a nanosecond a value, a tenth of a 64-px frame's forward.
+            // channel, was a large share of a 64-px frame's forward, whose layers are small.
             let [r, gr, b] = [0, 1, 2].map(|ci| &x[ci * plane + at..][..g.w]);
             for (((px, &r), &gv), &bv) in row.chunks_exact_mut(3).zip(r).zip(gr).zip(b) {
                 px.copy_from_slice(&[r, gv, bv]);

@@ -18,34 +18,43 @@ pub fn set_threads(n: usize) {
     THREADS.store(n, Ordering::Relaxed);
 }
 
-/// The threads the kernels use now.
+/// The threads the kernels use now: this thread's own count if [`with_threads`] set one,
+/// else the process's.
 pub fn threads() -> usize {
-    match THREADS.load(Ordering::Relaxed) {
-        0 => cores(),
+    match OWN_THREADS.get() {
+        0 => match THREADS.load(Ordering::Relaxed) {
+            0 => cores(),
+            n => n,
+        },
         n => n,
     }
 }
 
 thread_local! {
     static INLINE: Cell<bool> = const { Cell::new(false) };
+    static OWN_THREADS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// Runs `f` with the kernels this thread calls split over `n` threads, whatever
+/// [`set_threads`] says meanwhile on other threads: a test comparing thread counts keeps its
+/// own while other tests in the process load configs that set the process's count.
+pub fn with_threads<R>(n: usize, f: impl FnOnce() -> R) -> R {
+    crate::local::with_local(&OWN_THREADS, n, f)
 }
 
 /// Runs `f` with the kernels on the calling thread only: for a caller that already spreads
 /// coarser work over the cores (a share of a batch per thread), where a fork-join per op
 /// would only add wake-ups.
 pub fn inline<R>(f: impl FnOnce() -> R) -> R {
-    let before = INLINE.replace(true);
-    let out = f();
-    INLINE.set(before);
-    out
+    crate::local::with_local(&INLINE, true, f)
 }
 
 /// Work (multiply-adds, or element operations) below which a fork-join costs more than it
-/// saves when the workers are asleep: waking one takes tens of microseconds.
+/// saves when the workers are asleep: waking one is an interrupt to its core.
 const PARALLEL_WORK: usize = 1 << 21;
 
-/// The same while a worker is awake (spinning for the next job), when a fork costs about a
-/// microsecond.
+/// The same while a worker is awake (spinning for the next job), when a fork costs a few
+/// atomic operations and no interrupt.
 const PARALLEL_WORK_AWAKE: usize = 1 << 17;
 
 /// Runs `f` on every item, over up to [`threads`] threads when the items' total `work` is

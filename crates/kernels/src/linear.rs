@@ -3,6 +3,9 @@
 //! weight matrix instead of each streaming all of it. Every output element comes from one
 //! block, so results do not depend on the thread count.
 
+// The few-rows kernels in AVX2 and AVX-512 intrinsics run behind `simd::level`'s check.
+#![allow(unsafe_code)]
+
 use super::gemm::{matmul, Mat};
 use super::layout::transpose;
 use super::threads::{for_each, threads};
@@ -86,7 +89,7 @@ fn few_rows(dst: &mut [f32], x: &[f32], w: &[f32], m: usize, k: usize, stride: u
 
 /// [`few_rows_with`] in AVX-512 intrinsics, the same operations in the same order: the
 /// portable loop's codegen moved with unrelated changes elsewhere in the crate (one build
-/// spilled to a 504-byte stack frame and ran the 64-px preset's fc layers 15 % slower).
+/// spilled to a stack frame over twice the size and ran the 64-px preset's fc layers slower).
 /// Four vectors of columns at a time, each through the pass's eight weight rows.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,fma")]
@@ -214,7 +217,7 @@ fn rows_past_the_passes(
 /// part of dx is made transposed (`[cols][m]`), which gemm reads as a column-major product with
 /// the batch's few rows in its microkernel's rows and `w`'s rows, contiguous, in its
 /// columns, so nothing of `w` is packed. Laid out as `dx [m][cols]`, the same product made gemm
-/// copy all of `w` (75 MB a stream in fc6) into its panels first, nine-tenths of the op.
+/// copy all of `w` (75 MB a stream in fc6) into its panels first, most of the op's time.
 pub fn backward_x(w: &[f32], dy: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
     let bk = block(k);
     let mut dxt = vec![0.0; k * m];

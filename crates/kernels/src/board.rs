@@ -11,6 +11,7 @@ use std::sync::{Condvar, Mutex, MutexGuard};
 
 use super::threads::inline;
 use crate::parallel::spin_until;
+use crate::simd::{capped, thread_cap, Level};
 
 type Item<R> = Box<dyn FnOnce() -> R + Send>;
 
@@ -27,6 +28,8 @@ pub struct Board<R> {
     finished: Condvar,
     /// Items not yet finished, read without the lock by a thread spinning in `finish`.
     unfinished: AtomicUsize,
+    /// The vector cap of the thread that made the board, under which every item runs.
+    cap: Level,
 }
 
 impl<R: Send> Board<R> {
@@ -41,6 +44,7 @@ impl<R: Send> Board<R> {
             }),
             finished: Condvar::new(),
             unfinished: AtomicUsize::new(n),
+            cap: thread_cap(),
         }
     }
 
@@ -62,7 +66,7 @@ impl<R: Send> Board<R> {
                 s.running += 1;
                 next
             };
-            let r = catch_unwind(AssertUnwindSafe(|| inline(item)));
+            let r = catch_unwind(AssertUnwindSafe(|| capped(self.cap, || inline(item))));
             let mut s = self.lock();
             s.results[i] = Some(r);
             s.running -= 1;

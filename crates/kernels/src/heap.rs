@@ -6,6 +6,9 @@
 //! The weights acting streams every frame are also moved onto 2 MB pages
 //! ([`back_with_huge_pages`]).
 
+// mallopt and madvise are C calls.
+#![allow(unsafe_code)]
+
 /// Makes glibc serve large blocks from the heap and keep freed memory for reuse: the process
 /// holds on to its peak (what the next step needs again). Once, before the work starts and
 /// before any other thread allocates; a no-op on other C libraries.
@@ -13,7 +16,7 @@
 /// Every thread allocates from the one main heap. A thread of its own arena (the kernels'
 /// pool, where an e2e step's second share runs) draws from 64 MB sub-heaps, and a sub-heap
 /// left empty is unmapped whatever the trim threshold: each step's 20-40 MB activations and
-/// gradients there were faulted in again, and that share's backward took 1.3-1.9x the
+/// gradients there were faulted in again, and that share's backward took longer than the
 /// other's. Small blocks come from each thread's own cache, so the shared heap's lock is
 /// rarely taken.
 pub fn keep_large_blocks() {
@@ -46,9 +49,9 @@ const SEEN_CAPACITY: usize = 64;
 
 /// Asks the kernel to back `values` with 2 MB pages (Linux's `MADV_COLLAPSE`, from 6.1 on),
 /// the second time the same buffer is asked about: acting streams its frozen fc weights and
-/// laid-out convolutions from memory every frame, and on 4 KB pages the walks of a page table
-/// every 64 cache lines cost about 7 % of a 227-px frame (measured with glibc's
-/// `glibc.malloc.hugetlb=1`, which backs the whole heap). The weights a training step has just
+/// laid-out convolutions from memory every frame, and on 4 KB pages a walk of the page table
+/// every 64 cache lines slowed a 227-px frame measurably (glibc's `glibc.malloc.hugetlb=1`,
+/// which backs the whole heap, ran it faster). The weights a training step has just
 /// replaced are asked about once and left alone. A hint only: the values do not change, and
 /// where the kernel refuses (an older one, no memory in 2 MB runs, THP switched off) the
 /// buffer stays as it is. The memory stays in the heap once freed (`keep_large_blocks`), so a

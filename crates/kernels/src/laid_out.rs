@@ -1,7 +1,7 @@
 //! Convolution weights laid out for acting (`acting::pack`), kept for the weight
 //! tensors acting meets again: an
 //! acting forward pass runs on the same weights frame after frame, and laying them out anew
-//! was a seventh of a 64-px pass and a fifteenth of a 227-px one.
+//! every frame took a large share of each pass, larger still at 64 px.
 //!
 //! A weight's first frame runs the direct kernel (`acting::pack_once`); met again, its layer
 //! is laid out anew for the kernel that sums it best (`acting::pack`: Winograd's for the

@@ -55,8 +55,8 @@ pub fn pack(g: &Geometry, weight: &[f32]) -> Weights {
 }
 
 /// The weight laid out for a frame or two: the direct kernel's blocks. Winograd's layout
-/// transforms every pair of channels in f64, about 65 ms for the paper's conv2-5 on one core,
-/// more than it saves a frame: e2e's acting meets each step's new weights once.
+/// transforms every pair of channels in f64, which costs more than its tiles save in a frame,
+/// and e2e's acting meets each step's new weights once.
 pub fn pack_once(g: &Geometry, weight: &[f32]) -> Weights {
     Weights::Direct(direct::pack(g, weight))
 }
