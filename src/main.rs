@@ -32,10 +32,6 @@ fn dispatch(cli: Cli) -> Result<()> {
 
 fn main() -> ExitCode {
     navrl::model::keep_large_blocks();
-    // Mesa's Vulkan loader complains on every device open when this is unset (headless).
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
-    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),

@@ -24,9 +24,14 @@ pub fn msf_starts_in(
     n: usize,
 ) -> Result<Vec<DronePose>> {
     let mut starts: Vec<DronePose> = env.starts().iter().copied().take(n).collect();
-    let extra = env
-        .sample_free_poses(n - starts.len(), cfg.seed ^ name_hash(env_name), &[])
-        .with_context(|| format!("{n} MSF start poses in {env_name}"))?;
+    let extra = sample(
+        env,
+        cfg,
+        n - starts.len(),
+        cfg.seed ^ name_hash(env_name),
+        &[],
+    )
+    .with_context(|| format!("{n} MSF start poses in {env_name}"))?;
     starts.extend(extra);
     Ok(starts)
 }
@@ -64,7 +69,45 @@ fn poses_beside_msf(
     salt: u64,
 ) -> Result<Vec<DronePose>> {
     let held_out = msf_starts_in(env, cfg, name, cfg.eval.starts)?;
-    env.sample_free_poses(n, cfg.seed ^ name_hash(name) ^ salt, &held_out)
+    sample(env, cfg, n, cfg.seed ^ name_hash(name) ^ salt, &held_out)
+}
+
+/// [`SimEnv::sample_free_poses`]; where it fails in a world with meshes, the error says which
+/// keys to change. An imported scene is often open (a courtyard, a scan without a ceiling) or
+/// not at the height navrl flies, and neither shows in the cause alone.
+fn sample(
+    env: &mut SimEnv,
+    cfg: &Config,
+    n: usize,
+    seed: u64,
+    exclude: &[DronePose],
+) -> Result<Vec<DronePose>> {
+    let meshes = !env.world().triangles.is_empty();
+    let name = env.world().name.clone();
+    env.sample_free_poses(n, seed, exclude).map_err(|e| {
+        if meshes {
+            e.context(open_scene_advice(&name, cfg.drone.altitude_m))
+        } else {
+            e
+        }
+    })
+}
+
+/// What to try when no start pose can be drawn in the mesh world `name`; it names the keys
+/// exactly as its env file and the config spell them.
+fn open_scene_advice(name: &str, altitude_m: f32) -> String {
+    format!(
+        "too few start poses could be drawn in {name}, a world with meshes. They are drawn at \
+         drone.altitude_m = {altitude_m} m, each in a free cell that the env file's `inside` \
+         keeps; under inside = \"rays\" (the default with [[mesh]]) a cell counts only where \
+         rays up, down and level all around meet the scene's front faces, which no cell of an \
+         open scene (a courtyard, a scan without a ceiling) does. In {name}'s env file, try \
+         inside = \"map\" (every free cell of the meshes' extent; the drone is out of bounds \
+         above height_m), with start_region = {{ min = [x, y], max = [x, y] }} to draw only \
+         over the part meant for flying; and check that drone.altitude_m lies between the \
+         scene's floor and ceiling: move its floor to z = 0 with [[mesh]] offset = [x, y, z], \
+         or set drone.altitude_m in the config (--set drone.altitude_m=...)"
+    )
 }
 
 /// The validation poses a fine-tune's probe flies from (`finetune.probe_starts`): drawn like

@@ -106,20 +106,22 @@ fn padded_row(width: u32) -> u32 {
 /// The adapter wgpu draws on: Vulkan first (lavapipe without a GPU); GL only where no Vulkan
 /// adapter exists, so a machine with Vulkan does not log EGL probing errors.
 pub fn find_adapter() -> Result<wgpu::Adapter> {
-    [wgpu::Backends::VULKAN, wgpu::Backends::GL]
-        .into_iter()
-        .find_map(|backends| {
-            let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
-                backends,
+    let request = |instance: wgpu::Instance| {
+        pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        }))
+        .ok()
+    };
+    vulkan_instance()
+        .and_then(request)
+        .or_else(|| {
+            request(wgpu::Instance::new(wgpu::InstanceDescriptor {
+                backends: wgpu::Backends::GL,
                 ..wgpu::InstanceDescriptor::new_without_display_handle()
-            });
-            pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::HighPerformance,
-                force_fallback_adapter: false,
-                compatible_surface: None,
-                apply_limit_buckets: false,
             }))
-            .ok()
         })
         .ok_or_else(|| {
             anyhow!(
@@ -127,6 +129,56 @@ pub fn find_adapter() -> Result<wgpu::Adapter> {
                  (apt-get install -y mesa-vulkan-drivers libvulkan1), or set camera.renderer = \"cpu\""
             )
         })
+}
+
+/// The window-system instance extensions wgpu enables wherever the driver offers them.
+const WINDOW_SYSTEMS: [&std::ffi::CStr; 3] = [
+    c"VK_KHR_xlib_surface",
+    c"VK_KHR_xcb_surface",
+    c"VK_KHR_wayland_surface",
+];
+
+/// A Vulkan instance without window-system extensions, or None where Vulkan cannot start.
+///
+/// navrl draws off-screen and never presents. With `VK_KHR_wayland_surface` (or xcb) enabled,
+/// Mesa's implicit device-select layer connects to the desktop's compositor (or X server) on
+/// every enumeration of the devices, to put the GPU the desktop runs on first; with no
+/// compositor, libwayland-client prints "error: XDG_RUNTIME_DIR is invalid or not set in the
+/// environment." to stderr, once for every renderer made on a headless machine.
+fn vulkan_instance() -> Option<wgpu::Instance> {
+    let desc = wgpu::hal::InstanceDescriptor {
+        name: "navrl",
+        flags: wgpu::InstanceFlags::default(),
+        memory_budget_thresholds: Default::default(),
+        backend_options: Default::default(),
+        telemetry: None,
+        display: None,
+    };
+    let without_window_systems: Box<wgpu::hal::vulkan::CreateInstanceCallback> = Box::new(
+        |args: wgpu::hal::vulkan::CreateInstanceCallbackArgs<'_, '_, '_>| {
+            args.extensions.retain(|e| !WINDOW_SYSTEMS.contains(e));
+        },
+    );
+    // SAFETY: wgpu-hal (pinned at 30.0.2 in Cargo.toml) creates the instance with the list the
+    // callback leaves and keeps that list as the instance's extensions; it consults the list
+    // before making a surface of each window system and fails without its extension, and
+    // navrl makes no surface. Nothing else is changed in the create info.
+    #[allow(unsafe_code)]
+    let hal = unsafe {
+        wgpu::hal::vulkan::Instance::init_with_callback(&desc, Some(without_window_systems))
+    };
+    let hal = match hal {
+        Ok(hal) => hal,
+        Err(e) => {
+            tracing::debug!("no Vulkan instance: {e}");
+            return None;
+        }
+    };
+    // SAFETY: the instance was just made from this crate's wgpu-hal and nothing else holds
+    // it; wgpu owns and destroys it from here on.
+    #[allow(unsafe_code)]
+    let instance = unsafe { wgpu::Instance::from_hal::<wgpu::hal::api::Vulkan>(hal) };
+    Some(instance)
 }
 
 /// An adapter that rasterises on the CPU (lavapipe, llvmpipe, WARP, SwiftShader): the column

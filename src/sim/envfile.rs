@@ -3,6 +3,13 @@
 //! A floor plan is an ASCII map: one character per cell of `cell_m` metres, the first line the
 //! northmost row. `#` is a wall from floor to ceiling, `.` (or a space) is free, and the
 //! letters of the legend are furniture. Errors name the file, the line and the field.
+//!
+//! A world with a map needs `cell_m`, `height_m`, `texture_seed` and `light`. A world of
+//! `[[mesh]]` entries alone (a user's scan) needs only `name`, `role`, a `[[mesh]]` and a
+//! `[[start]]`: its defaults are `cell_m = 0.5` (the spacing of the grid start poses are drawn
+//! on), `height_m` the top of its meshes (the drone is out of bounds above it),
+//! `texture_seed = 0` and [`Light::MESH_DEFAULT`] (`assets/examples/scan.toml` shows them).
+//! `start_region` bounds where start poses are drawn, and `inside` which cells count as inside.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -47,6 +54,24 @@ pub struct Light {
     pub tint: [f32; 3],
 }
 
+impl Light {
+    /// A world of meshes alone without `light`: white light, mostly from above, bright enough
+    /// that a scan's own images keep their look under it.
+    pub const MESH_DEFAULT: Light = Light {
+        ambient: 0.4,
+        sun: [0.3, 0.2, 1.0],
+        intensity: 0.6,
+        tint: [1.0, 1.0, 1.0],
+    };
+}
+
+/// `cell_m` of a world of meshes alone: the spacing of the grid its start poses are drawn on,
+/// fine enough for a furnished room (the built-in mesh worlds' value).
+pub const MESH_CELL_M: f32 = 0.5;
+
+/// `texture_seed` of a world of meshes alone.
+pub const MESH_TEXTURE_SEED: u64 = 0;
+
 /// One furniture character of the legend: an axis-aligned box inside its cell.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -66,6 +91,21 @@ pub struct BlockSpec {
     pub max: [f32; 3],
 }
 
+/// `start_region`: the rectangle of the plan (world x and y, metres) whose free cells start
+/// poses are drawn in, as when a scan holds more than the part meant for flying.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct StartRegion {
+    pub min: [f32; 2],
+    pub max: [f32; 2],
+}
+
+impl StartRegion {
+    fn contains(&self, x: f32, y: f32) -> bool {
+        (self.min[0]..=self.max[0]).contains(&x) && (self.min[1]..=self.max[1]).contains(&y)
+    }
+}
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StartSpec {
@@ -82,14 +122,17 @@ struct RawEnvFile {
     role: Role,
     #[serde(default)]
     description: String,
-    cell_m: f32,
-    height_m: f32,
+    // Required with a map; a world of meshes alone has defaults (see the module's docs).
+    cell_m: Option<f32>,
+    height_m: Option<f32>,
     #[serde(default)]
     unseen_fraction: f32,
-    texture_seed: u64,
+    texture_seed: Option<u64>,
     #[serde(default = "default_region")]
     texture_region_cells: usize,
-    light: Light,
+    light: Option<Light>,
+    #[serde(default)]
+    start_region: Option<Spanned<StartRegion>>,
     #[serde(default)]
     map: Option<Spanned<String>>,
     #[serde(default)]
@@ -125,6 +168,7 @@ pub struct EnvSpec {
     pub role: Role,
     pub description: String,
     pub cell_m: f32,
+    /// A world of meshes alone without `height_m` gets its meshes' top once they are loaded.
     pub height_m: f32,
     pub unseen_fraction: f32,
     pub texture_seed: u64,
@@ -143,9 +187,13 @@ pub struct EnvSpec {
     pub mesh_entries: Vec<MeshEntry>,
     pub meshes: Vec<LoadedMesh>,
     pub inside: Inside,
+    /// Where start poses are drawn, if not in every free cell.
+    pub start_region: Option<StartRegion>,
     pub legend: BTreeMap<char, Furniture>,
     pub blocks: Vec<BlockSpec>,
     pub starts: Vec<StartSpec>,
+    /// Whether the file gave `height_m` (else the meshes' top is taken).
+    height_given: bool,
 }
 
 impl EnvSpec {
@@ -170,20 +218,44 @@ impl EnvSpec {
         let row = self.rows.len() - 1 - (y / self.cell_m) as usize;
         Some((col, row))
     }
-    /// World (x, y) of the centre of every free ('.') cell, row by row.
+    /// World (x, y) of the centre of every free ('.') cell in `start_region` (all of them
+    /// without one), row by row: where start poses are drawn.
     pub fn free_cell_centres(&self) -> impl Iterator<Item = (f32, f32)> + '_ {
         let n = self.rows.len();
-        self.rows.iter().enumerate().flat_map(move |(r, row)| {
-            row.iter()
-                .enumerate()
-                .filter(|(_, ch)| **ch == '.')
-                .map(move |(c, _)| {
-                    (
-                        self.origin.0 + (c as f32 + 0.5) * self.cell_m,
-                        self.origin.1 + ((n - 1 - r) as f32 + 0.5) * self.cell_m,
-                    )
-                })
-        })
+        self.rows
+            .iter()
+            .enumerate()
+            .flat_map(move |(r, row)| {
+                row.iter()
+                    .enumerate()
+                    .filter(|(_, ch)| **ch == '.')
+                    .map(move |(c, _)| {
+                        (
+                            self.origin.0 + (c as f32 + 0.5) * self.cell_m,
+                            self.origin.1 + ((n - 1 - r) as f32 + 0.5) * self.cell_m,
+                        )
+                    })
+            })
+            .filter(|&(x, y)| self.start_region.is_none_or(|s| s.contains(x, y)))
+    }
+
+    /// Why `start_region` cannot be drawn from: no free cell's centre lies in it.
+    fn check_start_region(&self) -> Result<(), String> {
+        match self.start_region {
+            Some(s) if self.free_cell_centres().next().is_none() => {
+                let (w, h) = self.extent();
+                let (ox, oy) = self.origin;
+                Err(format!(
+                    "{:?}..{:?} holds no free cell's centre; the plan spans x {ox}..{} and y {oy}..{} in cells of {} m",
+                    s.min,
+                    s.max,
+                    ox + w,
+                    oy + h,
+                    self.cell_m
+                ))
+            }
+            _ => Ok(()),
+        }
     }
 }
 
@@ -236,8 +308,39 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
             Err(err(1, field, format!("must be positive, got {v}")))
         }
     };
-    positive(raw.cell_m, "cell_m")?;
-    positive(raw.height_m, "height_m")?;
+    // A map's cells, walls and slabs need these; a world of meshes alone has defaults.
+    let has_map = raw.map.is_some();
+    let cell_m = needed(raw.cell_m, has_map, || MESH_CELL_M, "cell_m", &err)?;
+    // Taken from the meshes' top in attach_meshes_with; positive until then.
+    let height_m = needed(raw.height_m, has_map, || 1.0, "height_m", &err)?;
+    let texture_seed = needed(
+        raw.texture_seed,
+        has_map,
+        || MESH_TEXTURE_SEED,
+        "texture_seed",
+        &err,
+    )?;
+    let light = needed(raw.light, has_map, || Light::MESH_DEFAULT, "light", &err)?;
+    positive(cell_m, "cell_m")?;
+    positive(height_m, "height_m")?;
+    let region_line = raw
+        .start_region
+        .as_ref()
+        .map_or(1, |s| line_of(text, s.span().start));
+    let start_region = raw.start_region.map(Spanned::into_inner);
+    if let Some(s) = &start_region {
+        let finite = s.min.iter().chain(&s.max).all(|v| v.is_finite());
+        if !finite || s.max[0] <= s.min[0] || s.max[1] <= s.min[1] {
+            return Err(err(
+                region_line,
+                "start_region",
+                format!(
+                    "needs finite min = [x, y] and max = [x, y] with max > min on both axes, got min = {:?}, max = {:?}",
+                    s.min, s.max
+                ),
+            ));
+        }
+    }
     if !(0.0..=1.0).contains(&raw.unseen_fraction) {
         return Err(err(
             1,
@@ -273,7 +376,7 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
                 format!("{c:?} is reserved (wall or free)"),
             ));
         }
-        if f.top_m <= f.bottom_m || f.inset_m < 0.0 || f.inset_m * 2.0 >= raw.cell_m {
+        if f.top_m <= f.bottom_m || f.inset_m < 0.0 || f.inset_m * 2.0 >= cell_m {
             return Err(err(
                 1,
                 &format!("legend.{c}"),
@@ -336,22 +439,29 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
         name: raw.name,
         role: raw.role,
         description: raw.description,
-        cell_m: raw.cell_m,
-        height_m: raw.height_m,
+        cell_m,
+        height_m,
         unseen_fraction: raw.unseen_fraction,
-        texture_seed: raw.texture_seed,
+        texture_seed,
         texture_region_cells: raw.texture_region_cells,
-        light: raw.light,
+        light,
         has_map: !rows.is_empty(),
         rows,
         origin: (0.0, 0.0),
         mesh_entries: raw.mesh,
         meshes: vec![],
         inside,
+        start_region,
         legend,
         blocks,
         starts: vec![],
+        height_given: raw.height_m.is_some(),
     };
+    if !spec_no_starts.rows.is_empty() {
+        spec_no_starts
+            .check_start_region()
+            .map_err(|m| err(region_line, "start_region", m))?;
+    }
     let mut starts = Vec::with_capacity(raw.start.len());
     for s in &raw.start {
         let line = line_of(text, s.span().start);
@@ -368,6 +478,27 @@ pub fn parse_env(file: &str, text: &str) -> Result<EnvSpec, EnvFileError> {
         starts,
         ..spec_no_starts
     })
+}
+
+/// A key a world with a map must give and a world of meshes alone may leave to `default`.
+fn needed<T>(
+    v: Option<T>,
+    has_map: bool,
+    default: impl FnOnce() -> T,
+    field: &str,
+    err: &dyn Fn(usize, &str, String) -> EnvFileError,
+) -> Result<T, EnvFileError> {
+    match v {
+        Some(v) => Ok(v),
+        None if !has_map => Ok(default()),
+        None => Err(err(
+            1,
+            field,
+            format!(
+                "missing field `{field}`: a world with a map needs it (only a world of [[mesh]] entries alone has a default)"
+            ),
+        )),
+    }
 }
 
 /// The map's rows, each padded with walls to the widest.
@@ -496,6 +627,20 @@ impl EnvSpec {
             let n = |span: f32| ((span / self.cell_m).ceil() as usize).max(1);
             self.origin = (lo.x, lo.y);
             self.rows = vec![vec!['.'; n(hi.x - lo.x)]; n(hi.y - lo.y)];
+            if !self.height_given {
+                let top = self.blocks.iter().map(|b| b.max[2]).fold(hi.z, f32::max);
+                if !(top > 0.0 && top.is_finite()) {
+                    anyhow::bail!(
+                        "{}: height_m: the meshes reach no higher than z = {top} m, so the \
+                         default (their top) leaves no room to fly; place the floor at z = 0 \
+                         with [[mesh]] offset, or give height_m",
+                        env_file.display()
+                    );
+                }
+                self.height_m = top;
+            }
+            self.check_start_region()
+                .map_err(|m| anyhow::anyhow!("{}: start_region: {m}", env_file.display()))?;
         }
         for s in &self.starts {
             self.check_start(s).map_err(|(field, message)| {
@@ -565,6 +710,121 @@ yaw_deg = 0.0
         )
         .unwrap_err();
         assert_eq!(e.line, 4, "{e}");
+    }
+
+    const SCAN: &str = "name = \"scan\"\nrole = \"test\"\n[[mesh]]\nfile = \"scan.glb\"\n[[start]]\nx = 1.0\ny = 1.0\nyaw_deg = 0.0\n";
+
+    #[test]
+    fn a_world_of_meshes_alone_needs_no_cell_size_seed_light_or_height() {
+        let spec = parse_env("scan.toml", SCAN).unwrap();
+        assert_eq!(spec.cell_m, MESH_CELL_M);
+        assert_eq!(spec.texture_seed, MESH_TEXTURE_SEED);
+        assert_eq!(spec.light.sun, Light::MESH_DEFAULT.sun);
+        assert!(!spec.height_given && spec.inside == Inside::Rays);
+        // Given, they are kept.
+        let given = SCAN.replace(
+            "[[mesh]]",
+            "cell_m = 0.25\nheight_m = 4.0\ntexture_seed = 9\ninside = \"map\"\n[[mesh]]",
+        );
+        let spec = parse_env("scan.toml", &given).unwrap();
+        assert_eq!(
+            (spec.cell_m, spec.height_m, spec.texture_seed),
+            (0.25, 4.0, 9)
+        );
+        assert!(spec.height_given && spec.inside == Inside::Map);
+    }
+
+    #[test]
+    fn a_map_still_needs_its_cell_size_height_seed_and_light() {
+        for key in ["cell_m", "height_m", "texture_seed", "light"] {
+            let text: String = GOOD
+                .lines()
+                .filter(|l| !l.starts_with(key))
+                .map(|l| format!("{l}\n"))
+                .collect();
+            let e = parse_env("box.toml", &text).unwrap_err();
+            assert_eq!(e.field, key, "{e}");
+            assert!(
+                e.to_string()
+                    .starts_with(&format!("box.toml:1: {key}: missing")),
+                "{e}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_documented_scan_example_parses_to_its_stated_defaults() {
+        let text = include_str!("../../assets/examples/scan.toml");
+        let spec = parse_env("scan.toml", text).unwrap();
+        assert_eq!(
+            (spec.cell_m, spec.texture_seed),
+            (MESH_CELL_M, MESH_TEXTURE_SEED)
+        );
+        // Each commented default, uncommented, gives the spec it would have had anyway.
+        let uncommented: String = text
+            .lines()
+            .map(|l| {
+                let kv = l.strip_prefix("# ").unwrap_or("");
+                let key = kv.split(" = ").next().unwrap_or("");
+                let is_key = kv.contains(" = ")
+                    && !key.is_empty()
+                    && key.bytes().all(|b| b.is_ascii_lowercase() || b == b'_');
+                // The height and the region are examples, not defaults.
+                match is_key && !["height_m", "start_region"].contains(&key) {
+                    true => format!("{kv}\n"),
+                    false => format!("{l}\n"),
+                }
+            })
+            .collect();
+        let keys = |t: &str| {
+            t.lines()
+                .filter(|l| !l.starts_with('#') && l.contains(" = "))
+                .count()
+        };
+        // cell_m, texture_seed, light, inside, up, scale, yaw_deg, offset.
+        assert_eq!(keys(&uncommented) - keys(text), 8, "{uncommented}");
+        let explicit = parse_env("scan.toml", &uncommented).unwrap();
+        assert_eq!(explicit.cell_m, spec.cell_m);
+        assert_eq!(explicit.texture_seed, spec.texture_seed);
+        assert_eq!(explicit.inside, spec.inside);
+        let (a, b) = (&explicit.light, &spec.light);
+        assert_eq!(
+            (a.ambient, a.sun, a.intensity, a.tint),
+            (b.ambient, b.sun, b.intensity, b.tint)
+        );
+        assert_eq!(explicit.mesh_entries, spec.mesh_entries);
+    }
+
+    #[test]
+    fn start_region_bounds_the_free_cells_start_poses_are_drawn_in() {
+        let all: Vec<_> = parse_env("box.toml", GOOD)
+            .unwrap()
+            .free_cell_centres()
+            .collect();
+        let with = |region: &str| {
+            parse_env(
+                "box.toml",
+                &GOOD.replace(
+                    "texture_seed = 1",
+                    &format!("texture_seed = 1\nstart_region = {region}"),
+                ),
+            )
+        };
+        let spec = with("{ min = [2.0, 0.0], max = [5.0, 4.0] }").unwrap();
+        let some: Vec<_> = spec.free_cell_centres().collect();
+        assert!(
+            !some.is_empty() && some.len() < all.len(),
+            "{some:?} of {all:?}"
+        );
+        assert!(some.iter().all(|&(x, _)| x >= 2.0));
+        let e = with("{ min = [3.0, 0.0], max = [1.0, 4.0] }").unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), ("start_region", 6), "{e}");
+        // Over walls only: no free cell to draw from.
+        let e = with("{ min = [0.0, 0.0], max = [0.9, 4.0] }").unwrap_err();
+        assert!(
+            e.field == "start_region" && e.message.contains("no free cell"),
+            "{e}"
+        );
     }
 
     #[test]
