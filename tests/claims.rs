@@ -1,6 +1,8 @@
 //! Claims under races: 8 processes find the same stale claim at once, 200 rounds. In every
-//! round exactly one holds the run at a time, and nobody removes a claim it does not hold.
-//! The processes are this test binary run again in child mode (`NAVRL_CLAIM_RACE`).
+//! round exactly one holds the run at a time, nobody removes a claim it does not hold, and
+//! exactly one says it takes the stale claim over: the one that held the run first. The
+//! processes are this test binary run again in child mode (`NAVRL_CLAIM_RACE`), each logging
+//! to its stderr.
 
 use std::fs::OpenOptions;
 use std::io::Write as _;
@@ -75,11 +77,27 @@ fn child(dir: &Path, me: usize) {
 }
 
 #[test]
+#[ignore = "a racing process that eight_processes_race_for_one_stale_claim_and_exactly_one_holds starts"]
 fn child_mode() {
     let (Ok(dir), Ok(me)) = (std::env::var(CHILD), std::env::var("NAVRL_CLAIM_ME")) else {
+        crate::common::skip("started by hand, not as a racing process: no race to run");
         return;
     };
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .with_max_level(tracing::Level::INFO)
+        .init();
     child(Path::new(&dir), me.parse().unwrap());
+}
+
+/// The lines of a racing process's log that say it takes round `round`'s stale claim over.
+fn take_overs(log: &str, round: usize) -> usize {
+    // The stale claim's path, then its holder.
+    let claim = format!("run-{round}.claim.1 (held by");
+    log.lines()
+        .filter(|l| l.contains("taking over") && l.contains(&claim))
+        .count()
 }
 
 #[test]
@@ -101,7 +119,11 @@ fn eight_processes_race_for_one_stale_claim_and_exactly_one_holds() {
     let children: Vec<_> = (0..PROCESSES)
         .map(|me| {
             Command::new(&exe)
-                .args(["--exact", "child_mode", "--test-threads", "1"])
+                .args([
+                    "--exact",
+                    &crate::common::test_name(module_path!(), "child_mode"),
+                ])
+                .args(["--ignored", "--test-threads", "1"])
                 .env(CHILD, dir)
                 .env("NAVRL_CLAIM_ME", me.to_string())
                 .stdout(Stdio::piped())
@@ -110,6 +132,7 @@ fn eight_processes_race_for_one_stale_claim_and_exactly_one_holds() {
                 .unwrap()
         })
         .collect();
+    let mut logs = vec![];
     for c in children {
         let out = c.wait_with_output().unwrap();
         assert!(
@@ -118,14 +141,25 @@ fn eight_processes_race_for_one_stale_claim_and_exactly_one_holds() {
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr)
         );
+        logs.push(String::from_utf8_lossy(&out.stderr).into_owned());
     }
     let violations = std::fs::read_to_string(dir.join("violations")).unwrap_or_default();
     assert!(violations.is_empty(), "{violations}");
     for round in 0..ROUNDS {
         let held = std::fs::read_to_string(dir.join(format!("held-{round}"))).unwrap();
         let mut who: Vec<usize> = held.lines().map(|l| l.parse().unwrap()).collect();
+        let first: usize = held.lines().next().unwrap().parse().unwrap();
         who.sort();
         assert_eq!(who, (0..PROCESSES).collect::<Vec<_>>(), "round {round}");
+        // The others held the run after the first released it: a free run, nothing to take
+        // over. A loser of the race that said it takes over would be a second line.
+        let said: Vec<usize> = logs.iter().map(|l| take_overs(l, round)).collect();
+        let mut expected = vec![0; PROCESSES];
+        expected[first] = 1;
+        assert_eq!(
+            said, expected,
+            "round {round}: take-overs logged per process; process {first} held the run first"
+        );
         assert!(
             claim_files(&run_of(dir, round)).unwrap().is_empty(),
             "round {round}: a claim left behind"

@@ -10,8 +10,7 @@ use std::time::{Duration, Instant};
 use navrl::config::Config;
 use navrl::store::{load_model, RunDir};
 
-mod common;
-use common::{state, wait_for_step};
+use crate::common::{state, wait_for_step};
 
 const BIN: &str = env!("CARGO_BIN_EXE_navrl");
 
@@ -25,7 +24,7 @@ impl Tmpfs {
     fn mount(size: &str) -> Option<Tmpfs> {
         // SAFETY: geteuid has no preconditions.
         if unsafe { libc::geteuid() } != 0 {
-            eprintln!("skipped: mounting a tmpfs needs root");
+            crate::common::skip("mounting a tmpfs needs root");
             return None;
         }
         let dir = tempfile::tempdir().ok()?;
@@ -36,7 +35,7 @@ impl Tmpfs {
             .status()
             .is_ok_and(|s| s.success());
         if !ok {
-            eprintln!("skipped: this machine refuses to mount a tmpfs");
+            crate::common::skip("this machine refuses to mount a tmpfs");
             return None;
         }
         Some(Tmpfs { at, _dir: dir })

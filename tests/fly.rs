@@ -4,9 +4,11 @@
 //! real drone answers them (each a crash, the flight going on or ending with the drone down),
 //! lost replies, and last2 fine-tuning in flight with an operator taking over.
 
+use std::io::BufRead as _;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use navrl::config::Config;
@@ -14,16 +16,23 @@ use navrl::fly::{self, FlightSummary, FlyArgs, SimWorld, StopReason};
 use navrl::model::{self, AlexNetDuel, TrainType};
 use navrl::tello::fake::{CollisionReply, FakeLog, FakeOptions, FakeTello};
 
-mod common;
-use common::{free_port, moves, weights, Forger, WallAhead, CRASH_STATE, HOVER_STATE};
+use crate::common::{
+    eventually, free_port, moves, weights, Forger, WallAhead, CRASH_STATE, HOVER_STATE, PATIENCE,
+};
 
-/// The real drone's timeouts (the test preset's are shorter): no fault may wait them out.
-const REAL_TIMEOUTS: [&str; 4] = [
-    "--set",
-    "fly.move_timeout_ms=8000",
-    "--set",
-    "fly.reply_timeout_ms=1500",
-];
+/// The real drone's move and reply timeouts (the test preset's are shorter): no fault may
+/// wait them out.
+const REAL_MOVE_TIMEOUT_MS: u64 = 8000;
+const REAL_REPLY_TIMEOUT_MS: u64 = 1500;
+
+fn real_timeouts() -> [String; 4] {
+    [
+        "--set".into(),
+        format!("fly.move_timeout_ms={REAL_MOVE_TIMEOUT_MS}"),
+        "--set".into(),
+        format!("fly.reply_timeout_ms={REAL_REPLY_TIMEOUT_MS}"),
+    ]
+}
 
 const BIN: &str = env!("CARGO_BIN_EXE_navrl");
 
@@ -127,16 +136,34 @@ fn text(o: &Output) -> String {
     )
 }
 
-fn wait_bounded(mut child: Child, limit: Duration) -> (Output, Duration) {
+/// Waits for `navrl fly` to end (killing it as hung after `PATIENCE`): its output, and when it
+/// was seen to end.
+fn wait_bounded(mut child: Child) -> (Output, Instant) {
     let t0 = Instant::now();
     while child.try_wait().unwrap().is_none() {
-        if t0.elapsed() > limit {
+        if t0.elapsed() > PATIENCE {
             let _ = child.kill();
-            panic!("navrl fly did not finish within {limit:?}");
+            panic!("navrl fly did not finish within {PATIENCE:?}");
         }
-        std::thread::sleep(Duration::from_millis(50));
+        std::thread::sleep(Duration::from_millis(10));
     }
-    (child.wait_with_output().unwrap(), t0.elapsed())
+    let ended = Instant::now();
+    (child.wait_with_output().unwrap(), ended)
+}
+
+/// A child's stdout, gathered on a thread as it comes.
+fn gather(out: std::process::ChildStdout) -> (Arc<Mutex<String>>, std::thread::JoinHandle<()>) {
+    let text = Arc::new(Mutex::new(String::new()));
+    let to = text.clone();
+    let thread = std::thread::spawn(move || {
+        for line in std::io::BufReader::new(out).lines() {
+            let Ok(line) = line else { break };
+            let mut t = to.lock().unwrap();
+            t.push_str(&line);
+            t.push('\n');
+        }
+    });
+    (text, thread)
 }
 
 #[test]
@@ -171,7 +198,14 @@ fn full_flight(env: &str, steps: usize) {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(800));
+    let (said, reader) = gather(emulator.stdout.take().unwrap());
+    // It says so once its socket is bound.
+    eventually(PATIENCE, "the emulator listening", || {
+        if let Some(status) = emulator.try_wait().unwrap() {
+            panic!("the emulator ended ({status}): {}", said.lock().unwrap());
+        }
+        said.lock().unwrap().contains(" listening on ")
+    });
     let drone: SocketAddr = ([127, 0, 0, 1], port).into();
     let child = fly_cmd(
         tmp.path(),
@@ -181,15 +215,17 @@ fn full_flight(env: &str, steps: usize) {
     )
     .spawn()
     .unwrap();
-    let (out, _) = wait_bounded(child, Duration::from_secs(60));
+    let (out, _) = wait_bounded(child);
     // SAFETY: signalling our own child.
     unsafe { libc::kill(emulator.id() as i32, libc::SIGINT) };
     let t0 = Instant::now();
-    while emulator.try_wait().unwrap().is_none() && t0.elapsed() < Duration::from_secs(10) {
+    while emulator.try_wait().unwrap().is_none() && t0.elapsed() < PATIENCE {
         std::thread::sleep(Duration::from_millis(50));
     }
     let _ = emulator.kill();
-    let emu = text(&emulator.wait_with_output().unwrap());
+    let err = emulator.wait_with_output().unwrap();
+    reader.join().unwrap();
+    let emu = format!("{}{}", said.lock().unwrap(), text(&err));
     let log = text(&out);
     assert!(out.status.success(), "{log}\n--- emulator:\n{emu}");
     assert!(
@@ -233,24 +269,17 @@ fn ctrl_c_during_a_flight_lands() {
                 text(&child.wait_with_output().unwrap())
             );
         }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "the flight never got going"
-        );
+        assert!(t0.elapsed() < PATIENCE, "the flight never got going");
         std::thread::sleep(Duration::from_millis(20));
     }
     // SAFETY: signalling our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
-    let (out, took) = wait_bounded(child, Duration::from_secs(10));
+    let (out, _) = wait_bounded(child);
     let log = text(&out);
     assert!(out.status.success(), "{log}");
     assert!(log.contains("Ctrl-C") && log.contains("(landed)"), "{log}");
     let l = drone.log();
-    assert_eq!(
-        l.executed.last().map(String::as_str),
-        Some("land"),
-        "{took:?}"
-    );
+    assert_eq!(l.executed.last().map(String::as_str), Some("land"), "{l:?}");
     assert!(!l.flying);
 }
 
@@ -268,15 +297,24 @@ fn fly_through_fault_forged(
     let ports = Ports::new();
     let drone = fake(&ports, opts);
     let _forger = forge.map(|line| Forger::start(ports.state_to(), line));
-    let child = fly_cmd(tmp.path(), drone.addr, &ports, &REAL_TIMEOUTS)
+    let real = real_timeouts();
+    let real: Vec<&str> = real.iter().map(String::as_str).collect();
+    let child = fly_cmd(tmp.path(), drone.addr, &ports, &real)
         .spawn()
         .unwrap();
-    let (out, took) = wait_bounded(child, Duration::from_secs(30));
+    let (out, ended) = wait_bounded(child);
     let log = text(&out);
     assert!(!out.status.success(), "a lost drone is a failure: {log}");
     assert!(log.contains("link lost"), "{log}");
-    // Start-up, 12 commands, then the 1 s link timeout bounds every wait: not 8 s a try.
-    assert!(took < Duration::from_secs(12), "gave up after {took:?}");
+    // From the moment the drone went quiet, the link timeout bounds every wait: the flight
+    // is over before a single move timeout could have run out.
+    let quiet = drone.log().muted_at.expect("the fault happened");
+    let took = ended.saturating_duration_since(quiet);
+    eprintln!("the flight ended {took:?} after the drone went quiet");
+    assert!(
+        took < Duration::from_millis(REAL_MOVE_TIMEOUT_MS),
+        "gave up {took:?} after the drone went quiet: {log}"
+    );
     (tmp, drone, log, took)
 }
 
@@ -344,7 +382,7 @@ fn fly_flat(forge: Option<&'static str>) -> (FlightSummary, FakeLog) {
     let tmp = tempfile::tempdir().unwrap();
     let ports = Ports::new();
     let mut o = ports.overrides();
-    o.push("fly.move_timeout_ms=8000".into());
+    o.push(format!("fly.move_timeout_ms={REAL_MOVE_TIMEOUT_MS}"));
     let mut cfg = tello_cfg(&o);
     let drone = fake(
         &ports,
@@ -403,7 +441,7 @@ fn fly_into_the_wall(opts: FakeOptions, extra: &[&str]) -> (FlightSummary, FakeL
     let tmp = tempfile::tempdir().unwrap();
     let ports = Ports::new();
     let mut o = ports.overrides();
-    o.extend(["fly.move_timeout_ms=8000".to_string()]);
+    o.push(format!("fly.move_timeout_ms={REAL_MOVE_TIMEOUT_MS}"));
     o.extend(extra.iter().map(|e| e.to_string()));
     let mut cfg = tello_cfg(&o);
     let drone = FakeTello::start_in(
@@ -515,7 +553,7 @@ fn low_battery_refuses_takeoff_and_lands_in_flight() {
     let child = fly_cmd(tmp.path(), drone.addr, &ports, &[])
         .spawn()
         .unwrap();
-    let (out, _) = wait_bounded(child, Duration::from_secs(20));
+    let (out, _) = wait_bounded(child);
     assert!(!out.status.success());
     assert!(
         text(&out).contains("below fly.min_battery"),
@@ -537,7 +575,7 @@ fn low_battery_refuses_takeoff_and_lands_in_flight() {
     let child = fly_cmd(tmp.path(), drone.addr, &ports, &[])
         .spawn()
         .unwrap();
-    let (out, _) = wait_bounded(child, Duration::from_secs(30));
+    let (out, _) = wait_bounded(child);
     let log = text(&out);
     assert!(out.status.success() && log.contains("low battery"), "{log}");
     assert_eq!(
@@ -559,7 +597,7 @@ fn the_maximum_flight_time_and_a_panic_in_the_loop_both_land() {
     )
     .spawn()
     .unwrap();
-    let (out, _) = wait_bounded(child, Duration::from_secs(30));
+    let (out, _) = wait_bounded(child);
     let log = text(&out);
     assert!(
         out.status.success() && log.contains("maximum flight time"),
@@ -576,7 +614,7 @@ fn the_maximum_flight_time_and_a_panic_in_the_loop_both_land() {
     let child = fly_cmd(tmp.path(), drone.addr, &ports, &["--inject-panic-at", "3"])
         .spawn()
         .unwrap();
-    let (out, _) = wait_bounded(child, Duration::from_secs(30));
+    let (out, _) = wait_bounded(child);
     let log = text(&out);
     assert!(
         !out.status.success() && log.contains("injected panic"),

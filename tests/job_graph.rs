@@ -1,13 +1,12 @@
 //! The experiment as a job graph: tasks run stage by stage give the one-process table, two
 //! tasks on one run train it once, and a killed task's run is taken over and resumed.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, SystemTime};
 
-use common::{state, wait_for_step};
+use crate::common::{state, wait_for_step};
 use navrl::config::Config;
 use navrl::env::ActionVariant;
 use navrl::pipeline::experiment::{experiment, parse_rows, report_folder};
@@ -140,6 +139,53 @@ fn two_tasks_on_one_run_train_it_once() {
     );
 }
 
+/// What a tracing subscriber writes, line by line, each with the moment it was written.
+#[derive(Clone, Default)]
+struct Logged(Arc<Mutex<Vec<(SystemTime, String)>>>);
+
+/// One event's text, kept when the subscriber is done writing it.
+struct Event(Logged, Vec<u8>);
+
+impl std::io::Write for Event {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.1.extend_from_slice(b);
+        Ok(b.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Drop for Event {
+    fn drop(&mut self) {
+        let text = String::from_utf8_lossy(&self.1).into_owned();
+        if let Ok(mut lines) = (self.0).0.lock() {
+            lines.push((SystemTime::now(), text));
+        }
+    }
+}
+
+impl<'a> tracing_subscriber::fmt::MakeWriter<'a> for Logged {
+    type Writer = Event;
+
+    fn make_writer(&'a self) -> Event {
+        Event(self.clone(), vec![])
+    }
+}
+
+impl Logged {
+    /// The first line containing `needle`, and when it was written.
+    fn find(&self, needle: &str) -> Option<(SystemTime, String)> {
+        let lines = self.0.lock().unwrap();
+        lines.iter().find(|(_, l)| l.contains(needle)).cloned()
+    }
+}
+
+/// The killed task's claim goes stale after this; its heartbeat beats every quarter of it, so
+/// the next task finds the claim live and must wait.
+const CLAIM_STALE: Duration = Duration::from_secs(3);
+
 #[test]
 fn a_killed_task_is_taken_over_and_its_run_resumed() {
     let dir = tempfile::tempdir().unwrap();
@@ -153,6 +199,8 @@ fn a_killed_task_is_taken_over_and_its_run_resumed() {
             "condo:rotated",
             "--task",
             "meta:0",
+            "--claim-stale-s",
+            &CLAIM_STALE.as_secs().to_string(),
         ])
         .args([
             "--set",
@@ -167,11 +215,12 @@ fn a_killed_task_is_taken_over_and_its_run_resumed() {
     wait_for_step(&run, 50);
     child.kill().unwrap(); // SIGKILL: no clean-up, the claim stays behind
     child.wait().unwrap();
-    assert_eq!(
-        claim_files(&run).unwrap().len(),
-        1,
-        "a killed task leaves its claim"
-    );
+    let left = claim_files(&run).unwrap();
+    assert_eq!(left.len(), 1, "a killed task leaves its claim");
+    // Its last heartbeat: nothing refreshes the claim after the kill.
+    let beat = std::fs::metadata(&left[0].1)
+        .and_then(|m| m.modified())
+        .unwrap();
     let at_kill = state(&run).unwrap()["step"].as_u64().unwrap();
 
     // The next task waits for the claim to go stale, takes it over and resumes the run.
@@ -179,19 +228,30 @@ fn a_killed_task_is_taken_over_and_its_run_resumed() {
     o.push(format!("meta.steps={}", at_kill + 40));
     let cfg = Config::load("tiny", &o).unwrap();
     let rows = parse_rows("condo:rotated").unwrap();
-    let t = Instant::now();
-    let done = run_task(
-        &cfg,
-        dir.path(),
-        &rows,
-        &[],
-        "meta:0",
-        Duration::from_secs(2),
-    )
+    let log = Logged::default();
+    let subscriber = tracing_subscriber::fmt()
+        .with_writer(log.clone())
+        .with_ansi(false)
+        .with_max_level(tracing::Level::INFO)
+        .finish();
+    let done = tracing::subscriber::with_default(subscriber, || {
+        run_task(&cfg, dir.path(), &rows, &[], "meta:0", CLAIM_STALE)
+    })
     .unwrap();
+    // The wait alone: from the killed task's last heartbeat to the take-over, which the
+    // taker logs once it has won the claim.
     assert!(
-        t.elapsed() >= Duration::from_secs(1),
-        "took over a claim before it was stale"
+        log.find("is claimed by").is_some(),
+        "the next task found the claim stale already: it never waited"
+    );
+    let (took_over, line) = log
+        .find("taking over")
+        .expect("the next task logs its take-over");
+    let silent = took_over.duration_since(beat).unwrap_or_default();
+    eprintln!("took the claim over {silent:?} after its last heartbeat: {line}");
+    assert!(
+        silent >= CLAIM_STALE,
+        "took over a claim {silent:?} after its last heartbeat, before it was stale ({CLAIM_STALE:?})"
     );
     assert!(
         done.contains(&format!("finished at step {}", at_kill + 40)),

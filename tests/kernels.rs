@@ -156,21 +156,23 @@ fn results_do_not_depend_on_the_number_of_threads() {
         bias: Some(param([7], &dev)),
     };
     let x = Tensor::<4>::random([17, 3, 29, 29], Distribution::Default, &dev).require_grad();
+    // This thread's own count: other tests in the binary set the process's as they load configs.
     let run = |threads: usize| {
-        navrl::model::set_kernel_threads(threads);
-        let y = linear(&layer, conv2d_relu(&conv, x.clone()).flatten(1, 3));
-        let g = y.clone().sum().backward();
-        let w = conv.weight.val();
-        (
-            values(y),
-            values(x.grad(&g).expect("grad")),
-            values(w.grad(&g).expect("grad")),
-            values(layer.weight.val().grad(&g).expect("grad")),
-        )
+        navrl_kernels::with_threads(threads, || {
+            assert_eq!(navrl::model::kernel_threads(), threads);
+            let y = linear(&layer, conv2d_relu(&conv, x.clone()).flatten(1, 3));
+            let g = y.clone().sum().backward();
+            let w = conv.weight.val();
+            (
+                values(y),
+                values(x.grad(&g).expect("grad")),
+                values(w.grad(&g).expect("grad")),
+                values(layer.weight.val().grad(&g).expect("grad")),
+            )
+        })
     };
     let one = run(1);
     let (two, three) = (run(2), run(3));
-    navrl::model::set_kernel_threads(0);
     assert!(one == two, "1 and 2 threads differ");
     assert!(one == three, "1 and 3 threads differ");
 }

@@ -1,12 +1,14 @@
 //! Every write survives a kill: `navrl train-meta`, `finetune` and `experiment --task` are
-//! SIGKILLed at 50 random moments between them (saves every few steps, so many kills land in
-//! one), and after every kill each file of the run is whole (the config, the state, every
-//! weights file, the metrics), and `--resume` goes on from it; at the end a resumed run
-//! finishes. (A resumed run refills its replay from empty, so it does not reach the weights an
-//! uninterrupted run reaches; the test holds it to a valid, finished run.)
+//! SIGKILLed at least 50 times between them, each kill timed from what the run directory
+//! shows (a checkpoint the killed process saved, a save of its under way), until enough kills
+//! have landed after a checkpoint and in a save; after every kill each file of the run is
+//! whole (the config, the state, every weights file, the metrics), and `--resume` goes on
+//! from it; at the end a resumed run finishes. (A resumed run refills its replay from empty,
+//! so it does not reach the weights an uninterrupted run reaches; the test holds it to a
+//! valid, finished run.)
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use navrl::config::Config;
@@ -14,8 +16,7 @@ use navrl::store::{load_model, RunDir};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-mod common;
-use common::{run_ok, state};
+use crate::common::{run_ok, state, PATIENCE};
 
 const BIN: &str = env!("CARGO_BIN_EXE_navrl");
 
@@ -49,25 +50,26 @@ fn command(args: &[&str], out: &Path, extra: &[String]) -> Command {
     c
 }
 
-/// Every file a run directory holds is whole: each parses, each weights file loads.
-fn assert_whole(run: &Path) -> usize {
+/// Every file a run directory holds is whole: each parses, each weights file loads. Returns
+/// the names of the saves a kill cut short (their `.part` files, never read).
+fn assert_whole(run: &Path) -> Vec<String> {
     let dir = RunDir {
         path: run.to_path_buf(),
     };
     let Ok(cfg_text) = std::fs::read_to_string(run.join("config.toml")) else {
-        return 0; // killed before the run directory had anything in it
+        return vec![]; // killed before the run directory had anything in it
     };
     let cfg = Config::from_toml(&cfg_text, &[]).expect("config.toml is whole");
     let st = dir.state_if_any().expect("state.json is whole");
     dir.episodes().expect("episodes.jsonl is whole");
     dir.probes().expect("probes.jsonl is whole");
     dir.confirms().expect("confirm.jsonl is whole");
-    let mut parts = 0;
+    let mut parts = vec![];
     for e in std::fs::read_dir(run).unwrap() {
         let p = e.unwrap().path();
         let name = p.file_name().unwrap().to_string_lossy().into_owned();
         if name.ends_with(".part") {
-            parts += 1; // a save the kill cut short, never read
+            parts.push(name);
         } else if name.ends_with(".safetensors") {
             let (_, h) =
                 load_model(&cfg, &p).unwrap_or_else(|e| panic!("{} is torn: {e:#}", p.display()));
@@ -79,36 +81,139 @@ fn assert_whole(run: &Path) -> usize {
     parts
 }
 
-/// Runs `cmd` (with `--resume`) `kills` times, each SIGKILLed after a random moment, checking
-/// the run after each; returns how many kills cut a save short.
-fn kill_repeatedly(
-    mut cmd: impl FnMut() -> Command,
-    run: &Path,
-    kills: usize,
-    seed: u64,
-    after_ms: std::ops::Range<u64>,
-) -> usize {
-    let mut rng = StdRng::seed_from_u64(seed);
-    let mut in_saves = 0;
-    for k in 0..kills {
-        let mut child = cmd().arg("--resume").spawn().unwrap();
-        let at = Duration::from_millis(rng.random_range(after_ms.clone()));
-        let t0 = Instant::now();
-        while t0.elapsed() < at {
-            if let Some(status) = child.try_wait().unwrap() {
-                let err = child.wait_with_output().unwrap().stderr;
-                panic!(
-                    "kill {k}: the run ended by itself ({status}): {}",
-                    String::from_utf8_lossy(&err)
-                );
-            }
-            std::thread::sleep(Duration::from_millis(5));
+/// The saves under way in `run` by process `pid`: a save writes `<file>.<pid>-<n>.part` and
+/// renames it over `<file>` once it is on disk.
+fn saves_of(run: &Path, pid: u32) -> usize {
+    let mark = format!(".{pid}-");
+    std::fs::read_dir(run).map_or(0, |d| {
+        d.flatten()
+            .filter(|e| {
+                let name = e.file_name();
+                let name = name.to_string_lossy();
+                name.ends_with(".part") && name.contains(&mark)
+            })
+            .count()
+    })
+}
+
+/// The run holds a checkpoint: weights, and a state past step 0.
+fn has_checkpoint(run: &Path) -> bool {
+    run.join("weights.safetensors").exists() && step_of(run) > 0
+}
+
+/// The last lines of a killed run's log.
+fn tail(log: &Path) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(30)..].join("\n")
+}
+
+/// Polls `run` every millisecond until `done` holds; fails if `child` ends first.
+fn watch(child: &mut Child, log: &Path, what: &str, mut done: impl FnMut() -> bool) {
+    let t0 = Instant::now();
+    while !done() {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("{what}: the run ended by itself ({status}):\n{}", tail(log));
         }
-        child.kill().unwrap(); // SIGKILL
-        child.wait().unwrap();
-        in_saves += usize::from(assert_whole(run) > 0);
+        assert!(
+            t0.elapsed() < PATIENCE,
+            "{what}: not within {PATIENCE:?}:\n{}",
+            tail(log)
+        );
+        std::thread::sleep(Duration::from_millis(1));
     }
-    in_saves
+}
+
+/// Where kills landed.
+#[derive(Debug, Default, Clone, Copy)]
+struct Kills {
+    all: usize,
+    /// The run held a checkpoint when the kill struck: the files checked after it had been
+    /// written before, not only begun.
+    after_checkpoint: usize,
+    /// The kill cut a save of the killed process short (its `.part` file was left).
+    in_save: usize,
+}
+
+impl std::ops::AddAssign for Kills {
+    fn add_assign(&mut self, o: Kills) {
+        self.all += o.all;
+        self.after_checkpoint += o.after_checkpoint;
+        self.in_save += o.in_save;
+    }
+}
+
+/// When a kill strikes, timed from what the run directory shows.
+#[derive(Debug, Clone, Copy)]
+enum Moment {
+    /// Once this process has saved a checkpoint of its own, at its next save's `.part` file.
+    InSave,
+    /// At a random moment after this process saved a checkpoint of its own.
+    AfterCheckpoint,
+    /// At a random moment after the start: in its start-up or first steps, perhaps before
+    /// any checkpoint.
+    Early,
+}
+
+/// Runs `cmd` (with `--resume`) and SIGKILLs it again and again, checking the run after each
+/// kill, until it has at least `want` (and `want.all` kills), or fails after `3 * want.all`.
+/// The kills cycle through the [`Moment`]s.
+fn kill_repeatedly(mut cmd: impl FnMut() -> Command, run: &Path, want: Kills, seed: u64) -> Kills {
+    let logs = tempfile::tempdir().unwrap();
+    let mut rng = StdRng::seed_from_u64(seed);
+    let mut got = Kills::default();
+    let moments = [Moment::InSave, Moment::AfterCheckpoint, Moment::Early];
+    while got.all < want.all
+        || got.after_checkpoint < want.after_checkpoint
+        || got.in_save < want.in_save
+    {
+        assert!(
+            got.all < 3 * want.all,
+            "{}: after {} kills only {got:?}, wanted {want:?}",
+            run.display(),
+            got.all
+        );
+        let k = got.all;
+        let log = logs.path().join(format!("kill-{k}.log"));
+        let mut c = cmd();
+        c.arg("--resume")
+            .stderr(std::fs::File::create(&log).unwrap());
+        let from = step_of(run);
+        let mut child = c.spawn().unwrap();
+        let pid = child.id();
+        let moment = moments[k % moments.len()];
+        let what = format!("kill {k} ({moment:?})");
+        match moment {
+            Moment::InSave => {
+                watch(&mut child, &log, &what, || step_of(run) > from);
+                watch(&mut child, &log, &what, || saves_of(run, pid) > 0);
+            }
+            Moment::AfterCheckpoint => {
+                watch(&mut child, &log, &what, || step_of(run) > from);
+                std::thread::sleep(Duration::from_millis(rng.random_range(0..1000)));
+            }
+            Moment::Early => {
+                std::thread::sleep(Duration::from_millis(rng.random_range(0..2500)));
+            }
+        }
+        let had_checkpoint = has_checkpoint(run);
+        child.kill().unwrap(); // SIGKILL
+        let status = child.wait().unwrap();
+        assert!(
+            !status.success(),
+            "{what}: the run ended by itself:\n{}",
+            tail(&log)
+        );
+        let cut = saves_of(run, pid) > 0;
+        assert_whole(run);
+        got += Kills {
+            all: 1,
+            after_checkpoint: usize::from(had_checkpoint),
+            in_save: usize::from(cut),
+        };
+    }
+    eprintln!("{}: {got:?}", run.display());
+    got
 }
 
 /// Resumes the run once more with a budget a little past where it got, to its end.
@@ -116,10 +221,10 @@ fn finish(mut cmd: Command, run: &Path) {
     run_ok(cmd.arg("--resume"));
     let s = state(run).expect("a finished run has a state");
     assert_eq!(s["finished"], true, "{s}");
-    assert_eq!(
-        assert_whole(run),
-        0,
-        "a resumed run removes what a kill left half written"
+    let left = assert_whole(run);
+    assert!(
+        left.is_empty(),
+        "a resumed run removes what a kill left half written: {left:?}"
     );
 }
 
@@ -130,14 +235,15 @@ fn step_of(run: &Path) -> u64 {
 #[test]
 fn fifty_kills_leave_whole_runs_that_resume() {
     let tmp = tempfile::tempdir().unwrap();
+    // Of each run's kills, at least so many after a checkpoint and in a save: the kills keep
+    // coming until they are there.
+    let want = |all| Kills {
+        all,
+        after_checkpoint: all / 2,
+        in_save: all / 5,
+    };
     let meta: PathBuf = tmp.path().join("meta");
-    let mut in_saves = kill_repeatedly(
-        || command(&["train-meta"], &meta, &[]),
-        &meta,
-        20,
-        1,
-        100..2500,
-    );
+    let mut kills = kill_repeatedly(|| command(&["train-meta"], &meta, &[]), &meta, want(20), 1);
     let budget = format!("meta.steps={}", step_of(&meta) + 30);
     finish(command(&["train-meta"], &meta, &[budget]), &meta);
 
@@ -148,14 +254,15 @@ fn fifty_kills_leave_whole_runs_that_resume() {
             .arg(&meta);
         c
     };
-    in_saves += kill_repeatedly(|| finetune(&[]), &ft, 20, 2, 100..2500);
+    kills += kill_repeatedly(|| finetune(&[]), &ft, want(20), 2);
     finish(
         finetune(&[format!("finetune.steps={}", step_of(&ft) + 30)]),
         &ft,
     );
 
     // A task of the experiment's job graph, under its claim: each kill leaves the claim
-    // behind, and the next task takes it over once stale.
+    // behind, and the next task takes it over once stale (the waits above start from the
+    // task's own checkpoints, after that).
     let exp = tmp.path().join("exp");
     let task = |extra: &[String]| {
         let mut c = command(&["experiment"], &exp, extra);
@@ -170,11 +277,13 @@ fn fifty_kills_leave_whole_runs_that_resume() {
         c
     };
     let run = exp.join("meta");
-    // Each task first waits out the killed one's claim (up to its 2 s poll): later kills.
-    in_saves += kill_repeatedly(|| task(&[]), &run, 10, 3, 2500..5000);
+    kills += kill_repeatedly(|| task(&[]), &run, want(10), 3);
     let budget = format!("meta.steps={}", step_of(&run) + 30);
     finish(task(&[budget]), &run);
-    eprintln!("{in_saves} of 50 kills cut a save short");
+    eprintln!(
+        "{} kills: {} after a checkpoint, {} in a save",
+        kills.all, kills.after_checkpoint, kills.in_save
+    );
 }
 
 /// A fine-tune killed after its first probe saved the run state and before its first
@@ -232,7 +341,7 @@ fn a_run_killed_before_its_first_checkpoint_resumes_to_the_same_weights() {
     .unwrap();
     let weights_of = |run: &Path| {
         let (m, _) = load_model(&cfg, &run.join("weights.safetensors")).unwrap();
-        common::weights(&m)
+        crate::common::weights(&m)
     };
     assert!(
         weights_of(&killed) == weights_of(&whole),

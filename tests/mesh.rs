@@ -6,10 +6,8 @@
 use std::path::Path;
 use std::sync::Arc;
 
-mod common;
-
-use common::mesh::{camera, depth_agreement, draw, drone, env_file, views};
-use common::mismatch;
+use crate::common::mesh::{camera, depth_agreement, draw, drone, env_file, views};
+use crate::common::mismatch;
 use navrl::config::Config;
 use navrl::env::SimEnvBuilder;
 use navrl::render::{ColumnRenderer, CpuRenderer, GpuRenderer, RayCaster, Renderer};
@@ -247,7 +245,7 @@ fn the_mesh_column_renderer_draws_the_oracles_pictures() {
 #[test]
 fn wgpu_draws_the_oracles_pictures_of_meshes() {
     if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
-        eprintln!("NAVRL_SKIP_GPU set: skipping");
+        crate::common::skip("NAVRL_SKIP_GPU is set");
         return;
     }
     let (_dir, lib) = fixtures();
@@ -297,7 +295,7 @@ fn as_mesh_world(dir: &Path, lib: &Library, name: &str) -> (String, usize) {
     );
     let text = env_file(&format!("{name}_mesh"), &mesh, &starts)
         .replace("height_m = 3.0", &format!("height_m = {:?}", spec.height_m))
-        .replace(common::mesh::LIGHT, &light);
+        .replace(crate::common::mesh::LIGHT, &light);
     std::fs::write(dir.join(format!("{name}_mesh.toml")), text).unwrap();
     (format!("{name}_mesh"), e.textures)
 }
@@ -681,4 +679,194 @@ fn a_flight_is_recorded_in_the_apartment() {
         "{steps} {metres}"
     );
     assert!(gif.metadata().unwrap().len() > 1000);
+}
+
+/// A room `size` (m) seen from inside, without its ceiling if `open`, and a round pillar at
+/// its middle, written as `NAME.glb` beside an env file of `name`, `role`, the `[[mesh]]`, one
+/// `[[start]]` and `extra` keys.
+fn scan(dir: &Path, name: &str, size: Vec3, open: bool, extra: &str) {
+    let mut room = Soup::new();
+    cuboid(&mut room, Vec3::ZERO, size, true);
+    if open {
+        room.retain(|t| t.iter().any(|v| v.z < size.z));
+    }
+    let mut pillar = Soup::new();
+    cylinder(
+        &mut pillar,
+        (size.x / 2.0, size.y / 2.0),
+        0.3,
+        0.0,
+        size.z,
+        24,
+        false,
+    );
+    let parts = [
+        NamedPart::new("room", &room, [0.8; 3]),
+        NamedPart::new("pillar", &pillar, [0.5; 3]),
+    ];
+    std::fs::write(dir.join(format!("{name}.glb")), gltf(&parts, true)).unwrap();
+    let text = format!(
+        "name = \"{name}\"\nrole = \"test\"\n{extra}\n[[mesh]]\nfile = \"{name}.glb\"\n\n[[start]]\nx = 1.0\ny = 1.0\nyaw_deg = 0.0\n"
+    );
+    std::fs::write(dir.join(format!("{name}.toml")), text).unwrap();
+}
+
+/// A scan's env file needs only a name, a role, a `[[mesh]]` and a start: the cell size, the
+/// texture seed, the light and the height have defaults (the height the mesh's top), and
+/// the world loads, is drawn as the oracle draws it, and gives start poses.
+#[test]
+fn a_scan_needs_only_a_name_a_role_a_mesh_and_a_start() {
+    let dir = tempfile::tempdir().unwrap();
+    scan(dir.path(), "my_scan", Vec3::new(6.0, 4.0, 2.6), false, "");
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let spec = lib.get("my_scan").unwrap();
+    assert_eq!((spec.cell_m, spec.texture_seed), (0.5, 0));
+    assert!((spec.height_m - 2.6).abs() < 1e-4, "{}", spec.height_m);
+    assert_eq!(spec.light.sun, navrl::sim::Light::MESH_DEFAULT.sun);
+    assert_eq!(
+        (spec.origin, spec.cols(), spec.rows.len()),
+        ((0.0, 0.0), 12, 8)
+    );
+    let tex = Arc::new(TextureSet::builtin().unwrap());
+    let world = Arc::new(World::build(spec, &tex));
+    assert!((world.height_m - 2.6).abs() < 1e-4);
+    let poses = views(&world, (1.5, 1.2));
+    let cam = camera(48, 36);
+    let a = draw(&mut CpuRenderer::new(cam, tex.clone()), &world, &poses);
+    let b = draw(&mut RayCaster::new(cam, tex.clone()), &world, &poses);
+    for (a, b) in a.iter().zip(&b) {
+        // Every pixel sees a wall, the floor or the ceiling of the closed room.
+        assert!(
+            a.depth.iter().all(|d| *d > 0.0 && *d < 8.0),
+            "{:?}",
+            a.depth
+        );
+        assert!(depth_agreement(a, b) > 0.99);
+        assert!(mismatch(&a.rgb, &b.rgb, 2) < 0.03);
+    }
+    let cfg = tiny(dir.path());
+    let starts = navrl::eval::msf_starts(&cfg, &lib, "my_scan", 6).unwrap();
+    assert_eq!(starts.len(), 6);
+    // Above the mesh's top the drone is out of bounds, as under a ceiling it would hit.
+    let d = drone();
+    let up = d.step(&world, starts[0], 0.0, Vec3::new(0.0, 0.0, 3.0));
+    assert!(up.collision.is_some(), "{up:?}");
+}
+
+/// An open scene (a courtyard: walls and a floor, no ceiling) has no cell that rays keep as
+/// inside, so no start pose can be drawn; the error names what to try, with the keys spelled
+/// as the env file and the config take them, and the first of them works.
+#[test]
+fn an_open_scene_without_start_poses_names_the_keys_to_try() {
+    let dir = tempfile::tempdir().unwrap();
+    let size = Vec3::new(8.0, 6.0, 3.0);
+    scan(dir.path(), "courtyard", size, true, "");
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let cfg = tiny(dir.path());
+    let e = format!(
+        "{:#}",
+        navrl::eval::msf_starts(&cfg, &lib, "courtyard", 5).unwrap_err()
+    );
+    for key in [
+        "courtyard",
+        "inside = \"rays\"",
+        "inside = \"map\"",
+        "start_region = { min = [x, y], max = [x, y] }",
+        "[[mesh]] offset",
+        "drone.altitude_m",
+        "has no free cell",
+    ] {
+        assert!(e.contains(key), "{key:?} is not in: {e}");
+    }
+    // As advised: every free cell, then only those of a region.
+    scan(dir.path(), "courtyard", size, true, "inside = \"map\"");
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let starts = navrl::eval::msf_starts(&cfg, &lib, "courtyard", 5).unwrap();
+    assert_eq!(starts.len(), 5);
+    let region = "inside = \"map\"\nstart_region = { min = [0.0, 0.0], max = [3.0, 6.0] }";
+    scan(dir.path(), "courtyard", size, true, region);
+    let lib = Library::load(&[dir.path()]).unwrap();
+    let starts = navrl::eval::msf_starts(&cfg, &lib, "courtyard", 8).unwrap();
+    // The listed start, then drawn ones in the region.
+    assert!(starts[1..].iter().all(|p| p.pos.x <= 3.0), "{starts:?}");
+    // A region over no free cell is refused by file and key.
+    let far = "inside = \"map\"\nstart_region = { min = [20.0, 20.0], max = [30.0, 30.0] }";
+    scan(dir.path(), "courtyard", size, true, far);
+    let e = format!("{:#}", Library::load(&[dir.path()]).unwrap_err());
+    assert!(
+        e.contains("courtyard.toml") && e.contains("start_region") && e.contains("no free cell"),
+        "{e}"
+    );
+}
+
+/// Set in the child process of `no_window_system_error_where_xdg_runtime_dir_is_unset`.
+const HEADLESS_CHILD: &str = "NAVRL_TEST_HEADLESS_CHILD";
+
+/// The child's half: what `navrl.Sim` does first (the cpu preset's `camera.renderer = "auto"`,
+/// which probes the wgpu adapter), then a wgpu renderer on the adapter where there is one.
+#[test]
+fn headless_child_makes_an_env_and_a_wgpu_renderer() {
+    if std::env::var_os(HEADLESS_CHILD).is_none() {
+        return;
+    }
+    let cfg = Config::load("cpu", &[]).unwrap();
+    let lib = Library::load(&[] as &[&str]).unwrap();
+    let env = SimEnvBuilder::new(&cfg, &lib, &["condo"])
+        .unwrap()
+        .build()
+        .unwrap();
+    println!("renderer: {}", env.renderer_name());
+    match navrl::render::find_adapter() {
+        Ok(a) => {
+            let info = a.get_info();
+            println!("adapter: {} ({:?})", info.name, info.backend);
+            let tex = Arc::new(TextureSet::builtin().unwrap());
+            let gpu = GpuRenderer::on_adapter(a, camera(32, 24), tex).unwrap();
+            println!("drew with: {}", gpu.name());
+        }
+        Err(e) => println!("no adapter: {e}"),
+    }
+}
+
+/// Where XDG_RUNTIME_DIR is unset (most servers and containers), making an env or a wgpu
+/// renderer prints no error: nothing is wrong there, navrl draws off-screen.
+#[test]
+fn no_window_system_error_where_xdg_runtime_dir_is_unset() {
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            &crate::common::test_name(
+                module_path!(),
+                "headless_child_makes_an_env_and_a_wgpu_renderer",
+            ),
+            "--nocapture",
+            "--test-threads",
+            "1",
+        ])
+        .env(HEADLESS_CHILD, "1")
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("DISPLAY")
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(
+        stdout.contains("renderer: "),
+        "the child ran nothing: {stdout}"
+    );
+    if !stdout.contains("(Vulkan)") {
+        // Mesa's device-select layer, the message's source, sits in Vulkan's loader.
+        crate::common::skip(
+            "no Vulkan adapter (install mesa-vulkan-drivers): its part is unchecked",
+        );
+    }
+    let noisy: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains("XDG_RUNTIME_DIR") || l.to_lowercase().contains("error"))
+        .collect();
+    assert!(noisy.is_empty(), "{noisy:?}\n{stdout}");
 }

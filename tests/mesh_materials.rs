@@ -8,10 +8,8 @@
 use std::path::Path;
 use std::sync::Arc;
 
-mod common;
-
-use common::mesh::{camera, draw, env_file, LIGHT};
-use common::mismatch;
+use crate::common::mesh::{camera, draw, env_file, LIGHT};
+use crate::common::mismatch;
 use navrl::render::{Camera, CpuRenderer, Frame, GpuRenderer, RayCaster};
 use navrl::sim::mesh::shapes::{cuboid, cylinder, quad, Soup};
 use navrl::sim::mesh::write::{gltf, NamedPart};
@@ -358,7 +356,7 @@ fn agrees(what: &str, frames: &[Frame], reference: &[Frame], tol: u8, share: f32
 /// wgpu on this machine's adapter, unless `NAVRL_SKIP_GPU` is set.
 fn wgpu(cam: Camera, tex: &Arc<TextureSet>) -> Option<GpuRenderer> {
     if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
-        eprintln!("NAVRL_SKIP_GPU set: skipping wgpu");
+        crate::common::skip("NAVRL_SKIP_GPU is set: wgpu's part");
         return None;
     }
     let gpu = GpuRenderer::new(cam, tex.clone())

@@ -11,8 +11,7 @@ use navrl::pipeline::{self, FinetuneArgs};
 use navrl::sim::Library;
 use navrl::store::{policy_weights, RunDir, RunState};
 
-mod common;
-use common::{state, wait_for_step, weights};
+use crate::common::{state, wait_for_step, weights};
 
 fn tiny(extra: &[&str]) -> Config {
     let mut o: Vec<String> = vec![

@@ -5,7 +5,9 @@
 # onnx's checker and onnxruntime on the exported tiny, cpu and lastK policies. Installs
 # tensorboard, onnx, onnxruntime, numpy, gymnasium and pytest from PyPI into
 # target/python-venv (once) and takes what `cargo test --workspace` built: the binary, the
-# sim_trace example and the native module (no second compile).
+# sim_trace example and the native module (no second compile). No torch: PyPI's is the CUDA
+# build, which imports only beside its nvidia-* wheels (3 GB to fetch, 5.6 GB installed), so
+# navrl.torch's test skips here; pytest's -rs lists every skip with its reason.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 venv=target/python-venv
@@ -18,7 +20,7 @@ cargo test --workspace --locked --quiet --no-run
 # `maturin develop` build beside it would be imported first: it goes).
 rm -f python/navrl/_navrl.cpython-*.so python/navrl/_navrl.abi3.so
 ln -sf ../../target/debug/deps/lib_navrl.so python/navrl/_navrl.so
-PYTHONPATH=python "$venv/bin/python" -m pytest -q -p no:cacheprovider python/tests
+PYTHONPATH=python "$venv/bin/python" -m pytest -q -rs -p no:cacheprovider python/tests
 navrl=target/debug/navrl
 work=$(mktemp -d)
 pid=

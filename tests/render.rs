@@ -3,10 +3,8 @@
 
 use std::sync::Arc;
 
-mod common;
-
-use common::mesh::{camera, depth_agreement};
-use common::mismatch;
+use crate::common::mesh::{camera, depth_agreement};
+use crate::common::mismatch;
 use navrl::render::{
     find_adapter, is_software, Choice, ColumnRenderer, GpuRenderer, RayCaster, Renderer,
     RendererKind,
@@ -16,7 +14,7 @@ use navrl::sim::{Drone, DronePose, Library, TextureSet, Vec3, World};
 #[test]
 fn gpu_and_ray_caster_images_agree() {
     if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
-        eprintln!("NAVRL_SKIP_GPU set: skipping");
+        crate::common::skip("NAVRL_SKIP_GPU is set");
         return;
     }
     let cam = camera(96, 72);
@@ -144,14 +142,18 @@ fn column_renderer_draws_the_ray_casters_pictures_in_every_world() {
             let mut single = vec![];
             column.render(sc, &poses[..1], &mut single).unwrap();
             assert_eq!(single[0], fc[0], "{}: a batch changed a frame", spec.name);
-            // The fallbacks (a view alone is drawn on the calling thread, where the cap holds)
-            // draw the same pictures as the widest path the CPU has.
-            for cap in [navrl::simd::Level::Scalar, navrl::simd::Level::Avx2] {
-                for k in (0..poses.len()).step_by(7) {
-                    navrl::simd::capped(cap, || column.render(sc, &poses[k..=k], &mut single))
-                        .unwrap();
+            // The fallbacks draw the same pictures as the widest path the CPU has, a whole
+            // batch at a time: the cap reaches the views drawn on the pool's threads.
+            let mut under_cap = vec![];
+            for cap in [
+                navrl_kernels::simd::Level::Scalar,
+                navrl_kernels::simd::Level::Avx2,
+            ] {
+                navrl_kernels::simd::capped(cap, || column.render(sc, &poses, &mut under_cap))
+                    .unwrap();
+                for (k, frame) in under_cap.iter().enumerate() {
                     assert!(
-                        single[0] == fc[k],
+                        *frame == fc[k],
                         "{w}x{h} {} pose {k}: the {cap:?} path drew another picture",
                         spec.name
                     );

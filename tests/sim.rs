@@ -1,8 +1,6 @@
 //! Simulator, renderer and environment behaviour, end to end through the public API.
 
-mod common;
-
-use common::mismatch;
+use crate::common::mismatch;
 use navrl::config::Config;
 
 use std::sync::Arc;
@@ -575,6 +573,8 @@ fn kept_final_views_leave_the_flights_as_they_were() {
     let mut renderers = vec!["cpu"];
     if std::env::var_os("NAVRL_SKIP_GPU").is_none() {
         renderers.push("gpu");
+    } else {
+        crate::common::skip("NAVRL_SKIP_GPU is set: wgpu's pass");
     }
     for renderer in renderers {
         let cfg = Config::load("tiny", &[format!("camera.renderer={renderer}")]).unwrap();

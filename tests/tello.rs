@@ -9,16 +9,22 @@ use std::time::{Duration, Instant};
 use navrl::tello::fake::{CollisionReply, FakeOptions, FakeTello, FakeWorld, FlatWorld};
 use navrl::tello::{Answer, Command, LinkLost, Query, Reply, Tello, TelloConfig};
 
-mod common;
-use common::moves;
+use crate::common::{eventually, moves, PATIENCE};
+
+/// The test client's timeouts and tries (a real drone's are longer), which bound its waits.
+const REPLY_TIMEOUT: Duration = Duration::from_millis(300);
+const LINK_TIMEOUT: Duration = Duration::from_millis(800);
+const RETRIES: u32 = 4;
+/// The move timeout of the fast tests, whose emulator answers a move at once.
+const MOVE_TIMEOUT: Duration = Duration::from_millis(1200);
 
 /// A free loopback address for the client's state socket.
 fn free_port() -> std::net::SocketAddr {
-    ([127, 0, 0, 1], common::free_port()).into()
+    ([127, 0, 0, 1], crate::common::free_port()).into()
 }
 
 fn connect(opts: FakeOptions) -> (FakeTello, Tello) {
-    connect_in(opts, Box::new(FlatWorld), Duration::from_millis(1200))
+    connect_in(opts, Box::new(FlatWorld), MOVE_TIMEOUT)
 }
 
 /// The emulator in `world`, and a client with the given move timeout.
@@ -36,11 +42,13 @@ fn connect_in(
 
 /// Waits for the client's first state sample.
 fn await_state(tello: &Tello) {
-    let t0 = Instant::now();
-    while tello.state().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(3), "no state stream");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    eventually(PATIENCE, "the state stream", || tello.state().is_some());
+}
+
+/// How often the client's log shows `wire` sent.
+fn sends(log: &[String], wire: &str) -> usize {
+    let sent = format!("> {wire}");
+    log.iter().filter(|l| l.ends_with(&sent)).count()
 }
 
 /// The test client of `fake`, its state arriving at `state`.
@@ -49,26 +57,30 @@ fn client(fake: &FakeTello, state: std::net::SocketAddr, move_timeout: Duration)
         drone: fake.addr,
         local: "127.0.0.1:0".parse().unwrap(),
         state,
-        reply_timeout: Duration::from_millis(300),
+        reply_timeout: REPLY_TIMEOUT,
         move_timeout,
-        retries: 4,
+        retries: RETRIES,
         keepalive: Duration::from_secs(5),
-        link_timeout: Duration::from_millis(800),
+        link_timeout: LINK_TIMEOUT,
     })
     .unwrap()
 }
 
-/// A turn on a drone that hears nothing back ends as a lost link within the link timeout
-/// (0.8 s) and a state period, not the move timeout times the tries.
+/// A turn on a drone that hears nothing back (its client waiting up to `REAL_MOVE_TIMEOUT`
+/// for a reply) ends as a lost link once the state has been quiet for the link timeout: sent
+/// once, and over before a single move timeout could have run out.
 fn turn_is_lost_within_the_link_timeout(tello: &Tello) {
+    tello.take_log();
     let t0 = Instant::now();
     let err = tello.fly_move(Command::Ccw(45)).unwrap_err();
+    let took = t0.elapsed();
     assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
     assert!(
-        t0.elapsed() < Duration::from_millis(2000),
-        "{:?}",
-        t0.elapsed()
+        took < REAL_MOVE_TIMEOUT,
+        "gave up after {took:?}: the move timeout, not the link timeout ({LINK_TIMEOUT:?})"
     );
+    let (log, _) = tello.take_log();
+    assert_eq!(sends(&log, "ccw 45"), 1, "resent on a lost link: {log:?}");
 }
 
 /// The real drone's 8-second move timeout: no test below may wait it out.
@@ -110,11 +122,6 @@ fn a_full_command_flight() {
         tello.send(Command::Forward(600)).is_err(),
         "out of range is never sent"
     );
-    let t0 = Instant::now();
-    while tello.state().is_none() {
-        assert!(t0.elapsed() < Duration::from_secs(3), "no state stream");
-        std::thread::sleep(Duration::from_millis(20));
-    }
     assert!(!tello.link_lost());
     assert_eq!(tello.send(Command::Land).unwrap(), Reply::Ok);
     let log = fake.log();
@@ -160,43 +167,52 @@ fn a_silent_drone_is_given_up_on_within_a_bounded_time() {
         ..Default::default()
     });
     tello.send(Command::Takeoff).unwrap();
+    tello.take_log();
     let t0 = Instant::now();
     let err = tello.send(Command::Read(Query::Height)).unwrap_err();
-    assert!(
-        t0.elapsed() < Duration::from_secs(3),
-        "took {:?}",
-        t0.elapsed()
-    );
+    let took = t0.elapsed();
     assert!(format!("{err:#}").contains("did not answer"), "{err:#}");
-    std::thread::sleep(Duration::from_millis(1000));
-    assert!(
-        tello.link_lost(),
-        "no state for a second means the link is lost"
-    );
+    // The quiet state stream ends the wait, before the tries run out.
+    assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
+    let (log, _) = tello.take_log();
+    let tries = sends(&log, "height?");
+    assert!((1..=RETRIES as usize + 1).contains(&tries), "{log:?}");
+    // Every wait the client may make: each try's reply timeout, and the link timeout.
+    let longest = REPLY_TIMEOUT * (RETRIES + 1) + LINK_TIMEOUT;
+    assert!(took < longest, "took {took:?}, more than {longest:?}");
+    eventually(PATIENCE, "the link counted lost once no state came", || {
+        tello.link_lost()
+    });
 }
 
 #[test]
 fn keepalive_queries_keep_an_idle_drone_from_auto_landing() {
     let state = free_port();
     let fake = FakeTello::start(state, FakeOptions::default()).unwrap();
+    let keepalive = Duration::from_millis(300);
     let cfg = TelloConfig {
         drone: fake.addr,
         local: "127.0.0.1:0".parse().unwrap(),
         state,
-        keepalive: Duration::from_millis(300),
+        keepalive,
         ..TelloConfig::default()
     };
+    let t0 = Instant::now();
     let tello = Tello::connect(cfg).unwrap();
-    std::thread::sleep(Duration::from_millis(1300));
-    let queries = fake
-        .log()
-        .received
-        .iter()
-        .filter(|c| *c == "battery?")
-        .count();
+    let queries = || {
+        fake.log()
+            .received
+            .iter()
+            .filter(|c| *c == "battery?")
+            .count()
+    };
+    eventually(PATIENCE, "three keepalive queries", || queries() >= 3);
+    // Each goes out only once nothing was sent for a keepalive period: never a flood.
+    let took = t0.elapsed();
     assert!(
-        (2..=5).contains(&queries),
-        "{queries} keepalive queries in 1.3 s at 0.3 s"
+        took >= keepalive * 3,
+        "{} keepalive queries within {took:?}, at one per {keepalive:?} of silence",
+        queries()
     );
     drop(tello);
     // The real drone stays the default; tests always point elsewhere.
@@ -221,11 +237,11 @@ fn the_camera_stream_decodes_to_the_emulated_view_and_only_the_newest_frame_is_k
     assert!(video.newest().is_none(), "nothing before streamon");
     tello.send(Command::StreamOn).unwrap();
     let first = video
-        .wait_until(Duration::from_secs(10), |_| true)
-        .expect("a decoded frame within 10 s");
+        .wait_until(PATIENCE, |_| true)
+        .expect("a decoded frame");
     assert_eq!((first.width, first.height), (320, 240));
     let later = video
-        .wait_until(Duration::from_secs(10), |f| f.seq > first.seq + 5)
+        .wait_until(PATIENCE, |f| f.seq > first.seq + 5)
         .expect("the stream keeps coming");
     // The drone sits on the floor at the start pose: the picture is the world's view of it.
     let expected = FlatWorld
@@ -256,19 +272,31 @@ fn a_stream_joined_midway_is_decoded_from_the_next_keyframe() {
     use navrl::tello::VideoReceiver;
     // Start the receiver late: the first datagrams it sees are P-frames without SPS/PPS.
     let port = free_port();
-    let (_fake, tello) = connect(FakeOptions {
+    let fps = 10.0;
+    let (fake, tello) = connect(FakeOptions {
         video_to: Some(port),
         video_size: (160, 120),
-        video_fps: 10.0,
+        video_fps: fps,
         ..Default::default()
     });
     tello.send(Command::StreamOn).unwrap();
-    std::thread::sleep(Duration::from_millis(350));
+    // The emulator's stream has a keyframe every second (every `fps` frames), the first
+    // frame one: join in the first half of a second, P-frames behind a keyframe.
+    let gop = fps as u64;
+    eventually(PATIENCE, "a keyframe and P-frames after it", || {
+        let sent = fake.log().frames_sent;
+        sent > gop && (1..=gop / 2).contains(&(sent % gop))
+    });
     let video = VideoReceiver::start(port, [127, 0, 0, 1].into()).unwrap();
     let f = video
-        .wait_until(Duration::from_secs(10), |_| true)
+        .wait_until(PATIENCE, |_| true)
         .expect("decoding starts at the next keyframe");
     assert_eq!((f.width, f.height), (160, 120));
+    let stats = video.stats();
+    assert!(
+        stats.skipped > 0,
+        "joined at a keyframe, not midway: {stats:?}"
+    );
 }
 
 #[test]
@@ -285,16 +313,26 @@ fn a_drone_that_goes_silent_mid_move_is_given_up_on_within_the_link_timeout() {
     let err = tello.fly_move(Command::Forward(50)).unwrap_err();
     let took = t0.elapsed();
     assert!(err.downcast_ref::<LinkLost>().is_some(), "{err:#}");
-    // The link timeout (0.8 s) and a state period, not the 8 s move timeout times 4 tries.
-    assert!(took < Duration::from_millis(2000), "gave up after {took:?}");
+    // The link timeout, not the move timeout (times the tries).
+    assert!(
+        took < REAL_MOVE_TIMEOUT,
+        "gave up after {took:?}: the move timeout, not the link timeout ({LINK_TIMEOUT:?})"
+    );
+    // On the lost link nothing waits for a reply, and nothing is sent twice.
+    tello.take_log();
     let t0 = Instant::now();
     assert!(tello.fly_move(Command::Land).is_err());
+    let landing = t0.elapsed();
+    let t0 = Instant::now();
     assert!(tello.send(Command::StreamOff).is_err());
+    let streamoff = t0.elapsed();
     assert!(
-        t0.elapsed() < Duration::from_millis(200),
-        "{:?}",
-        t0.elapsed()
+        landing < REPLY_TIMEOUT && streamoff < REPLY_TIMEOUT,
+        "waited {landing:?} and {streamoff:?} on a lost link"
     );
+    let (log, _) = tello.take_log();
+    assert_eq!(sends(&log, "land"), 1, "the landing is sent blind: {log:?}");
+    assert!(sends(&log, "streamoff") <= 1, "{log:?}");
     let sent = fake.log().received;
     assert_eq!(
         sent,
@@ -320,7 +358,9 @@ fn a_one_way_fade_never_flies_a_move_twice_and_still_lands() {
         tello.fly_move(Command::Land).is_err(),
         "unconfirmed on a dead link"
     );
-    std::thread::sleep(Duration::from_millis(600));
+    eventually(PATIENCE, "the landing reaches the drone", || {
+        fake.log().executed.last().map(String::as_str) == Some("land")
+    });
     let log = fake.log();
     assert_eq!(
         log.executed,
@@ -359,10 +399,9 @@ fn lost_replies_and_lost_commands_end_with_the_state_not_the_move_timeout() {
             lost += 1;
         }
         resent += o.sends - 1;
-        // A move lasts 0.25 s here; a lost reply costs the 0.3 s the state needs to show it
-        // settled, a lost command the 0.3 s reply timeout and the move again: never 8 s.
-        let bound = Duration::from_millis(1000 + 800 * (o.sends as u64 - 1));
-        assert!(took < bound, "{cmd} took {took:?} ({o:?})");
+        // A lost reply costs the wait for the state to show the move settled, a lost command
+        // a reply timeout and the move again: neither waits out the move timeout.
+        assert!(took < REAL_MOVE_TIMEOUT, "{cmd} took {took:?} ({o:?})");
     }
     assert!(
         lost >= 2 && resent >= 1,
@@ -388,29 +427,39 @@ fn collisions_are_crashes_whatever_the_drone_answers() {
                 hit_stops_motors: motors_off,
                 ..Default::default()
             },
-            Box::new(common::WallAhead),
+            Box::new(crate::common::WallAhead),
         );
         tello.send(Command::Takeoff).unwrap();
         let free = tello.fly_move(Command::Cw(45)).unwrap();
         assert_eq!(free.crash(), None, "{what}: a turn is no crash: {free:?}");
         let t0 = Instant::now();
         let hit = tello.fly_move(Command::Forward(50)).unwrap();
+        let took = t0.elapsed();
         assert!(hit.crash().is_some(), "{what}: {hit:?}");
-        assert!(
-            t0.elapsed() < Duration::from_secs(3),
-            "{what}: {:?}",
-            t0.elapsed()
-        );
+        // A silent drone's missing reply is not waited for: the state shows the hit.
+        assert!(took < REAL_MOVE_TIMEOUT, "{what}: took {took:?}");
         assert_eq!(hit.sends, 1, "{what}: a hit move is never resent");
-        std::thread::sleep(Duration::from_millis(300));
-        assert_eq!(tello.on_ground(), Some(motors_off), "{what}");
-        assert_eq!(fake.log().collisions, 1, "{what}");
+        if motors_off {
+            assert!(
+                tello.wait_on_ground(),
+                "{what}: the state never showed it down"
+            );
+        } else {
+            let after = Instant::now();
+            eventually(PATIENCE, "a state sample after the hit", || {
+                tello.state().is_some_and(|s| s.received > after)
+            });
+            assert_eq!(tello.on_ground(), Some(false), "{what}: it hovers on");
+        }
+        let l = fake.log();
+        assert_eq!(l.flying, !motors_off, "{what}");
+        assert_eq!(l.collisions, 1, "{what}");
     }
 }
 
 #[test]
 fn forged_state_from_another_host_decides_nothing() {
-    use common::{Forger, CRASH_STATE, HOVER_STATE};
+    use crate::common::{Forger, CRASH_STATE, HOVER_STATE};
     // The drone goes silent after takeoff while a host beside it forges hover samples: the
     // link must still be lost within the link timeout and the move neither resent nor done.
     let state = free_port();
@@ -440,7 +489,7 @@ fn forged_state_from_another_host_decides_nothing() {
     let state = free_port();
     let fake = FakeTello::start(state, FakeOptions::default()).unwrap();
     let forger = Forger::start(state, CRASH_STATE);
-    let tello = client(&fake, state, Duration::from_millis(1200));
+    let tello = client(&fake, state, MOVE_TIMEOUT);
     await_state(&tello);
     tello.send(Command::Takeoff).unwrap();
     for _ in 0..3 {
@@ -460,18 +509,18 @@ fn forged_state_from_another_host_decides_nothing() {
 fn the_emulator_answers_only_its_client() {
     let (fake, tello) = connect(FakeOptions::default());
     let intruder = UdpSocket::bind("127.0.0.2:0").unwrap();
-    intruder
-        .set_read_timeout(Some(Duration::from_millis(300)))
-        .unwrap();
     intruder.send_to(b"takeoff", fake.addr).unwrap();
+    // The emulator reads its datagrams in order and answers as it reads: once the client
+    // has its answer, an answer to the intruder, sent before, would be waiting.
+    assert_eq!(
+        tello.send(Command::Read(Query::Battery)).unwrap(),
+        Reply::Value(87.0)
+    );
+    intruder.set_nonblocking(true).unwrap();
     let mut buf = [0u8; 64];
     assert!(
         intruder.recv_from(&mut buf).is_err(),
         "the intruder got an answer"
-    );
-    assert_eq!(
-        tello.send(Command::Read(Query::Battery)).unwrap(),
-        Reply::Value(87.0)
     );
     let l = fake.log();
     assert!(!l.flying && l.executed.is_empty(), "{l:?}");

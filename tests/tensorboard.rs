@@ -8,8 +8,7 @@ use std::process::{Command, Stdio};
 
 use navrl::tfevents::{event_files, read_values, Read};
 
-mod common;
-use common::{run_ok, state, wait_for_step};
+use crate::common::{run_ok, state, wait_for_step};
 
 const BIN: &str = env!("CARGO_BIN_EXE_navrl");
 

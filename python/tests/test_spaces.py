@@ -59,7 +59,9 @@ def test_every_config_key_is_settable_and_reported():
                            config={"camera.renderer": "cpu", "camera.width": 48, "camera.height": 40})
     assert envs.single_observation_space["rgb"].shape == (40, 48, 3)
     assert "width = 48" in envs.config_toml()
-    assert "cpu" in envs.renderer.lower() or "column" in envs.renderer.lower() or envs.renderer
+    # condo is boxes: camera.renderer = "cpu" draws them with the column renderer, and says it
+    # was told to (where "auto" chose it, the reason names the adapter).
+    assert envs.renderer == 'cpu column renderer (camera.renderer = "cpu")', envs.renderer
 
 
 @pytest.mark.parametrize(

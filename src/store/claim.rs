@@ -12,7 +12,8 @@
 //! whose judgment predates that (it found a stale claim, then slept) may create a generation
 //! above a fresh claim made since. So after its create a taker backs off when any claim below
 //! its own is live, as it does when one above exists: of two claims made at once, the later
-//! create's listing sees the earlier one.
+//! create's listing sees the earlier one. Only the winner logs the take-over (its run
+//! resumes); a taker that loses logs that it backs off.
 //!
 //! On NFS (v3 and later) the exclusive create is decided by the server, so the race above
 //! holds there too. A client's cached directory listing may be behind: after its create a
@@ -164,21 +165,20 @@ impl Claim {
         let mut waited = false;
         loop {
             let files = claim_files(run)?;
+            // The stale claim this try means to take over: logged only once the try has won,
+            // so of several takers only the one that holds the run says it resumes.
+            let mut taking: Option<(PathBuf, String, Duration)> = None;
             let next = match files.last() {
                 None => 1,
                 Some((g, path)) => match read_claim(path)? {
                     // Released between the listing and the read: look again.
                     None => continue,
                     Some((by, age)) if age > stale => {
-                        tracing::warn!(
-                            "taking over {} (held by {}, silent for {:.0} s): its run resumes",
-                            path.display(),
-                            by.trim(),
-                            age.as_secs_f64()
-                        );
-                        g.checked_add(1).with_context(|| {
+                        let next = g.checked_add(1).with_context(|| {
                             format!("{} has no generation after it", path.display())
-                        })?
+                        })?;
+                        taking = Some((path.clone(), by, age));
+                        next
                     }
                     Some((by, _)) => {
                         if !waited {
@@ -195,6 +195,12 @@ impl Claim {
                 },
             };
             let Some(path) = create(run, next, &token)? else {
+                if let Some((stale_path, _, _)) = &taking {
+                    tracing::info!(
+                        "backing off from {}: another task took it over first",
+                        stale_path.display()
+                    );
+                }
                 continue;
             };
             let after = claim_files(run)?;
@@ -213,7 +219,28 @@ impl Claim {
             if live_below || after.iter().any(|&(g, _)| g > next) {
                 // Or a listing that was behind: a later generation is in force.
                 remove_own(&path, &token);
+                if let Some((stale_path, _, _)) = &taking {
+                    tracing::info!(
+                        "backing off from {}: a newer claim on {} is in force",
+                        stale_path.display(),
+                        run.display()
+                    );
+                }
                 continue;
+            }
+            // The stale claim is taken over only if its file still holds the holder it was
+            // judged by: gone, or made again under that generation by another task, means
+            // another took it over (and released the run) first, and this one claims a free
+            // run. Only one task removes that holder's file, so only one says it took over.
+            if let Some((stale_path, by, age)) = &taking {
+                if remove_own(stale_path, by) {
+                    tracing::warn!(
+                        "taking over {} (held by {}, silent for {:.0} s): its run resumes",
+                        stale_path.display(),
+                        by.trim(),
+                        age.as_secs_f64()
+                    );
+                }
             }
             for lower in below {
                 // Superseded: stale.

@@ -10,6 +10,46 @@ pub fn weights(m: &AlexNetDuel) -> Vec<Vec<f32>> {
     m.weight_values()
 }
 
+/// The longest a test waits for an event that is coming before it takes the wait for a hang:
+/// a guard against hanging, never a claim about how fast anything is.
+pub const PATIENCE: std::time::Duration = std::time::Duration::from_secs(60);
+
+/// Says why a test, or a part of it, did not run: one line `SKIPPED <binary>::<test>:
+/// <reason>`, the form CI's log lists skips by. Written to the process's stderr itself, past
+/// the harness's capture, which shows nothing of a test that passes.
+pub fn skip(reason: &str) {
+    use std::io::Write as _;
+    let thread = std::thread::current();
+    let test = thread.name().unwrap_or("main");
+    // The harness may have printed `test <name> ... ` without its newline yet.
+    let line = format!("\nSKIPPED {}::{test}: {reason}\n", env!("CARGO_CRATE_NAME"));
+    let _ = std::io::stderr().lock().write_all(line.as_bytes());
+}
+
+/// A test's name as the harness takes it with `--exact`, for a test that reruns its own
+/// binary: the path of its module (`module_path!()`) after the crate's name, then the test.
+pub fn test_name(module_path: &str, test: &str) -> String {
+    match module_path.split_once("::") {
+        Some((_, module)) => format!("{module}::{test}"),
+        None => test.to_string(),
+    }
+}
+
+/// Polls `done` until it holds and returns how long that took; fails the test, saying
+/// `what` did not happen, once `limit` has passed.
+pub fn eventually(
+    limit: std::time::Duration,
+    what: &str,
+    mut done: impl FnMut() -> bool,
+) -> std::time::Duration {
+    let t0 = std::time::Instant::now();
+    while !done() {
+        assert!(t0.elapsed() < limit, "{what}: not within {limit:?}");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    t0.elapsed()
+}
+
 /// A run's `state.json`, once it has one.
 pub fn state(run: &std::path::Path) -> Option<serde_json::Value> {
     let text = std::fs::read_to_string(run.join("state.json")).ok()?;

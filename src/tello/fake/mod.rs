@@ -128,6 +128,8 @@ pub struct FakeLog {
     pub pose: BodyPose,
     /// Datagrams from other senders than the drone's client, ignored.
     pub foreign: u64,
+    /// When the drone went quiet (`silent_after` or `fade_after`): where a fault begins.
+    pub muted_at: Option<Instant>,
 }
 
 struct Shared {
@@ -225,13 +227,16 @@ fn command_loop(sock: &UdpSocket, s: &Shared, opts: &FakeOptions) {
             continue;
         }
         count += 1;
-        if opts.silent_after.is_some_and(|k| count > k) {
-            s.mute.store(true, Ordering::Relaxed);
-            continue;
-        }
+        let silent = opts.silent_after.is_some_and(|k| count > k);
         let faded = opts.fade_after.is_some_and(|k| count > k);
-        if faded {
+        if silent || faded {
             s.mute.store(true, Ordering::Relaxed);
+            if let Ok(mut l) = s.log.lock() {
+                l.muted_at.get_or_insert_with(Instant::now);
+            }
+        }
+        if silent {
+            continue;
         }
         let reply = {
             let (Ok(mut l), Ok(mut b), Ok(mut w)) = (s.log.lock(), s.body.lock(), s.world.lock())

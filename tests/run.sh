@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# The test command: every Rust test (one build), the kernel and model tests again under each
+# narrower vector level, then the scripts that reuse that build (djitellopy, Python, Slurm).
+# Ends with the list of what was skipped and why, so a skip is seen, not assumed away.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+log=target/test-output.log
+mkdir -p target
+: >"$log"
+# Each step's output goes to the terminal and to the log the skip list is read from.
+step() { "$@" 2>&1 | tee -a "$log"; }
+
+step cargo test --workspace --locked
+# NAVRL_SIMD caps every thread a kernel forks to, so these runs take the narrower paths
+# throughout (`simd::tests::navrl_simd_caps_the_process` checks the cap took). The binaries
+# are the ones the build above made: `cargo test -p` would resolve other features and build
+# burn a second time.
+exe() {
+  cargo test --workspace --locked --no-run --message-format=json 2>/dev/null |
+    python3 -c 'import json, sys
+for line in sys.stdin:
+    m = json.loads(line)
+    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == sys.argv[1] and m["target"]["kind"] == [sys.argv[2]]:
+        print(m["executable"])' "$1" "$2"
+}
+kernels_lib=$(exe navrl_kernels lib) navrl_lib=$(exe navrl lib) integration=$(exe tests test)
+for level in scalar avx2; do
+  echo "== the kernel and model tests under NAVRL_SIMD=$level" | tee -a "$log"
+  step env NAVRL_SIMD=$level "$kernels_lib" -q
+  step env NAVRL_SIMD=$level "$navrl_lib" -q model:: simd parallel
+  step env NAVRL_SIMD=$level "$integration" -q kernels::
+done
+step tests/djitellopy.sh
+step tests/python.sh
+step tests/slurm.sh
+
+echo "== skipped"
+grep -E '^SKIPPED |: skipped|^SKIPPED \[' "$log" | sort | uniq -c || echo "nothing"
