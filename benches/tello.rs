@@ -27,9 +27,6 @@ fn free() -> std::net::SocketAddr {
 }
 
 fn main() {
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
-    }
     let (w, h) = (960, 720);
     let state = free();
     let video =

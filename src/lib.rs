@@ -1,10 +1,11 @@
 //! navrl: deep-RL indoor drone navigation with transfer learning.
 //!
-//! Layers, each importing only those below it: [`sim`], [`parallel`], [`tello`], [`durable`],
-//! [`wire`], [`tfevents`] and [`interrupt`] at the bottom; [`render`] and [`model`] over them; [`env`](mod@env) →
-//! [`rl`]; the aggregate [`config`]; then the run layers [`store`], [`picture`], [`eval`],
-//! [`phase`] (the loop and its hooks), and at the top [`fly`] and [`pipeline`] (the
-//! commands). ARCHITECTURE.md draws the edges, and `tests/architecture.rs` holds the code to
+//! Layers, each importing only those below it: [`sim`], [`parallel`], [`tello`],
+//! [`durable`], [`wire`] and [`interrupt`] at the bottom (over the `navrl-kernels` crate);
+//! [`render`], [`model`] and [`tfevents`] over them; [`env`](mod@env) → [`rl`]; the aggregate
+//! [`config`]; then the run layers [`store`], [`picture`], [`eval`], [`phase`] (the loop and
+//! its hooks), [`fly`] and [`pipeline`] (the commands), and [`inputs`] (the fuzz targets) at
+//! the top. ARCHITECTURE.md draws the edges, and `tests/architecture.rs` holds the code to
 //! them.
 
 #![deny(unsafe_code)]

@@ -1,5 +1,7 @@
 //! The `navrl` command line: parse the flags into typed values, run one command.
 
+#![deny(unsafe_code)]
+
 mod cli;
 
 use std::process::ExitCode;

@@ -229,9 +229,16 @@ fn read_path(s: &str, base: &[String], out: &mut Vec<Vec<String>>) {
             break;
         }
         segs.push(id.to_string());
-        match s[id.len()..].trim_start().strip_prefix("::") {
+        let after = s[id.len()..].trim_start();
+        match after.strip_prefix("::") {
             Some(more) => s = more.trim_start(),
-            None => break,
+            None => {
+                // `a::B as C`: the alias rides as a last segment `as C`.
+                if let Some(alias) = after.strip_prefix("as ") {
+                    segs.push(format!("as {}", ident(alias.trim_start())));
+                }
+                break;
+            }
         }
     }
     if !segs.is_empty() {
@@ -304,77 +311,127 @@ fn absolute(file: &File, code: &str) -> Vec<Vec<String>> {
     out
 }
 
-/// What `pub use child::item` lines in a folder's `mod.rs` re-export: (folder, item) ->
-/// the child file that defines it.
-fn re_exports(files: &[File]) -> BTreeMap<(Vec<String>, String), String> {
-    let mut out = BTreeMap::new();
-    for f in files.iter().filter(|f| f.is_mod || f.module.is_empty()) {
+/// What `pub use` lines re-export, in any file: (the file's module, the name it exports) ->
+/// the absolute path of what it names.
+type Exports = BTreeMap<(Vec<String>, String), Vec<String>>;
+
+fn re_exports(files: &[File]) -> Exports {
+    let mut out = Exports::new();
+    for f in files {
         for line in f.code.split(';') {
             let line = line.trim();
-            let Some(rest) = line
-                .strip_prefix("pub use ")
-                .or_else(|| line.strip_prefix("pub(crate) use "))
+            let Some(rest) = ["pub use ", "pub(crate) use ", "pub(super) use "]
+                .iter()
+                .find_map(|p| line.strip_prefix(p))
             else {
                 continue;
             };
             let mut paths = vec![];
-            read_path(rest.trim_start_matches("self::"), &[], &mut paths);
-            for p in paths {
-                if p.len() >= 2 {
-                    out.insert((f.module.clone(), p[p.len() - 1].clone()), p[0].clone());
-                }
+            read_path(rest, &[], &mut paths);
+            for mut p in paths {
+                let name = match p.last().and_then(|l| l.strip_prefix("as ")) {
+                    Some(alias) => {
+                        let alias = alias.to_string();
+                        p.pop();
+                        alias
+                    }
+                    None => p.last().cloned().unwrap_or_default(),
+                };
+                // Relative to the file's module (`self::`, a child), its parent (`super::`)
+                // or the crate (`crate::`).
+                let mut base = match p.first().map(String::as_str) {
+                    Some("crate") => vec![],
+                    Some("super") => f.module[..f.module.len().saturating_sub(1)].to_vec(),
+                    _ => f.module.clone(),
+                };
+                let skip = usize::from(matches!(
+                    p.first().map(String::as_str),
+                    Some("crate" | "super" | "self")
+                ));
+                base.extend(p.into_iter().skip(skip));
+                out.insert((f.module.clone(), name), base);
             }
         }
     }
     out
 }
 
-/// The top-level modules' edges, and each folder's file edges (folder -> (file, file)).
+/// The path with every re-export on the way followed to the module that defines the item.
+fn resolve(
+    mut path: Vec<String>,
+    exports: &Exports,
+    modules: &BTreeSet<Vec<String>>,
+) -> Vec<String> {
+    for _ in 0..8 {
+        let Some(k) = (1..path.len())
+            .rev()
+            .find(|&k| modules.contains(&path[..k]))
+        else {
+            break;
+        };
+        match exports.get(&(path[..k].to_vec(), path[k].clone())) {
+            Some(target) if *target != path[..=k] => {
+                let mut next = target.clone();
+                next.extend(path[k + 1..].iter().cloned());
+                path = next;
+            }
+            _ => break,
+        }
+    }
+    path
+}
+
+/// The top-level modules' edges, and each folder's edges between its files and subfolders
+/// (folder -> (file or subfolder, file or subfolder)): a file deep in a subfolder counts, in
+/// each folder above it, as that folder's child that holds it.
 fn graphs(src: &Path) -> (Edges, BTreeMap<Vec<String>, Edges>) {
-    let files = library_files(src);
-    let exports = re_exports(&files);
+    graphs_of(&library_files(src))
+}
+
+fn graphs_of(files: &[File]) -> (Edges, BTreeMap<Vec<String>, Edges>) {
+    let exports = re_exports(files);
     let mut top = Edges::new();
     let mut within: BTreeMap<Vec<String>, Edges> = BTreeMap::new();
-    let children: BTreeSet<Vec<String>> = files.iter().map(|f| f.module.clone()).collect();
-    for f in &files {
+    let modules: BTreeSet<Vec<String>> = files.iter().map(|f| f.module.clone()).collect();
+    for f in files {
         // The binary (main.rs, cli/) is not part of the library's graph.
         if f.module.is_empty() || f.module[0] == "cli" {
             continue;
         }
+        // The folder the file lies in (a mod.rs is its folder's module).
+        let dir: &[String] = if f.is_mod {
+            &f.module
+        } else {
+            &f.module[..f.module.len() - 1]
+        };
         for path in absolute(f, &f.code) {
             if path[0] != f.module[0] {
                 top.insert((f.module[0].clone(), path[0].clone()));
             }
-            if f.is_mod {
-                continue;
-            }
-            // A sibling file: the path's segment right after this file's folder, directly
-            // or through the folder's re-exports.
-            let folder = &f.module[..f.module.len() - 1];
-            if path.len() <= folder.len() || path[..folder.len()] != *folder {
-                continue;
-            }
-            let seg = &path[folder.len()];
-            let mut sibling = folder.to_vec();
-            sibling.push(seg.clone());
-            let target = if children.contains(&sibling) {
-                Some(seg.clone())
-            } else {
-                exports
-                    .get(&(folder.to_vec(), seg.clone()))
-                    .cloned()
-                    .filter(|t| {
-                        let mut file = folder.to_vec();
-                        file.push(t.clone());
-                        children.contains(&file)
-                    })
-            };
-            let me = f.module.last().expect("a file's own name");
-            if let Some(t) = target.filter(|t| t != me) {
-                within
-                    .entry(folder.to_vec())
-                    .or_default()
-                    .insert((me.clone(), t));
+            let path = resolve(path, &exports, &modules);
+            for depth in 1..=dir.len() {
+                // A folder's mod.rs re-exports its children: not an edge of its own folder.
+                if f.is_mod && depth == dir.len() {
+                    continue;
+                }
+                let folder = &dir[..depth];
+                if path.len() <= depth || path[..depth] != *folder {
+                    continue;
+                }
+                let me = if depth == dir.len() {
+                    f.module.last().expect("a file's own name")
+                } else {
+                    &dir[depth]
+                };
+                let seg = &path[depth];
+                let mut child = folder.to_vec();
+                child.push(seg.clone());
+                if modules.contains(&child) && seg != me {
+                    within
+                        .entry(folder.to_vec())
+                        .or_default()
+                        .insert((me.clone(), seg.clone()));
+                }
             }
         }
     }
@@ -575,6 +632,42 @@ fn the_scanner_reads_paths_skips_only_test_modules_and_finds_long_cycles() {
         4,
         "a -> b -> c -> a"
     );
+    // A re-export followed through two files, an alias, and a subfolder as one node.
+    let file = |m: &[&str], is_mod: bool, code: &str| File {
+        module: m.iter().map(|s| s.to_string()).collect(),
+        is_mod,
+        code: code.to_string(),
+    };
+    let files = [
+        file(
+            &["m"],
+            true,
+            "pub use a::Thing as Renamed; pub use b::Other;",
+        ),
+        file(&["m", "a"], false, "pub use super::c::Thing;"),
+        file(&["m", "b"], false, "use crate::m::Renamed;"),
+        file(&["m", "c"], false, "use crate::m::sub::Deep;"),
+        file(&["m", "sub"], true, "pub use deep::Deep;"),
+        file(&["m", "sub", "deep"], false, "use crate::m::Other;"),
+    ];
+    let exports = re_exports(&files);
+    let modules: BTreeSet<Vec<String>> = files.iter().map(|f| f.module.clone()).collect();
+    let path = |p: &[&str]| p.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    assert_eq!(
+        resolve(path(&["m", "Renamed"]), &exports, &modules),
+        path(&["m", "c", "Thing"])
+    );
+    // deep (in sub) -> b through m's re-export, b -> c through a's (an alias), c -> sub:
+    // a cycle among m's children, a subfolder one of them.
+    let (_, within) = graphs_of(&files);
+    let mut found = within
+        .get(&path(&["m"]))
+        .and_then(cycle)
+        .unwrap_or_else(|| panic!("no cycle in {within:?}"));
+    found.sort();
+    found.dedup();
+    assert_eq!(found, path(&["b", "c", "sub"]), "{within:?}");
+
     let layer: BTreeMap<String, u32> = [("low".to_string(), 0), ("high".to_string(), 1)].into();
     let mut up = Edges::new();
     up.insert(("low".into(), "high".into()));

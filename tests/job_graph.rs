@@ -183,8 +183,9 @@ impl Logged {
 }
 
 /// The killed task's claim goes stale after this; its heartbeat beats every quarter of it, so
-/// the next task finds the claim live and must wait.
-const CLAIM_STALE: Duration = Duration::from_secs(3);
+/// the next task finds the claim live and must wait. Long enough that a loaded machine's next
+/// task reaches its claim before the killed one's goes stale.
+const CLAIM_STALE: Duration = Duration::from_secs(6);
 
 #[test]
 fn a_killed_task_is_taken_over_and_its_run_resumed() {

@@ -128,8 +128,8 @@ fn watch(child: &mut Child, log: &Path, what: &str, mut done: impl FnMut() -> bo
 #[derive(Debug, Default, Clone, Copy)]
 struct Kills {
     all: usize,
-    /// The run held a checkpoint when the kill struck: the files checked after it had been
-    /// written before, not only begun.
+    /// The killed process had saved a checkpoint of its own when the kill struck: the files
+    /// checked after it had been written by it, not only begun.
     after_checkpoint: usize,
     /// The kill cut a save of the killed process short (its `.part` file was left).
     in_save: usize,
@@ -196,7 +196,9 @@ fn kill_repeatedly(mut cmd: impl FnMut() -> Command, run: &Path, want: Kills, se
                 std::thread::sleep(Duration::from_millis(rng.random_range(0..2500)));
             }
         }
-        let had_checkpoint = has_checkpoint(run);
+        // This process's own checkpoint, not an earlier one's: a kill in start-up counts only
+        // as a kill.
+        let had_checkpoint = has_checkpoint(run) && step_of(run) > from;
         child.kill().unwrap(); // SIGKILL
         let status = child.wait().unwrap();
         assert!(
@@ -212,7 +214,7 @@ fn kill_repeatedly(mut cmd: impl FnMut() -> Command, run: &Path, want: Kills, se
             in_save: usize::from(cut),
         };
     }
-    eprintln!("{}: {got:?}", run.display());
+    crate::common::say(&format!("{}: {got:?}", run.display()));
     got
 }
 

@@ -805,8 +805,10 @@ const HEADLESS_CHILD: &str = "NAVRL_TEST_HEADLESS_CHILD";
 /// The child's half: what `navrl.Sim` does first (the cpu preset's `camera.renderer = "auto"`,
 /// which probes the wgpu adapter), then a wgpu renderer on the adapter where there is one.
 #[test]
+#[ignore = "the child process that no_window_system_error_where_xdg_runtime_dir_is_unset starts"]
 fn headless_child_makes_an_env_and_a_wgpu_renderer() {
     if std::env::var_os(HEADLESS_CHILD).is_none() {
+        crate::common::skip("started by hand, not as the headless child: nothing to check");
         return;
     }
     let cfg = Config::load("cpu", &[]).unwrap();
@@ -839,6 +841,7 @@ fn no_window_system_error_where_xdg_runtime_dir_is_unset() {
                 module_path!(),
                 "headless_child_makes_an_env_and_a_wgpu_renderer",
             ),
+            "--ignored",
             "--nocapture",
             "--test-threads",
             "1",

@@ -27,8 +27,8 @@ kernels_lib=$(exe navrl_kernels lib) navrl_lib=$(exe navrl lib) integration=$(ex
 for level in scalar avx2; do
   echo "== the kernel and model tests under NAVRL_SIMD=$level" | tee -a "$log"
   step env NAVRL_SIMD=$level "$kernels_lib" -q
-  step env NAVRL_SIMD=$level "$navrl_lib" -q model:: simd parallel
-  step env NAVRL_SIMD=$level "$integration" -q kernels::
+  step env NAVRL_SIMD=$level "$navrl_lib" -q model:: parallel rl::adam render::
+  step env NAVRL_SIMD=$level "$integration" -q kernels:: render::column_renderer
 done
 step tests/djitellopy.sh
 step tests/python.sh

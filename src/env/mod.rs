@@ -16,7 +16,7 @@ pub use config::{ActionConfig, ActionKind, ActionVariant, EnvConfig, RewardConfi
 pub use depth_grid::depth_grid;
 pub use reward::{centre_depth, depth_reward};
 pub use sensor::{resize_rgb, Sensor};
-pub use sim_env::{SimEnv, SimEnvBuilder};
+pub use sim_env::{SimEnv, SimEnvBuilder, TooFewStarts};
 pub use views::{append_depth_on_grid, depth_on_grid, FinalView};
 
 /// Why an episode ended.

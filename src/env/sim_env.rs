@@ -498,7 +498,11 @@ impl SimEnv {
         } = self;
         let p = &places[*current];
         if p.free.is_empty() {
-            bail!("{} has no free cell to draw start poses from", p.world.name);
+            return Err(TooFewStarts(format!(
+                "{} has no free cell to draw start poses from",
+                p.world.name
+            ))
+            .into());
         }
         let mut rng = StdRng::seed_from_u64(seed);
         let mut frame = vec![];
@@ -522,11 +526,12 @@ impl SimEnv {
                 poses.push(pose);
             }
         }
-        bail!(
+        Err(TooFewStarts(format!(
             "could not find {n} safe start poses in {} ({} found)",
             p.world.name,
             poses.len()
-        )
+        ))
+        .into())
     }
 
     /// Adds poses to the current world's reset pool: an ended episode restarts at one of the
@@ -805,3 +810,8 @@ impl Environment for SimEnv {
         Ok(steps.into_iter().flatten().collect())
     }
 }
+/// Too few start poses could be drawn in a world: the world's shape is the cause (no free
+/// cell, or too few safe ones), not a failure on the way, so a caller may say what to change.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct TooFewStarts(pub String);

@@ -4,8 +4,7 @@
 use anyhow::{Context, Result};
 
 use crate::config::Config;
-use crate::env::SimEnv;
-use crate::env::SimEnvBuilder;
+use crate::env::{SimEnv, SimEnvBuilder, TooFewStarts};
 use crate::sim::{DronePose, Library};
 
 /// The evaluation start poses of an environment: its listed starts, then safe poses in free
@@ -85,7 +84,7 @@ fn sample(
     let meshes = !env.world().triangles.is_empty();
     let name = env.world().name.clone();
     env.sample_free_poses(n, seed, exclude).map_err(|e| {
-        if meshes {
+        if meshes && e.downcast_ref::<TooFewStarts>().is_some() {
             e.context(open_scene_advice(&name, cfg.drone.altitude_m))
         } else {
             e

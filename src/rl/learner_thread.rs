@@ -17,35 +17,34 @@ use anyhow::{anyhow, Result};
 use super::replay::Batch;
 use super::step::{ShareBoard, StepContext, TrainStats, Trainable};
 use crate::parallel::spin_until;
+use navrl_kernels::simd::{capped, thread_cap, Level};
 
 /// A step to run: its context, state and batch, and its shares' board when it has one.
 pub type Job = (StepContext, Box<Trainable>, Batch, Option<Arc<ShareBoard>>);
 pub type Done = (Box<Trainable>, Batch, Result<TrainStats>);
 
 pub struct LearnerThread {
-    jobs: Option<Sender<Job>>,
+    /// Each step with the vector cap of the thread that handed it over, which it runs under.
+    jobs: Option<Sender<(Job, Level)>>,
     done: Receiver<Done>,
     handle: Option<JoinHandle<()>>,
 }
 
 impl LearnerThread {
     pub fn spawn() -> Result<Self> {
-        let (jobs, inbox) = channel::<Job>();
+        let (jobs, inbox) = channel::<(Job, Level)>();
         let (outbox, done) = channel();
-        // The steps run under the spawning thread's vector cap, as they would inline.
-        let cap = navrl_kernels::simd::thread_cap();
         let handle = std::thread::Builder::new()
             .name("navrl-learner".into())
             .spawn(move || {
-                navrl_kernels::simd::capped(cap, || {
-                    // Ends when the learner drops its sender.
-                    while let Ok((ctx, mut t, batch, board)) = recv_soon(&inbox) {
-                        let stats = ctx.train_on(&mut t, &batch, board.as_deref());
-                        if outbox.send((t, batch, stats)).is_err() {
-                            return;
-                        }
+                // Ends when the learner drops its sender.
+                while let Ok(((ctx, mut t, batch, board), cap)) = recv_soon(&inbox) {
+                    // As the step would run inline, on the thread that handed it over.
+                    let stats = capped(cap, || ctx.train_on(&mut t, &batch, board.as_deref()));
+                    if outbox.send((t, batch, stats)).is_err() {
+                        return;
                     }
-                })
+                }
             })
             .map_err(|e| anyhow!("starting the training thread: {e}"))?;
         Ok(LearnerThread {
@@ -59,7 +58,7 @@ impl LearnerThread {
     pub fn start(&self, job: Job) -> Result<()> {
         self.jobs
             .as_ref()
-            .and_then(|j| j.send(job).ok())
+            .and_then(|j| j.send((job, thread_cap())).ok())
             .ok_or_else(|| anyhow!("the training thread has stopped"))
     }
 

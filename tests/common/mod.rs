@@ -18,12 +18,23 @@ pub const PATIENCE: std::time::Duration = std::time::Duration::from_secs(60);
 /// <reason>`, the form CI's log lists skips by. Written to the process's stderr itself, past
 /// the harness's capture, which shows nothing of a test that passes.
 pub fn skip(reason: &str) {
-    use std::io::Write as _;
     let thread = std::thread::current();
     let test = thread.name().unwrap_or("main");
+    say(&format!(
+        "SKIPPED {}::{test}: {reason}",
+        env!("CARGO_CRATE_NAME")
+    ));
+}
+
+/// Writes a line to the process's stderr itself, past the harness's capture, which shows
+/// nothing of a test that passes: for what a passing test must still show (what it
+/// exercised, what it skipped).
+pub fn say(line: &str) {
+    use std::io::Write as _;
     // The harness may have printed `test <name> ... ` without its newline yet.
-    let line = format!("\nSKIPPED {}::{test}: {reason}\n", env!("CARGO_CRATE_NAME"));
-    let _ = std::io::stderr().lock().write_all(line.as_bytes());
+    let _ = std::io::stderr()
+        .lock()
+        .write_all(format!("\n{line}\n").as_bytes());
 }
 
 /// A test's name as the harness takes it with `--exact`, for a test that reruns its own

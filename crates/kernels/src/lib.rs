@@ -1,11 +1,9 @@
 //! navrl's CPU kernels: the Q-network's convolutions, max-pools and fully connected layers
-//! on burn's Flex backend, the threads they fork over, the vector level they run at
-//! ([`simd`]) and the heap policy that keeps their large blocks mapped. navrl reaches them
-//! through the functions re-exported here; nothing in this crate knows of navrl.
-//!
-//! The network's convolutions, max-pools and fully connected layers on the default CPU
-//! backend (Flex), behind a burn backend extension with their own backward passes (`flex`).
-//! Other backends (libtorch, CUDA) keep burn's ops.
+//! on burn's Flex backend, behind a burn backend extension with their own backward passes
+//! (`flex`; other backends, libtorch and CUDA, keep burn's ops), with the threads they fork
+//! over, the vector level they run at ([`simd`]) and the heap policy that keeps their large
+//! blocks mapped. navrl reaches them through the functions re-exported here; nothing in this
+//! crate knows of navrl.
 //!
 //! Two paths, by batch size:
 //! - A batch (training, a probe's share of drones) takes `conv` (im2row on channels-last
@@ -17,7 +15,7 @@
 //!   gemm, or, on the paper's conv2-5, `winograd`'s tiles run by `direct`'s. Bias, ReLU and
 //!   max-pool run in each block's epilogue, and the output is laid out as the next
 //!   convolution's padded input. The fc levels then take `linear`'s straight-read rows
-//!   ([`FEW_ROWS`]) through `model::head_slices`. `acting` alone serves a few images' single
+//!   ([`FEW_ROWS`]), which navrl's cached head calls. `acting` alone serves a few images' single
 //!   convolution called through burn's ops.
 //!
 //! The ops fork over the kernels' own workers (`workers`, `threads`), not rayon's pool; a

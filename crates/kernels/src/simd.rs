@@ -5,9 +5,6 @@
 //! machine can run (and compare) the AVX2 and scalar fallbacks. The `gemm` crate dispatches
 //! on its own and is not capped.
 
-// `widest!` calls its AVX2 and AVX-512 copies behind `level`'s check of what the CPU has.
-#![allow(unsafe_code)]
-
 use std::cell::Cell;
 use std::sync::OnceLock;
 

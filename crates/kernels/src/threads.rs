@@ -35,9 +35,10 @@ thread_local! {
     static OWN_THREADS: Cell<usize> = const { Cell::new(0) };
 }
 
-/// Runs `f` with the kernels this thread calls split over `n` threads, whatever
-/// [`set_threads`] says meanwhile on other threads: a test comparing thread counts keeps its
-/// own while other tests in the process load configs that set the process's count.
+/// Runs `f` with the ops this thread calls split over `n` threads, whatever [`set_threads`]
+/// says meanwhile on other threads: a test comparing thread counts keeps its own while other
+/// tests in the process load configs that set the process's count. The calling thread
+/// decides an op's split; a fork nested inside a worker's item takes the process's count.
 pub fn with_threads<R>(n: usize, f: impl FnOnce() -> R) -> R {
     crate::local::with_local(&OWN_THREADS, n, f)
 }
