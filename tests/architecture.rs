@@ -294,7 +294,8 @@ fn library_files(src: &Path) -> Vec<File> {
 
 /// The module a path of a file's code names, made absolute: `crate::a::b`, or `super::b`
 /// from the file's own module.
-fn absolute(file: &File, code: &str) -> Vec<Vec<String>> {
+fn absolute(file: &File) -> Vec<Vec<String>> {
+    let code = &file.code;
     let mut out: Vec<Vec<String>> = paths_after(code, "crate::");
     // `super::` is the parent of the file's module (a mod.rs is its folder's module).
     let parent: Vec<String> = file.module[..file.module.len().saturating_sub(1)].to_vec();
@@ -404,7 +405,7 @@ fn graphs_of(files: &[File]) -> (Edges, BTreeMap<Vec<String>, Edges>) {
         } else {
             &f.module[..f.module.len() - 1]
         };
-        for path in absolute(f, &f.code) {
+        for path in absolute(f) {
             if path[0] != f.module[0] {
                 top.insert((f.module[0].clone(), path[0].clone()));
             }

@@ -15,14 +15,14 @@ step cargo test --workspace --locked
 # throughout (`simd::tests::navrl_simd_caps_the_process` checks the cap took). The binaries
 # are the ones the build above made: `cargo test -p` would resolve other features and build
 # burn a second time.
-exe() {
-  cargo test --workspace --locked --no-run --message-format=json 2>/dev/null |
-    python3 -c 'import json, sys
+# One listing of what the build made: `navrl_kernels lib`, `navrl lib`, `tests test`, ...
+built=$(cargo test --workspace --locked --no-run --message-format=json 2>/dev/null |
+  python3 -c 'import json, sys
 for line in sys.stdin:
     m = json.loads(line)
-    if m.get("reason") == "compiler-artifact" and m.get("executable") and m["target"]["name"] == sys.argv[1] and m["target"]["kind"] == [sys.argv[2]]:
-        print(m["executable"])' "$1" "$2"
-}
+    if m.get("reason") == "compiler-artifact" and m.get("executable"):
+        print(m["target"]["name"], m["target"]["kind"][0], m["executable"])')
+exe() { awk -v n="$1" -v k="$2" '$1 == n && $2 == k { print $3 }' <<<"$built"; }
 kernels_lib=$(exe navrl_kernels lib) navrl_lib=$(exe navrl lib) integration=$(exe tests test)
 for level in scalar avx2; do
   echo "== the kernel and model tests under NAVRL_SIMD=$level" | tee -a "$log"

@@ -159,10 +159,11 @@ fn vulkan_instance() -> Option<wgpu::Instance> {
             args.extensions.retain(|e| !WINDOW_SYSTEMS.contains(e));
         },
     );
-    // SAFETY: wgpu-hal (30.0.2, with wgpu pinned at =30.0.2 and Cargo.lock) creates the instance with the list the
-    // callback leaves and keeps that list as the instance's extensions; it consults the list
-    // before making a surface of each window system and fails without its extension, and
-    // navrl makes no surface. Nothing else is changed in the create info.
+    // SAFETY: wgpu-hal (30.0.2, with wgpu pinned at =30.0.2 and Cargo.lock) creates the
+    // instance with the list the callback leaves and keeps that list as the instance's
+    // extensions; it consults the list before making a surface of each window system and
+    // fails without its extension, and navrl makes no surface. Nothing else is changed in the
+    // create info.
     #[allow(unsafe_code)]
     let hal = unsafe {
         wgpu::hal::vulkan::Instance::init_with_callback(&desc, Some(without_window_systems))
