@@ -4,19 +4,21 @@
 //! renderer at the cpu preset's 64x64 too. `cargo bench --bench sim`; views/s = batch / time
 //! per iteration. `benches/vizdoom_peer.py` pins one core and runs ViZDoom beside it.
 //!
-//! Mesh rows: the generated pillar halls of 20k and 200k triangles (`sim::mesh::generate`),
-//! env steps/s for one drone at 64 and 227 px with the CPU renderer (its mesh column renderer),
-//! and the load of each world (files read, placed, collider and plan grid built). One drone draws on one
-//! core; run under `taskset -c 1` to pin it.
+//! Mesh rows (`mesh_`, see `bench_mesh`): the box condo beside the condo exported and loaded
+//! back as triangles, the apartment and the generated pillar halls of 20k and 200k triangles,
+//! env steps/s for one drone at 64 and 227 px with the CPU renderer, and each world's load.
+//! One drone draws on one core; run under `taskset -c 1` to pin it.
 
 use std::sync::Arc;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use navrl::config::Config;
 use navrl::env::{Environment, SimEnvBuilder};
+use navrl::pipeline::sim_tools::export_mesh;
 use navrl::render::make_renderer;
-use navrl::sim::mesh::generate::{pillar_hall, BENCH_HALLS};
-use navrl::sim::{DronePose, Library, TextureSet, World};
+use navrl::sim::mesh::generate::{pillar_hall, BENCH_HALLS, LOAD_HALL};
+use navrl::sim::mesh::DEFAULT_MAX_TRIANGLES;
+use navrl::sim::{parse_env, DronePose, Library, TextureSet, World};
 
 fn cfg(renderer: &str, size: u32) -> Config {
     Config::load(
@@ -111,42 +113,68 @@ fn bench_load(c: &mut Criterion) {
     });
 }
 
+/// Mesh worlds beside the box condo, one drone each (`taskset -c 1` pins it to one core): the
+/// condo's boxes (column renderer), the same condo exported by `export-mesh` and loaded back as
+/// triangles, the apartment and the generated halls (mesh column renderer), at 64 and 227 px;
+/// then each mesh world's load (files read, placed, collider built, plan grid binned), and a
+/// hall of a million triangles'.
 fn bench_mesh(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
-    for hall in &BENCH_HALLS {
+    for hall in BENCH_HALLS.iter().chain([&LOAD_HALL]) {
         pillar_hall(dir.path(), hall).unwrap();
     }
+    let condo = export_mesh(&cfg("cpu", 64), "condo", &dir.path().join("condo_mesh.glb")).unwrap();
     let tex = Arc::new(TextureSet::builtin().unwrap());
-    for name in BENCH_HALLS.map(|h| h.name) {
-        let mut g = c.benchmark_group(format!("mesh_{name}"));
-        for size in [64, 227] {
-            let mut cfg = cfg("cpu", size);
-            cfg.library.env_dirs = vec![dir.path().to_path_buf()];
-            let lib = Library::from_config(&cfg.library).unwrap();
+    let worlds = [
+        "condo",
+        condo.env_name.as_str(),
+        "apartment",
+        "hall20k",
+        "hall200k",
+    ];
+    for size in [64, 227] {
+        let mut cfg = cfg("cpu", size);
+        cfg.library.env_dirs = vec![dir.path().to_path_buf()];
+        let lib = Library::from_config(&cfg.library).unwrap();
+        let mut g = c.benchmark_group(format!("mesh_env_step_{size}_cpu"));
+        g.throughput(Throughput::Elements(1));
+        for name in worlds {
             let mut env = SimEnvBuilder::new(&cfg, &lib, &[name])
                 .unwrap()
                 .build()
                 .unwrap();
             let mut t = 0usize;
-            g.throughput(Throughput::Elements(1));
-            g.bench_function(format!("env_step_{size}_cpu"), |b| {
+            g.bench_function(name, |b| {
                 b.iter(|| {
                     t += 1;
                     env.step(&[(t * 7) % 25]).unwrap()
                 })
             });
         }
-        let cfg = cfg("cpu", 64);
-        g.bench_function("load_world", |b| {
+        g.finish();
+    }
+    let cfg = cfg("cpu", 64);
+    let mut g = c.benchmark_group("mesh_load");
+    g.sample_size(10);
+    for name in [
+        condo.env_name.as_str(),
+        "hall20k",
+        "hall200k",
+        LOAD_HALL.name,
+    ] {
+        let file = dir.path().join(format!("{name}.toml"));
+        let text = std::fs::read_to_string(&file).unwrap();
+        g.bench_function(name, |b| {
             b.iter(|| {
-                let lib = Library::load(&[dir.path()]).unwrap();
-                let world = Arc::new(World::build(lib.get(name).unwrap(), &tex));
+                let mut spec = parse_env(&file.to_string_lossy(), &text).unwrap();
+                spec.attach_meshes(&file, DEFAULT_MAX_TRIANGLES).unwrap();
+                let world = Arc::new(World::build(&spec, &tex));
                 let mut r = make_renderer(&cfg.camera, tex.clone()).unwrap();
                 r.add_scene(world).unwrap()
             })
         });
-        g.finish();
     }
+    g.finish();
 }
 
 criterion_group! {

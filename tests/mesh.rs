@@ -270,34 +270,14 @@ fn wgpu_draws_the_oracles_pictures_of_meshes() {
     }
 }
 
-/// The built-in box world `name` exported by `export-mesh` and named by a mesh world's file.
-fn as_mesh_world(dir: &Path, lib: &Library, name: &str) -> (String, usize) {
-    let file = format!("{name}.glb");
+/// The built-in box world `name` exported by `export-mesh`, with the env file it writes beside.
+fn as_mesh_world(dir: &Path, name: &str) -> (String, usize) {
     let cfg = Config::load("tiny", &[]).unwrap();
-    let e = navrl::pipeline::sim_tools::export_mesh(&cfg, name, &dir.join(&file)).unwrap();
+    let e = navrl::pipeline::sim_tools::export_mesh(&cfg, name, &dir.join(format!("{name}.glb")))
+        .unwrap();
     assert!(e.triangles > 12 && e.textures >= 3, "{name}");
-    let spec = lib.get(name).unwrap();
-    let starts: String = spec
-        .starts
-        .iter()
-        .map(|s| {
-            format!(
-                "[[start]]\nx = {:?}\ny = {:?}\nyaw_deg = {:?}\n",
-                s.x, s.y, s.yaw_deg
-            )
-        })
-        .collect();
-    let mesh = format!("[[mesh]]\nfile = \"{file}\"\nup = \"y\"");
-    let l = &spec.light;
-    let light = format!(
-        "light = {{ ambient = {:?}, sun = {:?}, intensity = {:?}, tint = {:?} }}",
-        l.ambient, l.sun, l.intensity, l.tint
-    );
-    let text = env_file(&format!("{name}_mesh"), &mesh, &starts)
-        .replace("height_m = 3.0", &format!("height_m = {:?}", spec.height_m))
-        .replace(crate::common::mesh::LIGHT, &light);
-    std::fs::write(dir.join(format!("{name}_mesh.toml")), text).unwrap();
-    (format!("{name}_mesh"), e.textures)
+    assert_eq!(e.env_file, dir.join(format!("{name}.toml")));
+    (e.env_name, e.textures)
 }
 
 /// `export-mesh` over every built-in world, loaded back as a mesh world: the same depth and
@@ -318,7 +298,7 @@ fn every_box_world_exported_and_loaded_as_a_mesh_is_seen_and_flown_as_the_boxes(
     let (meshes, exported): (Vec<String>, std::collections::HashMap<&str, usize>) = names
         .iter()
         .map(|n| {
-            let (mesh, textures) = as_mesh_world(dir.path(), &builtin, n);
+            let (mesh, textures) = as_mesh_world(dir.path(), n);
             (mesh, (n.as_str(), textures))
         })
         .unzip();
@@ -479,6 +459,16 @@ fn bad_mesh_input_is_refused_with_the_file_and_the_cause() {
             "room.fbx",
             b"whatever".to_vec(),
             "navrl reads .gltf, .glb and .obj",
+        ),
+        (
+            "far.obj",
+            b"v 0 0 0\nv 1 0 0\nv 0 1e6 1\nf 1 2 3\n".to_vec(),
+            "vertex 2 lies at",
+        ),
+        (
+            "wall.obj",
+            b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n".to_vec(),
+            "span no area in plan",
         ),
         (
             "flat.obj",

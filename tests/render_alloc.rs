@@ -1,4 +1,5 @@
-//! The column renderer allocates nothing once warm: a step of a K-drone env renders its batch
+//! The CPU renderers (the column renderer of boxes, the mesh column renderer) allocate nothing
+//! once warm: a step of a K-drone env renders its batch
 //! into the frames it already holds, with the scratch each thread already has. Its own test
 //! binary, so the allocation count sees this test alone.
 
@@ -7,7 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 use navrl::config::Config;
-use navrl::render::{Camera, ColumnRenderer, Frame, Renderer, ViewRenderer};
+use navrl::render::{Camera, ColumnRenderer, Frame, MeshColumns, Renderer, ViewRenderer};
 use navrl::sim::{DronePose, Library, TextureSet, Vec3, World};
 
 struct Counting;
@@ -30,16 +31,28 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// One test for both renderers: the allocation counter is the process's, so two tests running
+/// side by side would count each other's.
 #[test]
-fn a_warm_column_renderer_allocates_nothing() {
+fn warm_cpu_renderers_allocate_nothing() {
     let mut cfg = Config::load("tiny", &[]).unwrap();
     cfg.camera.width = 64;
     cfg.camera.height = 48;
+    let cam = Camera::from_config(&cfg.camera);
     let tex = Arc::new(TextureSet::builtin().unwrap());
     let lib = Library::load(&[] as &[&str]).unwrap();
-    let spec = lib.get("condo").unwrap();
-    let mut r = ColumnRenderer::new(Camera::from_config(&cfg.camera), tex.clone());
-    let scene = r.add_scene(Arc::new(World::build(spec, &tex))).unwrap();
+    let column = ColumnRenderer::new(cam, tex.clone());
+    warm_renders_allocate_nothing(column, lib.get("condo").unwrap(), &tex);
+    let mesh = MeshColumns::new(cam, tex.clone());
+    warm_renders_allocate_nothing(mesh, lib.get("apartment").unwrap(), &tex);
+}
+
+fn warm_renders_allocate_nothing(
+    mut r: impl Renderer + ViewRenderer,
+    spec: &navrl::sim::EnvSpec,
+    tex: &TextureSet,
+) {
+    let scene = r.add_scene(Arc::new(World::build(spec, tex))).unwrap();
     let s = &spec.starts[0];
     // Enough views for the batch to spread over the cores (`render::PARALLEL_PIXELS`).
     let poses: Vec<DronePose> = (0..24)
@@ -75,6 +88,10 @@ fn a_warm_column_renderer_allocates_nothing() {
         r.render(scene, &poses[..1], &mut single).unwrap();
     }
     let made = ALLOCATIONS.load(Ordering::Relaxed) - before;
-    assert_eq!(made, 0, "10 warm renders allocated {made} times");
+    assert_eq!(
+        made, 0,
+        "{}: 10 warm renders allocated {made} times",
+        spec.name
+    );
     assert_eq!(single[0], out[0]);
 }

@@ -28,7 +28,7 @@ for level in scalar avx2; do
   echo "== the kernel and model tests under NAVRL_SIMD=$level" | tee -a "$log"
   step env NAVRL_SIMD=$level "$kernels_lib" -q
   step env NAVRL_SIMD=$level "$navrl_lib" -q model:: parallel rl::adam render::
-  step env NAVRL_SIMD=$level "$integration" -q kernels:: render::column_renderer
+  step env NAVRL_SIMD=$level "$integration" -q kernels:: render::column_renderer mesh::the_mesh_column_renderer mesh::every_box_world
 done
 step tests/djitellopy.sh
 step tests/python.sh

@@ -59,11 +59,14 @@ pub fn export_mesh(a: ExportMeshArgs) -> Result<()> {
     }
     let e = sim_tools::export_mesh(&a.cfg.load()?, &a.env, &a.out)?;
     println!(
-        "wrote {} ({} triangles, {} textures, {} KB); load it back with a [[mesh]] entry, up = \"y\"",
+        "wrote {} ({} triangles, {} textures, {} KB) and {}, the world {} that loads it back \
+         (its folder in library.env_dirs)",
         a.out.display(),
         e.triangles,
         e.textures,
-        e.bytes / 1024
+        e.bytes / 1024,
+        e.env_file.display(),
+        e.env_name
     );
     Ok(())
 }

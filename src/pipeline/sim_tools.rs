@@ -1,7 +1,7 @@
 //! `navrl envs`, `navrl render` and `navrl drive`: looking at and flying through the library.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use image::codecs::gif::{GifEncoder, Repeat};
@@ -198,12 +198,17 @@ pub struct MeshExport {
     pub triangles: usize,
     pub textures: usize,
     pub bytes: usize,
+    /// The env file beside the mesh that loads it back (`out` with `.toml`), and its world's name
+    /// (the source's with `_mesh`).
+    pub env_file: PathBuf,
+    pub env_name: String,
 }
 
 /// Writes a world (boxes, meshes or both) as one binary glTF: a primitive per texture (a pool
 /// layer, or one of the meshes' own images) and colour, each with its texture as PNG and the
 /// texture coordinates the simulator draws it at (the pool's in world space), so a viewer shows
-/// what the camera sees, unlit. +y up, as glTF says: load it back with `up = "y"`.
+/// what the camera sees, unlit. +y up, as glTF says. Beside it, an env file that loads it back
+/// as a mesh world with the source's role, height, light and start poses.
 pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
     use crate::render::{face_uv, world_triangles};
     use crate::sim::mesh::write::{gltf, NamedPart};
@@ -211,7 +216,8 @@ pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
 
     let lib = library(cfg)?;
     let tex = TextureSet::builtin()?;
-    let world = World::build(lib.get(env)?, &tex);
+    let spec = lib.get(env)?;
+    let world = World::build(spec, &tex);
     // Per texture (false: a pool layer; true: an image), material colour and whether it is
     // shaded smooth: its triangles, their vertices' texture coordinates and normals.
     type Layered = (Vec<[Vec3; 3]>, Vec<[f32; 2]>, Vec<Vec3>);
@@ -274,9 +280,49 @@ pub fn export_mesh(cfg: &Config, env: &str, out: &Path) -> Result<MeshExport> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     crate::durable::write_file(out, &bytes)?;
+    let env_file = out.with_extension("toml");
+    let env_name = format!("{env}_mesh");
+    let glb = out.file_name().context("--out names no file")?;
+    let text = mesh_env_file(spec, &env_name, &glb.to_string_lossy());
+    crate::durable::write_file(&env_file, text.as_bytes())?;
     Ok(MeshExport {
         triangles: by_texture.values().map(|p| p.0.len()).sum(),
         textures: pngs.len(),
         bytes: bytes.len(),
+        env_file,
+        env_name,
     })
+}
+
+/// An env file named `name` of the mesh `glb` (beside it), with `spec`'s role, plan cell,
+/// height, light and start poses.
+fn mesh_env_file(spec: &crate::sim::EnvSpec, name: &str, glb: &str) -> String {
+    let role = match spec.role {
+        Role::Meta => "meta",
+        Role::Test => "test",
+    };
+    let l = &spec.light;
+    let mut text = format!(
+        "# {name}: {} exported by `navrl export-mesh`, drawn and flown from its triangles.\n\
+         name = {name:?}\nrole = \"{role}\"\ndescription = \"mesh: {} as triangles\"\n\
+         cell_m = {:?}\nheight_m = {:?}\ntexture_seed = {}\n\
+         light = {{ ambient = {:?}, sun = {:?}, intensity = {:?}, tint = {:?} }}\n\n\
+         [[mesh]]\nfile = {glb:?}\nup = \"y\"\n",
+        spec.name,
+        spec.name,
+        spec.cell_m,
+        spec.height_m,
+        spec.texture_seed,
+        l.ambient,
+        l.sun,
+        l.intensity,
+        l.tint
+    );
+    for s in &spec.starts {
+        text += &format!(
+            "\n[[start]]\nx = {:?}\ny = {:?}\nyaw_deg = {:?}\n",
+            s.x, s.y, s.yaw_deg
+        );
+    }
+    text
 }

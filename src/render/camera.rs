@@ -93,7 +93,12 @@ pub fn shade(albedo: [u8; 4], tint: [f32; 3], normal: Vec3, light: &Light) -> [u
 /// The ambient and Lambert terms of a face with `normal`: what its albedo is multiplied by.
 #[inline]
 pub fn brightness(normal: Vec3, light: &Light) -> f32 {
-    let sun = Vec3::from(light.sun).normalize_or_zero();
+    lit_towards(normal, Vec3::from(light.sun).normalize_or_zero(), light)
+}
+
+/// [`brightness`] with the sun's direction already made unit: per pixel, not per face.
+#[inline]
+pub fn lit_towards(normal: Vec3, sun: Vec3, light: &Light) -> f32 {
     light.ambient + light.intensity * normal.dot(sun).max(0.0)
 }
 

@@ -22,7 +22,7 @@ use super::{Frame, Renderer, SceneId, ViewRenderer};
 use crate::sim::{texel_coord, Block, DronePose, TextureSet, World, TEXTURE_SIZE};
 
 /// A row's hit packed as `box << 3 | normal index`; this one for none.
-const NO_HIT: u32 = u32::MAX;
+pub(super) const NO_HIT: u32 = u32::MAX;
 const TEXELS: usize = TEXTURE_SIZE * TEXTURE_SIZE;
 
 pub struct ColumnRenderer {
@@ -54,24 +54,42 @@ struct Scene {
     inv_tile: f32,
 }
 
+/// A thread's scratch for drawing columns (the mesh column renderer's too).
 #[derive(Default)]
-struct ColumnScratch {
-    best: Vec<f32>,
+pub(super) struct ColumnScratch {
+    pub(super) best: Vec<f32>,
     /// Per row: the box and face hit (`box << 3 | normal`), or `NO_HIT`.
-    hit: Vec<u32>,
+    pub(super) hit: Vec<u32>,
     /// The colours and depths of a block of columns, column after column.
-    colour: Vec<u32>,
-    depth: Vec<f32>,
+    pub(super) colour: Vec<u32>,
+    pub(super) depth: Vec<f32>,
     /// Per row of a run: the texel it reads.
-    texel: Vec<u32>,
+    pub(super) texel: Vec<u32>,
     /// Per box: the column that last tested it, so a box listed in several cells is tested once.
-    seen: Vec<u32>,
-    column: u32,
+    pub(super) seen: Vec<u32>,
+    pub(super) column: u32,
     /// Past this distance every row of the column has met something nearer: the walk stops.
-    done: f32,
+    pub(super) done: f32,
     /// The frames this thread drew last (their RGB buffers' addresses): one of them is still
     /// in its cache, any other is worth prefetching.
-    recent: [usize; 2],
+    pub(super) recent: [usize; 2],
+}
+
+impl ColumnScratch {
+    /// Sized for views of `h` rows over `items` boxes or polygons; whether `frame` is cold (not
+    /// one of the two this thread drew last, which are still in its cache): worth prefetching.
+    pub(super) fn prepare(&mut self, h: usize, items: usize, frame: &Frame) -> bool {
+        self.best.resize(h, 0.0);
+        self.hit.resize(h, NO_HIT);
+        self.seen.resize(items, 0);
+        self.colour.resize(BLOCK * h, 0);
+        self.depth.resize(BLOCK * h, 0.0);
+        self.texel.resize(h, 0);
+        let at = frame.rgb.as_ptr() as usize;
+        let cold = !self.recent.contains(&at);
+        self.recent = [at, self.recent[0]];
+        cold
+    }
 }
 
 /// One column's ray: origin, horizontal direction and its inverse, the camera's range.
@@ -117,6 +135,17 @@ fn mx(a: f32, b: f32) -> f32 {
         a
     } else {
         b
+    }
+}
+
+/// Moves `column` on to the next column's mark, with which `seen` marks the items a column has
+/// tested (an item listed in several cells is tested once); on wrapping every mark is cleared.
+#[inline(always)]
+pub(super) fn next_column(column: &mut u32, seen: &mut [u32]) {
+    *column = column.wrapping_add(1);
+    if *column == 0 {
+        seen.fill(0);
+        *column = 1;
     }
 }
 
@@ -176,15 +205,7 @@ impl View<'_> {
         let (w, h) = (cam.width as usize, cam.height as usize);
         frame.reshape(cam.width, cam.height);
         let blocks = &self.scene.world.blocks;
-        s.best.resize(h, 0.0);
-        s.hit.resize(h, NO_HIT);
-        s.seen.resize(blocks.len(), 0);
-        s.colour.resize(BLOCK * h, 0);
-        s.depth.resize(BLOCK * h, 0.0);
-        s.texel.resize(h, 0);
-        let at = frame.rgb.as_ptr() as usize;
-        let cold = !s.recent.contains(&at);
-        s.recent = [at, s.recent[0]];
+        let cold = s.prepare(h, blocks.len(), frame);
         let basis = Basis::at(pose);
         for px in 0..w {
             if cold && px % BLOCK == 0 {
@@ -199,11 +220,7 @@ impl View<'_> {
                 near: cam.near,
                 far: cam.far,
             };
-            s.column = s.column.wrapping_add(1);
-            if s.column == 0 {
-                s.seen.fill(0);
-                s.column = 1;
-            }
+            next_column(&mut s.column, &mut s.seen);
             s.best.fill(cam.far);
             s.hit.fill(NO_HIT);
             s.done = f32::INFINITY;
@@ -372,7 +389,7 @@ impl View<'_> {
 
 /// How many rows from the first have its hit: eight compared at a time.
 #[inline(always)]
-fn run_length(hits: &[u32], code: u32) -> usize {
+pub(super) fn run_length(hits: &[u32], code: u32) -> usize {
     let mut n = 0;
     for c in hits.chunks_exact(8) {
         if c.iter().fold(true, |all, &x| all & (x == code)) {

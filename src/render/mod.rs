@@ -2,7 +2,7 @@
 //!
 //! Four renderers draw the same images: [`GpuRenderer`] (wgpu, for real GPUs: batches of
 //! views per submit), [`ColumnRenderer`] (one ray per image column through the plan grid, for
-//! CPUs and worlds of boxes), [`MeshColumns`] (the same walk, each triangle cut by a column's
+//! CPUs and worlds of boxes), [`MeshColumns`] (the same walk, each polygon cut by a column's
 //! plane, for CPUs and worlds with meshes; [`CpuRenderer`] picks between the two per world) and
 //! [`RayCaster`] (one ray per pixel through every box and triangle), the test oracle.
 //! [`Choice`] picks one for `camera.renderer = "auto"`.

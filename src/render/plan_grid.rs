@@ -30,20 +30,24 @@ impl PlanGrid {
             let plane = matches!(b.kind, BlockKind::Floor | BlockKind::Ceiling);
             ((b.min.x, b.min.y), (b.max.x, b.max.y), plane)
         });
-        Self::over(footprints, (0.0, 0.0), size, CELL_M)
+        Self::over(footprints, (0.0, 0.0), size, CELL_M, |_, _, _| true)
     }
 
     /// The grid over items given by their footprints (min, max, and whether to test it for
-    /// every ray anyway), on a plan of `size` from `origin`, in cells of `cell_m`.
+    /// every ray anyway), on a plan of `size` from `origin`, in cells of `cell_m`. An item is
+    /// listed in the cells of its footprint that `covers(item, cell_min, cell_max)` (the cell
+    /// widened, in world coordinates) says it touches.
     pub fn over(
         footprints: impl Iterator<Item = ((f32, f32), (f32, f32), bool)>,
         origin: (f32, f32),
         size: (f32, f32),
         cell_m: f32,
+        covers: impl Fn(usize, (f32, f32), (f32, f32)) -> bool,
     ) -> Self {
         let cols = ((size.0 / cell_m).ceil() as usize).max(1);
         let rows = ((size.1 / cell_m).ceil() as usize).max(1);
-        let mut cells: Vec<Vec<u32>> = vec![vec![]; cols * rows];
+        // (cell, item) pairs, then sorted by cell by counting: one pass, no list per cell.
+        let mut pairs: Vec<(u32, u32)> = vec![];
         let mut always = vec![];
         for (i, (min, max, everywhere)) in footprints.enumerate() {
             let (min, max) = (
@@ -67,19 +71,35 @@ impl PlanGrid {
                 always.push(i as u32);
                 continue;
             }
+            // A footprint one cell wide or high touches every cell of its box (it is connected,
+            // so it meets every row of a column), so `covers` is asked only of wider ones.
+            let thin = c0 == c1 || r0 == r1;
             for r in r0..=r1 {
                 for c in c0..=c1 {
-                    cells[r * cols + c].push(i as u32);
+                    let lo = (
+                        origin.0 + c as f32 * cell_m - WIDEN_M,
+                        origin.1 + r as f32 * cell_m - WIDEN_M,
+                    );
+                    let hi = (lo.0 + cell_m + 2.0 * WIDEN_M, lo.1 + cell_m + 2.0 * WIDEN_M);
+                    if thin || covers(i, lo, hi) {
+                        pairs.push(((r * cols + c) as u32, i as u32));
+                    }
                 }
             }
         }
-        let mut starts = Vec::with_capacity(cells.len() + 1);
-        let mut ids = vec![];
-        for cell in &cells {
-            starts.push(ids.len() as u32);
-            ids.extend_from_slice(cell);
+        let mut starts = vec![0u32; cols * rows + 1];
+        for &(cell, _) in &pairs {
+            starts[cell as usize + 1] += 1;
         }
-        starts.push(ids.len() as u32);
+        for k in 1..starts.len() {
+            starts[k] += starts[k - 1];
+        }
+        let mut next = starts.clone();
+        let mut ids = vec![0u32; pairs.len()];
+        for &(cell, i) in &pairs {
+            ids[next[cell as usize] as usize] = i;
+            next[cell as usize] += 1;
+        }
         PlanGrid {
             origin,
             cell_m,

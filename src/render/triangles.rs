@@ -89,7 +89,7 @@ impl Prepared {
 /// The barycentric weights of `v[1]` and `v[2]` at the point `p` (of the nearest point in the
 /// triangle's plane); `v[0]`'s is one less both.
 #[inline]
-fn barycentric(v: &[Vec3; 3], p: Vec3) -> (f32, f32) {
+pub(super) fn barycentric(v: &[Vec3; 3], p: Vec3) -> (f32, f32) {
     let (e1, e2, w) = (v[1] - v[0], v[2] - v[0], p - v[0]);
     let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
     let (w1, w2) = (w.dot(e1), w.dot(e2));

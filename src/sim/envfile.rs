@@ -624,6 +624,22 @@ impl EnvSpec {
                     hi = hi.max(*v);
                 }
             }
+            if !(hi.x - lo.x > 0.0 && hi.y - lo.y > 0.0) {
+                anyhow::bail!(
+                    "{}: the meshes ({}) span no area in plan (x {} to {}, y {} to {} m), so \
+                     there is nothing to fly over; is up right ([[mesh]] up = \"y\" or \"z\")?",
+                    env_file.display(),
+                    self.mesh_entries
+                        .iter()
+                        .map(|e| e.file.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                    lo.x,
+                    hi.x,
+                    lo.y,
+                    hi.y
+                );
+            }
             let n = |span: f32| ((span / self.cell_m).ceil() as usize).max(1);
             self.origin = (lo.x, lo.y);
             self.rows = vec![vec!['.'; n(hi.x - lo.x)]; n(hi.y - lo.y)];

@@ -21,7 +21,7 @@ pub use envfile::{
 pub use library::{Library, BUILTIN as BUILTIN_ENVS};
 pub use parry3d::math::Vec3;
 pub use texture::{
-    image_texel, texel_coord, texel_coords, TextureSet, CEILING_LAYER, FLOOR_LAYER, IMAGE_SIZE,
+    image_texel, texel_coord, texel_index, TextureSet, CEILING_LAYER, FLOOR_LAYER, IMAGE_SIZE,
     TEXTURE_SIZE,
 };
 pub use world::{Block, BlockKind, OnImage, Tri, World};

@@ -139,19 +139,13 @@ impl TextureSet {
     /// The GPU shader computes exactly this, so both renderers agree.
     #[inline]
     pub fn texel(&self, layer: u32, u: f32, v: f32) -> [u8; 4] {
-        let (x, y) = texel_coords(u / self.tile_m, v / self.tile_m);
-        self.layers[layer as usize][y * TEXTURE_SIZE + x]
+        self.layers[layer as usize][texel_index(u / self.tile_m, v / self.tile_m, TEXTURE_SIZE)]
     }
 }
 
 /// The family of a layer's name (`brick-12` is a brick).
 fn family_of(name: &str) -> &str {
     name.rsplit_once('-').map_or(name, |(kind, _)| kind)
-}
-
-#[inline]
-pub fn texel_coords(u: f32, v: f32) -> (usize, usize) {
-    (texel_coord(u), texel_coord(v))
 }
 
 /// The texel a coordinate in tiles falls on (textures repeat every tile); |u| < 2^22 tiles.
@@ -180,7 +174,14 @@ pub const IMAGE_SIZE: usize = 4 * TEXTURE_SIZE;
 /// glTF's, 0 to 1 across the image, v downwards, repeating; nearest texel, as the shader does.
 #[inline]
 pub fn image_texel(texels: &[[u8; 4]], u: f32, v: f32) -> [u8; 4] {
-    texels[texel_of(v, IMAGE_SIZE) * IMAGE_SIZE + texel_of(u, IMAGE_SIZE)]
+    texels[texel_index(u, v, IMAGE_SIZE)]
+}
+
+/// Where the texel at (u, v), in repeats of a texture `size` texels wide, lies among its texels
+/// (row after row): the lookup of [`image_texel`] and of [`TextureSet::texel`] in tiles.
+#[inline(always)]
+pub fn texel_index(u: f32, v: f32, size: usize) -> usize {
+    texel_of(v, size) * size + texel_of(u, size)
 }
 
 /// `f32::floor` for |x| < 2^22: adding and removing 1.5 * 2^23 rounds to the nearest integer,

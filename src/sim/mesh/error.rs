@@ -33,6 +33,10 @@ pub enum MeshError {
         triangles: usize,
         limit: usize,
     },
+    #[error("{}: {what}", file.display())]
+    OutOfRange { file: PathBuf, what: String },
+    #[error("{}: not enough memory for its {triangles} triangles", file.display())]
+    OutOfMemory { file: PathBuf, triangles: usize },
     #[error("{}: no triangle left ({dropped} degenerate or zero-area ones dropped)", file.display())]
     Empty { file: PathBuf, dropped: usize },
 }

@@ -34,6 +34,14 @@ pub const BENCH_HALLS: [Hall; 2] = [
     },
 ];
 
+/// The load benchmark's hall: 998,412 triangles, about the million a large scan holds.
+pub const LOAD_HALL: Hall = Hall {
+    name: "hall1m",
+    size: (120.0, 80.0),
+    grid: (60, 26),
+    segments: 160,
+};
+
 /// Writes `hall` to `dir` as `NAME.glb` and `NAME.toml`; returns the env file.
 pub fn pillar_hall(dir: &Path, hall: &Hall) -> Result<PathBuf> {
     let Hall {

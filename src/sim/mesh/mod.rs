@@ -23,6 +23,12 @@ pub use texels::Texels;
 
 use super::Vec3;
 
+/// How far from the origin a placed vertex may lie: the renderers' world-space texture lookup is
+/// exact only within 2^22 tiles, and f32 depth loses centimetres far beyond this.
+pub const MAX_COORD_M: f32 = 1.0e5;
+/// How far texture coordinates may reach (in repeats of the image), for the same lookup.
+const MAX_UV: f32 = 1.0e6;
+
 /// The default of `library.max_mesh_triangles`: about 0.4 GB of triangles, normals and BVH.
 pub const DEFAULT_MAX_TRIANGLES: usize = 4_000_000;
 
@@ -148,8 +154,14 @@ pub fn load_bytes(
     }
     let place = placement(entry);
     let part_images = own_images(entry, &parts, &file)?;
-    let mut triangles = Vec::with_capacity(total);
-    let mut part_of = Vec::with_capacity(total);
+    let mut triangles = Vec::new();
+    let mut part_of = Vec::new();
+    if triangles.try_reserve_exact(total).is_err() || part_of.try_reserve_exact(total).is_err() {
+        return Err(MeshError::OutOfMemory {
+            file,
+            triangles: total,
+        });
+    }
     let mut uvs = vec![];
     let mut normals = vec![];
     let turn = turning(entry);
@@ -167,7 +179,18 @@ pub fn load_bytes(
                     value: *p,
                 });
             }
-            placed.push(place(*p));
+            let q = place(*p);
+            if q.abs().max_element() > MAX_COORD_M {
+                return Err(MeshError::OutOfRange {
+                    file,
+                    what: format!(
+                        "vertex {} lies at {q:?} once placed, beyond the {MAX_COORD_M} m from \
+                         the origin the renderers are exact to",
+                        seen + i
+                    ),
+                });
+            }
+            placed.push(q);
         }
         seen += part.positions.len();
         for t in &part.triangles {
@@ -190,7 +213,19 @@ pub fn load_bytes(
                 // Parts before the first with an image get coordinates they never use.
                 uvs.resize(triangles.len(), [[0.0; 2]; 3]);
                 uvs.push(if mapped {
-                    t.map(|i| part.uvs[i as usize])
+                    let uv = t.map(|i| part.uvs[i as usize]);
+                    if !uv.iter().flatten().all(|c| c.abs() <= MAX_UV) {
+                        return Err(MeshError::OutOfRange {
+                            file,
+                            what: format!(
+                                "part {:?} has texture coordinates {uv:?}, not finite or \
+                                 beyond +-{MAX_UV} (images repeat; the renderers' texel \
+                                 lookup is exact within that)",
+                                part.name
+                            ),
+                        });
+                    }
+                    uv
                 } else {
                     [[0.0; 2]; 3]
                 });

@@ -85,7 +85,8 @@ pub fn cylinder(
     inward: bool,
 ) {
     let at = |k: usize, z: f32| {
-        let a = k as f32 / segments as f32 * std::f32::consts::TAU;
+        // The last side ends at the first's corners, bit for bit: the pillar is closed.
+        let a = (k % segments) as f32 / segments as f32 * std::f32::consts::TAU;
         Vec3::new(centre.0 + r * a.cos(), centre.1 + r * a.sin(), z)
     };
     for k in 0..segments {
@@ -206,7 +207,8 @@ pub fn ring(
     up: bool,
 ) {
     let at = |r: f32, k: usize| {
-        let a = k as f32 / segments as f32 * std::f32::consts::TAU;
+        // As the cylinder's: the last quad ends where the first begins, bit for bit.
+        let a = (k % segments) as f32 / segments as f32 * std::f32::consts::TAU;
         Vec3::new(centre.0 + r * a.cos(), centre.1 + r * a.sin(), z)
     };
     for k in 0..segments {
