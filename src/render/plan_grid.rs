@@ -2,6 +2,8 @@
 //! cells a horizontal ray crosses in order of distance (Amanatides-Woo). The column renderers
 //! ask it for what is near a column's ray first, so a wall in front ends the walk.
 
+use rayon::prelude::*;
+
 use crate::sim::{Block, BlockKind};
 
 /// Side of a grid cell in metres: the library's plan cell (0.5 m measured the same).
@@ -9,6 +11,13 @@ const CELL_M: f32 = 1.0;
 /// Boxes are listed in every cell their footprint touches, widened by this much, so a ray
 /// through a cell corner still meets a box that touches the corner.
 const WIDEN_M: f32 = 1e-3;
+
+/// An item's footprint on the plan: min and max corners, and whether every ray tests it anyway.
+pub type Footprint = ((f32, f32), (f32, f32), bool);
+
+/// Footprints per job when the grid is built on rayon's threads (a grid of fewer is built on
+/// the caller's).
+const CHUNK: usize = 1 << 14;
 
 pub struct PlanGrid {
     /// The plan's south-west corner and the side of a cell.
@@ -38,65 +47,83 @@ impl PlanGrid {
     /// listed in the cells of its footprint that `covers(item, cell_min, cell_max)` (the cell
     /// widened, in world coordinates) says it touches.
     pub fn over(
-        footprints: impl Iterator<Item = ((f32, f32), (f32, f32), bool)>,
+        footprints: impl Iterator<Item = Footprint>,
         origin: (f32, f32),
         size: (f32, f32),
         cell_m: f32,
-        covers: impl Fn(usize, (f32, f32), (f32, f32)) -> bool,
+        covers: impl Fn(usize, (f32, f32), (f32, f32)) -> bool + Sync,
     ) -> Self {
         let cols = ((size.0 / cell_m).ceil() as usize).max(1);
         let rows = ((size.1 / cell_m).ceil() as usize).max(1);
-        // (cell, item) pairs, then sorted by cell by counting: one pass, no list per cell.
-        let mut pairs: Vec<(u32, u32)> = vec![];
-        let mut always = vec![];
-        for (i, (min, max, everywhere)) in footprints.enumerate() {
-            let (min, max) = (
-                (min.0 - origin.0, min.1 - origin.1),
-                (max.0 - origin.0, max.1 - origin.1),
-            );
-            let span = |lo: f32, hi: f32, n: usize| {
-                let a = ((lo - WIDEN_M) / cell_m).floor().max(0.0) as usize;
-                let z = ((hi + WIDEN_M) / cell_m).floor();
-                (z >= 0.0 && a < n).then(|| (a, (z as usize).min(n - 1)))
-            };
-            let (Some((c0, c1)), Some((r0, r1))) =
-                (span(min.0, max.0, cols), span(min.1, max.1, rows))
-            else {
-                always.push(i as u32);
-                continue;
-            };
-            let inside = min.0 >= 0.0 && min.1 >= 0.0 && max.0 <= size.0 && max.1 <= size.1;
-            let big = (c1 - c0 + 1) * (r1 - r0 + 1) * 4 > cols * rows;
-            if everywhere || big || !inside {
-                always.push(i as u32);
-                continue;
-            }
-            // A footprint one cell wide or high touches every cell of its box (it is connected,
-            // so it meets every row of a column), so `covers` is asked only of wider ones.
-            let thin = c0 == c1 || r0 == r1;
-            for r in r0..=r1 {
-                for c in c0..=c1 {
-                    let lo = (
-                        origin.0 + c as f32 * cell_m - WIDEN_M,
-                        origin.1 + r as f32 * cell_m - WIDEN_M,
-                    );
-                    let hi = (lo.0 + cell_m + 2.0 * WIDEN_M, lo.1 + cell_m + 2.0 * WIDEN_M);
-                    if thin || covers(i, lo, hi) {
-                        pairs.push(((r * cols + c) as u32, i as u32));
+        let footprints: Vec<Footprint> = footprints.collect();
+        // (cell, item) pairs, then sorted by cell by counting: one pass, no list per cell. A
+        // million triangles' pairs take a fifth of a second, so chunks of them go to rayon's
+        // threads (in order, so the grid is the same on any number of them).
+        let place = |first: usize, chunk: &[Footprint]| {
+            let mut pairs: Vec<(u32, u32)> = vec![];
+            let mut always = vec![];
+            for (i, &(min, max, everywhere)) in (first..).zip(chunk) {
+                let (min, max) = (
+                    (min.0 - origin.0, min.1 - origin.1),
+                    (max.0 - origin.0, max.1 - origin.1),
+                );
+                let span = |lo: f32, hi: f32, n: usize| {
+                    let a = ((lo - WIDEN_M) / cell_m).floor().max(0.0) as usize;
+                    let z = ((hi + WIDEN_M) / cell_m).floor();
+                    (z >= 0.0 && a < n).then(|| (a, (z as usize).min(n - 1)))
+                };
+                let (Some((c0, c1)), Some((r0, r1))) =
+                    (span(min.0, max.0, cols), span(min.1, max.1, rows))
+                else {
+                    always.push(i as u32);
+                    continue;
+                };
+                let inside = min.0 >= 0.0 && min.1 >= 0.0 && max.0 <= size.0 && max.1 <= size.1;
+                let big = (c1 - c0 + 1) * (r1 - r0 + 1) * 4 > cols * rows;
+                if everywhere || big || !inside {
+                    always.push(i as u32);
+                    continue;
+                }
+                // A footprint one cell wide or high touches every cell of its box (it is
+                // connected, so it meets every row of a column), so `covers` is asked only of
+                // wider ones.
+                let thin = c0 == c1 || r0 == r1;
+                for r in r0..=r1 {
+                    for c in c0..=c1 {
+                        let lo = (
+                            origin.0 + c as f32 * cell_m - WIDEN_M,
+                            origin.1 + r as f32 * cell_m - WIDEN_M,
+                        );
+                        let hi = (lo.0 + cell_m + 2.0 * WIDEN_M, lo.1 + cell_m + 2.0 * WIDEN_M);
+                        if thin || covers(i, lo, hi) {
+                            pairs.push(((r * cols + c) as u32, i as u32));
+                        }
                     }
                 }
             }
-        }
+            (pairs, always)
+        };
+        let chunks: Vec<_> = if footprints.len() > CHUNK {
+            footprints
+                .par_chunks(CHUNK)
+                .enumerate()
+                .map(|(k, chunk)| place(k * CHUNK, chunk))
+                .collect()
+        } else {
+            vec![place(0, &footprints)]
+        };
+        let always: Vec<u32> = chunks.iter().flat_map(|c| c.1.iter().copied()).collect();
+        let pairs = chunks.iter().flat_map(|c| c.0.iter());
         let mut starts = vec![0u32; cols * rows + 1];
-        for &(cell, _) in &pairs {
+        for &(cell, _) in pairs.clone() {
             starts[cell as usize + 1] += 1;
         }
         for k in 1..starts.len() {
             starts[k] += starts[k - 1];
         }
         let mut next = starts.clone();
-        let mut ids = vec![0u32; pairs.len()];
-        for &(cell, i) in &pairs {
+        let mut ids = vec![0u32; starts[cols * rows] as usize];
+        for &(cell, i) in pairs {
             ids[next[cell as usize] as usize] = i;
             next[cell as usize] += 1;
         }
@@ -222,5 +249,61 @@ mod tests {
             assert!((t - (k as f32 * CELL_M - 0.6)).abs() < 1e-5, "{ts:?}");
         }
         assert!(!grid.walk((-1.0, 1.0), (1.0, 0.0), |_, _| true));
+    }
+
+    #[test]
+    fn a_grid_of_many_items_built_in_chunks_lists_each_where_it_covers_in_item_order() {
+        // Past `CHUNK` items the pairs are made on rayon's threads, chunk by chunk: each cell
+        // must still list exactly its items, in order, and every item its own index.
+        let n = 3 * CHUNK + 17;
+        let (size, cell_m) = ((50.0, 30.0), 1.0);
+        let foot = |i: usize| {
+            let (x, y) = (
+                (i * 7919 % 4900) as f32 / 100.0,
+                (i * 104_729 % 2900) as f32 / 100.0,
+            );
+            let w = 0.1 + (i % 5) as f32 * 0.3;
+            (
+                (x, y),
+                (x + w, y + 0.2 + (i % 3) as f32 * 0.4),
+                i.is_multiple_of(1000),
+            )
+        };
+        // Odd items cover only the cells their lower left corner is in.
+        let covers = |i: usize, lo: (f32, f32), hi: (f32, f32)| {
+            let ((x, y), _, _) = foot(i);
+            i.is_multiple_of(2) || (lo.0..hi.0).contains(&x) && (lo.1..hi.1).contains(&y)
+        };
+        let grid = PlanGrid::over((0..n).map(foot), (0.0, 0.0), size, cell_m, covers);
+        // Tested for every ray: those marked so and those reaching past the plan's edge.
+        let everywhere = |i: usize| {
+            let (_, max, marked) = foot(i);
+            marked || max.0 > size.0 || max.1 > size.1
+        };
+        let always: Vec<u32> = (0..n)
+            .filter(|&i| everywhere(i))
+            .map(|i| i as u32)
+            .collect();
+        assert!(always.len() > 3 && always.len() < n / 10);
+        assert_eq!(grid.always(), &always[..]);
+        for r in 0..grid.rows {
+            for c in 0..grid.cols {
+                let lo = (c as f32 * cell_m - WIDEN_M, r as f32 * cell_m - WIDEN_M);
+                let hi = (lo.0 + cell_m + 2.0 * WIDEN_M, lo.1 + cell_m + 2.0 * WIDEN_M);
+                let want: Vec<u32> = (0..n)
+                    .filter(|&i| {
+                        let (min, max, _) = foot(i);
+                        let overlaps =
+                            min.0 <= hi.0 && max.0 >= lo.0 && min.1 <= hi.1 && max.1 >= lo.1;
+                        let (c0, c1) = ((min.0 - WIDEN_M) / cell_m, (max.0 + WIDEN_M) / cell_m);
+                        let (r0, r1) = ((min.1 - WIDEN_M) / cell_m, (max.1 + WIDEN_M) / cell_m);
+                        let thin = c0.floor() == c1.floor() || r0.floor() == r1.floor();
+                        !everywhere(i) && overlaps && (thin || covers(i, lo, hi))
+                    })
+                    .map(|i| i as u32)
+                    .collect();
+                assert_eq!(grid.cell(c, r), &want[..], "cell ({c}, {r})");
+            }
+        }
     }
 }

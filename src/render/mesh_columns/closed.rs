@@ -5,46 +5,54 @@
 //! from behind never shows and the column walk skips it: a wall's back, top and bottom cost
 //! nothing. A surface with a hole, or edges met one way only, keeps every triangle.
 
+use rayon::slice::ParallelSliceMut;
+
 use crate::sim::{Tri, Vec3};
 
 /// Per triangle: whether it lies on a closed surface.
 pub fn on_closed_surfaces(tris: &[Tri]) -> Vec<bool> {
     let n = tris.len();
-    // Corner ids: one per distinct position (-0 and 0 alike).
-    let bits = |p: Vec3| (p + Vec3::ZERO).to_array().map(f32::to_bits);
-    let mut corners: Vec<([u32; 3], u32)> = (0..3 * n)
-        .map(|k| (bits(tris[k / 3].v[k % 3]), k as u32))
+    // Corner ids: one per distinct position (-0 and 0 alike). Each corner is one u128, its
+    // position's bits above its index, so the sorts compare integers (half the time of tuples).
+    let key = |p: Vec3| {
+        let [x, y, z] = (p + Vec3::ZERO).to_array().map(f32::to_bits);
+        (u128::from(x) << 96) | (u128::from(y) << 64) | (u128::from(z) << 32)
+    };
+    let mut corners: Vec<u128> = (0..3 * n)
+        .map(|k| key(tris[k / 3].v[k % 3]) | k as u128)
         .collect();
-    corners.sort_unstable();
+    corners.par_sort_unstable();
     let mut id = vec![0u32; 3 * n];
     let mut next = 0u32;
-    for (w, &(p, k)) in corners.iter().enumerate() {
-        if w > 0 && p != corners[w - 1].0 {
+    for (w, &c) in corners.iter().enumerate() {
+        if w > 0 && c >> 32 != corners[w - 1] >> 32 {
             next += 1;
         }
-        id[k as usize] = next;
+        id[c as u32 as usize] = next;
     }
     drop(corners);
-    // Each edge as its two corners' ids, lower first, the way it runs, and its triangle.
-    let mut edges: Vec<(u64, bool, u32)> = Vec::with_capacity(3 * n);
+    // Each edge as its two corners' ids, lower first, above whether it runs that way and its
+    // triangle.
+    let mut edges: Vec<u128> = Vec::with_capacity(3 * n);
     for t in 0..n {
         for k in 0..3 {
             let (a, b) = (id[3 * t + k], id[3 * t + (k + 1) % 3]);
-            let key = (u64::from(a.min(b)) << 32) | u64::from(a.max(b));
-            edges.push((key, a < b, t as u32));
+            let key = (u128::from(a.min(b)) << 96) | (u128::from(a.max(b)) << 64);
+            edges.push(key | (u128::from(a < b) << 32) | t as u128);
         }
     }
     drop(id);
-    edges.sort_unstable_by_key(|e| e.0);
+    edges.par_sort_unstable();
     let mut parent: Vec<u32> = (0..n as u32).collect();
     let mut open = vec![false; n];
-    for group in edges.chunk_by(|a, b| a.0 == b.0) {
-        let forward = group.iter().filter(|e| e.1).count();
-        for e in &group[1..] {
-            union(&mut parent, group[0].2, e.2);
+    let triangle = |e: u128| e as u32;
+    for group in edges.chunk_by(|a, b| a >> 64 == b >> 64) {
+        let forward = group.iter().filter(|&&e| e >> 32 & 1 == 1).count();
+        for &e in &group[1..] {
+            union(&mut parent, triangle(group[0]), triangle(e));
         }
         if 2 * forward != group.len() {
-            open[group[0].2 as usize] = true;
+            open[triangle(group[0]) as usize] = true;
         }
     }
     let mut root_open = vec![false; n];

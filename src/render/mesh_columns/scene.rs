@@ -4,15 +4,16 @@
 //! touches (not its bounding box's), and given what shading reads (`faces`); the textures lit
 //! once for the lights they are seen under.
 
+use std::borrow::Cow;
 use std::sync::Arc;
 
 use super::closed::on_closed_surfaces;
 use super::faces::{face, lit_texel, Face, Smooth, FLAT, UNLIT};
-use super::polygons::join;
+use super::polygons::{join, Polygon};
 use crate::render::plan_grid::PlanGrid;
 use crate::render::triangles::world_triangles;
 use crate::sim::mesh::Texels;
-use crate::sim::{Light, TextureSet, Vec3, World, IMAGE_SIZE, TEXTURE_SIZE};
+use crate::sim::{Light, TextureSet, Tri, Vec3, World, IMAGE_SIZE, TEXTURE_SIZE};
 
 /// How a column's plane (vertical, through the camera) cuts a triangle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,44 +78,49 @@ pub struct Scene {
 const TRIS_PER_CELL: f32 = 2.0;
 const MIN_CELL_M: f32 = 0.25;
 
+/// Scenes of this many triangles are prepared on two of rayon's threads; smaller ones, in a
+/// few milliseconds, on the caller's.
+const PARALLEL_TRIANGLES: usize = 1 << 16;
+
 impl Scene {
     pub fn new(world: &World, pool: Arc<TextureSet>) -> Scene {
-        let all = world_triangles(world);
+        // `world_triangles` without the copy where there are no boxes (100 MB for a million
+        // triangles, a tenth of a second of page faults).
+        let all: Cow<'_, [Tri]> = if world.blocks.is_empty() {
+            Cow::Borrowed(&world.triangles)
+        } else {
+            Cow::Owned(world_triangles(world))
+        };
         let light = world.light.clone();
-        let layers = pool.layers.len() as u32;
-        let inv_tile = 1.0 / pool.tile_m;
-        let mut smooth = vec![];
-        let faces: Vec<Face> = all
-            .iter()
-            .map(|t| face(t, &light, layers, inv_tile, &mut smooth))
-            .collect();
-        let polygons = join(&all, &faces);
-        let mut faces: Vec<Face> = polygons.iter().map(|p| faces[p.first]).collect();
-        let images: Vec<(Texels, usize)> = world.images.iter().map(coarsest).collect();
-        let closed = on_closed_surfaces(&all);
-        let cuts: Vec<Cut> = polygons
-            .iter()
-            .map(|p| {
-                let normal = all[p.first].normal;
-                Cut {
+        // Which triangles are closed is the longest part of a large world's load, and needs
+        // nothing else: it runs beside the rest, on another core where there is one.
+        let closed = || on_closed_surfaces(&all);
+        let rest = || {
+            let (polygons, faces, smooth) = polygons_and_faces(&all, &light, &pool);
+            let cuts: Vec<Cut> = polygons
+                .iter()
+                .map(|p| Cut {
                     v: p.v,
                     n: p.n as u32,
-                    kind: Kind::of(&p.v[..p.n], normal),
-                    front: if closed[p.first] { normal } else { Vec3::ZERO },
-                }
-            })
-            .collect();
-        let (w, h) = world.size;
-        let cell_m = ((w * h * TRIS_PER_CELL / cuts.len().max(1) as f32).sqrt()).max(MIN_CELL_M);
-        let footprints = cuts.iter().map(|c| {
-            let (lo, hi) =
-                c.v.iter()
-                    .fold((c.v[0], c.v[0]), |(lo, hi), &p| (lo.min(p), hi.max(p)));
-            ((lo.x, lo.y), (hi.x, hi.y), false)
-        });
-        let grid = PlanGrid::over(footprints, world.origin, world.size, cell_m, |i, lo, hi| {
-            touches(&cuts[i].v[..cuts[i].n as usize], lo, hi)
-        });
+                    kind: Kind::of(&p.v[..p.n], all[p.first].normal),
+                    front: Vec3::ZERO,
+                })
+                .collect();
+            let grid = bin(world, &cuts);
+            (polygons, faces, smooth, grid, cuts)
+        };
+        let (closed, (polygons, mut faces, smooth, grid, mut cuts)) =
+            if all.len() >= PARALLEL_TRIANGLES {
+                rayon::join(closed, rest)
+            } else {
+                (closed(), rest())
+            };
+        for (c, p) in cuts.iter_mut().zip(&polygons) {
+            if closed[p.first] {
+                c.front = all[p.first].normal;
+            }
+        }
+        let images: Vec<(Texels, usize)> = world.images.iter().map(coarsest).collect();
         let mut scene = Scene {
             grid,
             cuts,
@@ -188,6 +194,40 @@ impl Scene {
     }
 }
 
+/// The triangles joined into polygons, with the face that draws each and the smooth faces'
+/// tables.
+fn polygons_and_faces(
+    all: &[Tri],
+    light: &Light,
+    pool: &TextureSet,
+) -> (Vec<Polygon>, Vec<Face>, Vec<Smooth>) {
+    let layers = pool.layers.len() as u32;
+    let inv_tile = 1.0 / pool.tile_m;
+    let mut smooth = vec![];
+    let faces: Vec<Face> = all
+        .iter()
+        .map(|t| face(t, light, layers, inv_tile, &mut smooth))
+        .collect();
+    let polygons = join(all, &faces);
+    let faces = polygons.iter().map(|p| faces[p.first]).collect();
+    (polygons, faces, smooth)
+}
+
+/// The polygons binned over the world's plan, cells sized for about [`TRIS_PER_CELL`] each.
+fn bin(world: &World, cuts: &[Cut]) -> PlanGrid {
+    let (w, h) = world.size;
+    let cell_m = ((w * h * TRIS_PER_CELL / cuts.len().max(1) as f32).sqrt()).max(MIN_CELL_M);
+    let footprints = cuts.iter().map(|c| {
+        let (lo, hi) =
+            c.v.iter()
+                .fold((c.v[0], c.v[0]), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+        ((lo.x, lo.y), (hi.x, hi.y), false)
+    });
+    PlanGrid::over(footprints, world.origin, world.size, cell_m, |i, lo, hi| {
+        touches(&cuts[i].v[..cuts[i].n as usize], lo, hi)
+    })
+}
+
 /// An image at the coarsest side that draws the same texels: an exported box world's images are
 /// the pool's 64-texel layers blown up to `IMAGE_SIZE`, whose blocks of 4 x 4 equal texels would
 /// otherwise take 16 times the cache. Exact: the texel at u in a side of n / 2^k is the one at u
@@ -240,7 +280,7 @@ mod tests {
     use super::super::faces::Affine;
     use super::*;
     use crate::render::triangles::uv_at;
-    use crate::sim::{OnImage, Tri};
+    use crate::sim::OnImage;
 
     #[test]
     fn a_triangle_is_listed_where_its_footprint_is_not_where_its_box_is() {
