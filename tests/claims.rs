@@ -134,14 +134,8 @@ fn eight_processes_race_for_one_stale_claim_and_exactly_one_holds() {
         .collect();
     let mut logs = vec![];
     for c in children {
-        let out = c.wait_with_output().unwrap();
-        assert!(
-            out.status.success(),
-            "{}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        logs.push(String::from_utf8_lossy(&out.stderr).into_owned());
+        let (_, stderr) = crate::common::succeeded(c.wait_with_output().unwrap());
+        logs.push(stderr);
     }
     let violations = std::fs::read_to_string(dir.join("violations")).unwrap_or_default();
     assert!(violations.is_empty(), "{violations}");

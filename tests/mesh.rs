@@ -842,11 +842,7 @@ fn no_window_system_error_where_xdg_runtime_dir_is_unset() {
         .env_remove("DISPLAY")
         .output()
         .unwrap();
-    let (stdout, stderr) = (
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr),
-    );
-    assert!(out.status.success(), "{stdout}\n{stderr}");
+    let (stdout, stderr) = crate::common::succeeded(out);
     assert!(
         stdout.contains("renderer: "),
         "the child ran nothing: {stdout}"

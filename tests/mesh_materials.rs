@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use crate::common::mesh::{camera, draw, env_file, LIGHT};
 use crate::common::mismatch;
-use navrl::render::{Camera, CpuRenderer, Frame, GpuRenderer, RayCaster};
+use navrl::render::{Camera, CpuRenderer, Frame, GpuRenderer, RayCaster, Renderer};
 use navrl::sim::mesh::shapes::{cuboid, cylinder, quad, Soup};
 use navrl::sim::mesh::write::{gltf, NamedPart};
 use navrl::sim::{DronePose, Library, TextureSet, Vec3, World};
@@ -353,11 +353,25 @@ fn agrees(what: &str, frames: &[Frame], reference: &[Frame], tol: u8, share: f32
     }
 }
 
-/// wgpu on this machine's adapter, unless `NAVRL_SKIP_GPU` is set.
+/// wgpu on this machine's adapter, unless `NAVRL_SKIP_GPU` is set; in the child of
+/// `images_and_vertex_normals_draw_alike_on_wgpus_gl_backend`, its GL adapter or none.
 fn wgpu(cam: Camera, tex: &Arc<TextureSet>) -> Option<GpuRenderer> {
     if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
         crate::common::skip("NAVRL_SKIP_GPU is set: wgpu's part");
         return None;
+    }
+    if std::env::var_os(GL_CHILD).is_some() {
+        return match GpuRenderer::new(cam, tex.clone()) {
+            Ok(gpu) if gpu.name().contains("(Gl)") => Some(gpu),
+            Ok(gpu) => {
+                crate::common::skip(&format!("{NO_GL}: wgpu chose {}", gpu.name()));
+                None
+            }
+            Err(e) => {
+                crate::common::skip(&format!("{NO_GL}: {e}"));
+                None
+            }
+        };
     }
     let gpu = GpuRenderer::new(cam, tex.clone())
         .expect("no wgpu adapter: install mesa-vulkan-drivers, or set NAVRL_SKIP_GPU=1");
@@ -562,4 +576,42 @@ fn vertex_normals_light_a_faceted_pillar_as_a_round_one() {
     if let Some(mut gpu) = wgpu(cam, &tex) {
         agrees("wgpu", &draw(&mut gpu, &smooth, &poses), &a, 2, 0.04);
     }
+}
+
+/// Set in the child of `images_and_vertex_normals_draw_alike_on_wgpus_gl_backend`, which
+/// hides every Vulkan driver from it.
+const GL_CHILD: &str = "NAVRL_TEST_GL_CHILD";
+const NO_GL: &str = "no GL adapter with Vulkan hidden";
+
+/// On a machine without a Vulkan driver wgpu draws through GL, which took a one-layer image
+/// array for a plain 2D texture and drew about half the pixels of these two tests wrong. They
+/// run again in a child that sees no Vulkan driver.
+#[test]
+fn images_and_vertex_normals_draw_alike_on_wgpus_gl_backend() {
+    if std::env::var_os("NAVRL_SKIP_GPU").is_some() {
+        crate::common::skip("NAVRL_SKIP_GPU is set: wgpu's part");
+        return;
+    }
+    let tests = [
+        "a_parts_own_image_is_drawn_the_right_way_up_from_gltf_and_obj",
+        "vertex_normals_light_a_faceted_pillar_as_a_round_one",
+    ]
+    .map(|t| crate::common::test_name(module_path!(), t));
+    // The Vulkan loader reads its drivers from these when set (the second from loader 1.3.207).
+    let none = "/nonexistent/navrl_no_icd.json";
+    let out = std::process::Command::new(std::env::current_exe().unwrap())
+        .arg("--exact")
+        .args(&tests)
+        .args(["--test-threads", "1"])
+        .env(GL_CHILD, "1")
+        .env("VK_ICD_FILENAMES", none)
+        .env("VK_DRIVER_FILES", none)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = crate::common::succeeded(out);
+    if stderr.contains(NO_GL) {
+        crate::common::skip(&format!("{NO_GL}: wgpu's GL backend unchecked"));
+        return;
+    }
+    assert!(stdout.contains("2 passed"), "the child ran: {stdout}");
 }

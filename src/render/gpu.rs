@@ -455,10 +455,20 @@ fn layer_array(
     size: usize,
     layers: &[impl AsRef<[[u8; 4]]>],
 ) -> wgpu::TextureView {
-    let texels: Vec<u8> = layers
+    let mut texels: Vec<u8> = layers
         .iter()
         .flat_map(|l| l.as_ref().iter().flatten().copied())
         .collect();
+    // wgpu's GL backend picks a texture's GL target from its layer count, whatever the view:
+    // one layer makes a TEXTURE_2D and a multiple of six (square) a cube map, and the shader's
+    // array then reads garbage (wgpu issues 1574 and 1614). One unused layer more avoids both
+    // (where the adapter holds one more).
+    let mut count = layers.len() as u32;
+    let room = count < device.limits().max_texture_array_layers;
+    if room && (count == 1 || count.is_multiple_of(6)) {
+        count += 1;
+        texels.resize(texels.len() + size * size * 4, 0);
+    }
     let texture = device.create_texture_with_data(
         queue,
         &wgpu::TextureDescriptor {
@@ -466,7 +476,7 @@ fn layer_array(
             size: wgpu::Extent3d {
                 width: size as u32,
                 height: size as u32,
-                depth_or_array_layers: layers.len() as u32,
+                depth_or_array_layers: count,
             },
             mip_level_count: 1,
             sample_count: 1,

@@ -14,6 +14,15 @@ pub fn weights(m: &AlexNetDuel) -> Vec<Vec<f32>> {
 /// a guard against hanging, never a claim about how fast anything is.
 pub const PATIENCE: std::time::Duration = std::time::Duration::from_secs(60);
 
+/// The stdout and stderr of a child process that must succeed (the test fails with both
+/// where it does not).
+pub fn succeeded(out: std::process::Output) -> (String, String) {
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    (stdout, stderr)
+}
+
 /// Says why a test, or a part of it, did not run: one line `SKIPPED <binary>::<test>:
 /// <reason>`, the form CI's log lists skips by. Written to the process's stderr itself, past
 /// the harness's capture, which shows nothing of a test that passes.
