@@ -15,17 +15,21 @@ pub struct Affine {
 }
 
 impl Affine {
-    /// `f` (affine in its argument) measured from `origin`: by differences over unit steps.
-    fn of(origin: Vec3, f: impl Fn(Vec3) -> f32) -> Affine {
+    /// The two coordinates of `f` (affine in its argument) measured from `origin`: by
+    /// differences over unit steps, `f` called four times.
+    fn pair(origin: Vec3, f: impl Fn(Vec3) -> (f32, f32)) -> (Affine, Affine) {
         let at = f(origin);
-        Affine {
-            at,
-            grad: Vec3::new(
-                f(origin + Vec3::X) - at,
-                f(origin + Vec3::Y) - at,
-                f(origin + Vec3::Z) - at,
-            ),
-        }
+        let [x, y, z] = [Vec3::X, Vec3::Y, Vec3::Z].map(|step| f(origin + step));
+        (
+            Affine {
+                at: at.0,
+                grad: Vec3::new(x.0 - at.0, y.0 - at.0, z.0 - at.0),
+            },
+            Affine {
+                at: at.1,
+                grad: Vec3::new(x.1 - at.1, y.1 - at.1, z.1 - at.1),
+            },
+        )
     }
 }
 
@@ -77,32 +81,24 @@ pub fn face(t: &Tri, light: &Light, layers: u32, inv_tile: f32, smooth: &mut Vec
     let origin = t.v[0];
     let ((u, v), texture) = match t.image {
         Some(im) => (
-            (
-                Affine::of(origin, |p| uv_at(&t.v, &im.uv, p).0),
-                Affine::of(origin, |p| uv_at(&t.v, &im.uv, p).1),
-            ),
+            Affine::pair(origin, |p| uv_at(&t.v, &im.uv, p)),
             layers + im.index,
         ),
         None => (
-            (
-                Affine::of(origin, |p| face_uv(p, t.normal).0 * inv_tile),
-                Affine::of(origin, |p| face_uv(p, t.normal).1 * inv_tile),
-            ),
+            Affine::pair(origin, |p| {
+                let (u, v) = face_uv(p, t.normal);
+                (u * inv_tile, v * inv_tile)
+            }),
             t.layer,
         ),
     };
     let smooth_at = match t.smooth {
         None => FLAT,
         Some(n) => {
-            let w = |k: usize| {
-                Affine::of(origin, |p| {
-                    [barycentric(&t.v, p).0, barycentric(&t.v, p).1][k]
-                })
-                .grad
-            };
+            let (b1, b2) = Affine::pair(origin, |p| barycentric(&t.v, p));
             smooth.push(Smooth {
-                b1: w(0),
-                b2: w(1),
+                b1: b1.grad,
+                b2: b2.grad,
                 n: [n[0], n[1] - n[0], n[2] - n[0]],
                 tint: std::array::from_fn(|c| t.tint[c] * light.tint[c] / 255.0),
             });
